@@ -1,0 +1,73 @@
+"""The simulation box: extent, periodic directions and the jax-md space.
+
+Physics code never wraps coordinates itself: it asks the domain for ``displacement``
+(``x_i - x_j`` with the minimum-image convention in periodic directions) and ``shift``
+(move and wrap).  Walls are not part of the domain: they are particles
+(:mod:`isph_jax.walls`), so every pair sum sees them without special cases.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+from jax_md import space
+
+__all__ = ["Domain"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Domain:
+    """An axis-aligned box ``[lo, hi]`` (per dimension) with periodic flags.
+
+    Either all directions are periodic (jax-md ``space.periodic``) or none are
+    (``space.free``, particles kept inside the box by wall particles).  ``lo``/``hi``
+    are tuples of floats of length ``dim``.
+    """
+
+    lo: tuple[float, ...]
+    hi: tuple[float, ...]
+    periodic: bool
+
+    def __post_init__(self):
+        if len(self.lo) != len(self.hi):
+            raise ValueError("lo and hi must have the same length")
+        if any(h <= l for l, h in zip(self.lo, self.hi)):
+            raise ValueError(f"domain needs hi > lo, got lo={self.lo} hi={self.hi}")
+
+    @property
+    def dim(self) -> int:
+        return len(self.lo)
+
+    @property
+    def side(self) -> jnp.ndarray:
+        return jnp.asarray([h - l for l, h in zip(self.lo, self.hi)])
+
+    def _space(self):
+        if self.periodic:
+            return space.periodic(self.side)
+        return space.free()
+
+    def displacement(self, ra, rb, **kwargs):
+        """``ra - rb`` for single points (d,) -> (d,); minimum image if periodic."""
+        return self._space()[0](ra, rb, **kwargs)
+
+    def shift(self, x, dx):
+        """Move points ``x`` (N, d) by ``dx`` (N, d), wrapping in periodic directions.
+
+        Works on coordinates relative to ``lo`` as jax-md expects, and back.
+        """
+        lo = jnp.asarray(self.lo, dtype=x.dtype)
+        return self._space()[1](x - lo, dx) + lo
+
+    def pair_displacement(self, x, idx):
+        """Displacements ``x_i - x_j`` for a dense neighbour index array.
+
+        x: (N, d), idx: (N, K) (padding index N allowed). Returns (N, K, d).
+        """
+        xj = x[jnp.minimum(idx, x.shape[0] - 1)]
+        return jax.vmap(jax.vmap(self.displacement, (None, 0)), (0, 0))(x, xj)
+
+    def distance_to_exact(self, x, y):
+        """Vectorised displacement of matching rows: (N, d), (N, d) -> (N, d)."""
+        return jax.vmap(self.displacement)(x, y)

@@ -1,0 +1,111 @@
+"""Neighbour lists: a thin layer over ``jax_md.partition`` (SPEC.md §3).
+
+The list is jax-md's dense format, ``idx`` of shape (N, K) padded with ``N``.  It holds
+every pair closer than ``cutoff + skin`` when it was built; ``update`` rebuilds it (inside
+jit, through ``lax.cond``) only when some particle has moved more than ``skin / 2`` since
+the last build (Verlet skin).  If a rebuild finds more neighbours than the static
+capacity K, jax-md sets a sticky overflow bit; the runner (:mod:`isph_jax.run`) checks it
+after every scanned chunk, reallocates on the host and re-runs the chunk, so no pair is
+ever silently dropped.
+
+Coordinates are passed to jax-md relative to ``domain.lo`` (its cell list expects points
+in ``[0, side)``).
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+from jax_md import partition
+
+from .domain import Domain
+
+__all__ = ["Neighbors", "brute_force_pairs", "pair_set"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Neighbors:
+    """Builds and updates jax-md neighbour lists for one domain.
+
+    Args (keyword-only):
+      domain: the box.
+      cutoff: interaction radius (the kernel support).
+      skin: Verlet skin ``dr_threshold``; the list holds pairs within ``cutoff + skin``.
+      capacity_multiplier: head room of the static capacity at allocation.
+    """
+
+    domain: Domain
+    cutoff: float
+    skin: float = 0.0
+    capacity_multiplier: float = 1.25
+
+    def __post_init__(self):
+        if self.cutoff <= 0:
+            raise ValueError(f"cutoff must be > 0, got {self.cutoff}")
+        if self.skin < 0:
+            raise ValueError(f"skin must be >= 0, got {self.skin}")
+
+    @property
+    def _fns(self):
+        side = np.asarray(self.domain.side)
+        if not self.domain.periodic:
+            # a small margin so points on the upper face still hash into a cell
+            side = side + 1e-6 * float(side.max())
+        return partition.neighbor_list(
+            self.domain.displacement,
+            jnp.asarray(side),
+            self.cutoff,
+            dr_threshold=self.skin,
+            capacity_multiplier=self.capacity_multiplier,
+            format=partition.Dense,
+        )
+
+    def _rel(self, x):
+        return x - jnp.asarray(self.domain.lo, dtype=x.dtype)
+
+    def allocate(self, x, *, extra_capacity: int = 0) -> partition.NeighborList:
+        """Allocate a list for positions ``x`` (N, d) on the host (not jit-able)."""
+        return self._fns.allocate(self._rel(x), extra_capacity=extra_capacity)
+
+    def update(self, nbrs: partition.NeighborList, x) -> partition.NeighborList:
+        """Update ``nbrs`` for positions ``x`` (jit-able; rebuilds only past the skin)."""
+        return nbrs.update(self._rel(x))
+
+    def grow(self, nbrs: partition.NeighborList, x_start, x_seen) -> partition.NeighborList:
+        """After an overflow: a list built at ``x_start`` with room for the configuration
+        ``x_seen`` and at least ``capacity_multiplier`` times the old capacity."""
+        need = max(
+            self.allocate(x_seen).max_occupancy,
+            int(np.ceil(nbrs.max_occupancy * self.capacity_multiplier)) + 1,
+        )
+        base = self.allocate(x_start)
+        if base.max_occupancy >= need:
+            return base
+        return self.allocate(x_start, extra_capacity=need - base.max_occupancy)
+
+
+def pair_set(nbrs_idx, n: int, x=None, domain: Domain | None = None, cutoff=None):
+    """The set of ordered pairs ``(i, j)`` in a dense index array, optionally only those
+    closer than ``cutoff`` (host helper for tests and diagnostics)."""
+    idx = np.asarray(nbrs_idx)
+    i, k = np.nonzero(idx < n)
+    j = idx[i, k]
+    if cutoff is not None:
+        d = np.asarray(domain.pair_displacement(jnp.asarray(x), jnp.asarray(idx)))[i, k]
+        keep = np.linalg.norm(d, axis=-1) < cutoff
+        i, j = i[keep], j[keep]
+    return set(zip(i.tolist(), j.tolist()))
+
+
+def brute_force_pairs(x, domain: Domain, cutoff: float):
+    """All ordered pairs ``i != j`` closer than ``cutoff``, by an O(N^2) scan (host)."""
+    x = np.asarray(x, dtype=np.float64)
+    d = x[:, None, :] - x[None, :, :]
+    if domain.periodic:
+        side = np.asarray(domain.side, dtype=np.float64)
+        d = d - side * np.round(d / side)
+    r = np.linalg.norm(d, axis=-1)
+    np.fill_diagonal(r, np.inf)
+    i, j = np.nonzero(r < cutoff)
+    return set(zip(i.tolist(), j.tolist()))

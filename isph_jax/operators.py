@@ -1,0 +1,131 @@
+"""SPH operators as pure, jit-able functions over a :class:`~isph_jax.state.Pairs`.
+
+Every operator is a sum over the dense neighbour slots ``(N, K)`` of a precomputed pair
+geometry, so the kernel and the displacements are evaluated once per configuration.
+Equation numbers are the paper's (SPEC.md §1).  ``volume`` is ``V_j = m_j / rho_j``,
+shape (N,).
+"""
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from .domain import Domain
+from .kernels import Kernel
+from .state import Pairs
+
+__all__ = [
+    "pair_geometry",
+    "interpolate",
+    "gradient",
+    "correction_matrix",
+    "divergence",
+    "viscous_morris",
+    "laplacian_cleary",
+    "ETA2",
+    "laplacian_coefficients",
+]
+
+ETA2 = 0.01  # eta^2 = 0.01 h^2 regularisation of 1/r^2 (SPEC §1)
+
+
+def pair_geometry(x, idx, *, domain: Domain, kernel: Kernel) -> Pairs:
+    """Displacements, distances and kernel values for dense neighbour slots.
+
+    x: (N, d); idx: (N, K) jax-md dense indices (padding = N).  Pairs farther than the
+    kernel support (inside the Verlet skin) are masked out.
+    """
+    n = x.shape[0]
+    valid = idx < n
+    j = jnp.minimum(idx, n - 1)
+    xij = domain.pair_displacement(x, idx)
+    r2 = jnp.sum(xij * xij, axis=-1)
+    r = jnp.sqrt(jnp.where(valid & (r2 > 0), r2, 1.0))
+    mask = valid & (r2 > 0) & (r < kernel.support)
+    r = jnp.where(mask, r, kernel.support)
+    w = jnp.where(mask, kernel.w(r), 0.0)
+    gw = jnp.where(mask[..., None], kernel.grad_w(xij, r), 0.0)
+    return Pairs(j=j, mask=mask, xij=xij, r=r, w=w, gw=gw)
+
+
+def _gather(f, pairs: Pairs):
+    return f[pairs.j]
+
+
+def interpolate(f, pairs: Pairs, *, volume, w0):
+    """Kernel interpolation (2.5): ``f_i = sum_j V_j f_j W_ij`` including ``j = i``.
+
+    f: (N,) or (N, m); ``w0 = W(0)`` of the kernel. Returns f's shape.
+    """
+    vf = (volume[:, None] * f.reshape(f.shape[0], -1))
+    s = jnp.einsum("nk,nkm->nm", pairs.w, vf[pairs.j]) + w0 * vf
+    return s.reshape(f.shape)
+
+
+def correction_matrix(pairs: Pairs, *, volume):
+    """Kernel-gradient renormalisation ``B_i = sum_j V_j grad_i W_ij (x) (x_j - x_i)``.
+
+    Returns (N, d, d); :func:`gradient` with ``correction=B`` solves ``B g = raw``, which
+    makes the gradient of any linear field exact (SPEC §1).
+    """
+    vj = volume[pairs.j]
+    return -jnp.einsum("nk,nka,nkb->nab", vj, pairs.gw, pairs.xij)
+
+
+def gradient(f, pairs: Pairs, *, volume, correction=None):
+    """Difference-form gradient (2.6): ``sum_j V_j (f_j - f_i) grad_i W_ij``.
+
+    f: (N,) -> (N, d), or (N, m) -> (N, m, d).  ``correction``: optional (N, d, d) from
+    :func:`correction_matrix`.
+    """
+    scalar = f.ndim == 1
+    f2 = f[:, None] if scalar else f
+    df = f2[pairs.j] - f2[:, None, :]  # (N, K, m)
+    vj = volume[pairs.j]
+    g = jnp.einsum("nk,nkm,nka->nma", vj, df, pairs.gw)
+    if correction is not None:
+        g = jnp.linalg.solve(correction[:, None], g[..., None])[..., 0]
+    return g[:, 0] if scalar else g
+
+
+def divergence(u, pairs: Pairs, *, volume, correction=None):
+    """Difference-form divergence: ``sum_j V_j (u_j - u_i) . grad_i W_ij``. (N, d) -> (N,)."""
+    g = gradient(u, pairs, volume=volume, correction=correction)  # (N, d, d)
+    return jnp.trace(g, axis1=-2, axis2=-1)
+
+
+def _inv_r2(pairs: Pairs, h):
+    return 1.0 / (pairs.r**2 + ETA2 * h**2)
+
+
+def viscous_morris(v, pairs: Pairs, *, volume, rho, mu, h, harmonic: bool = False):
+    """Morris viscous term (2.7), dimensionally corrected (SPEC §1).
+
+    ``sum_j m_j mu_ij (x_ij . grad_i W_ij) / (rho_i rho_j (r_ij^2 + eta^2)) v_ij`` with
+    ``mu_ij = mu_i + mu_j`` or, if ``harmonic``, ``4 mu_i mu_j / (mu_i + mu_j)``.
+    v: (N, d); rho, mu: (N,). Returns (N, d): ``(1/rho) div(mu grad v)``.
+    """
+    mui, muj = mu[:, None], mu[pairs.j]
+    mu_ij = 4.0 * mui * muj / (mui + muj) if harmonic else mui + muj
+    xdw = jnp.sum(pairs.xij * pairs.gw, axis=-1)
+    # m_j / rho_j = V_j
+    coef = volume[pairs.j] * mu_ij * xdw * _inv_r2(pairs, h) / rho[:, None]
+    vij = v[:, None, :] - v[pairs.j]
+    return jnp.einsum("nk,nkd->nd", coef, vij)
+
+
+def laplacian_coefficients(pairs: Pairs, *, volume, rho, h):
+    """Per-pair weights ``c_ij = V_j 4/(rho_i+rho_j) (x_ij . grad_i W_ij)/(r^2+eta^2)``
+    of the Cleary–Monaghan Laplacian (2.8): ``(L p)_i = sum_j c_ij (p_i - p_j)``. (N, K)."""
+    xdw = jnp.sum(pairs.xij * pairs.gw, axis=-1)
+    return volume[pairs.j] * 4.0 / (rho[:, None] + rho[pairs.j]) * xdw * _inv_r2(pairs, h)
+
+
+def laplacian_cleary(p, pairs: Pairs, *, volume, rho, h, coef=None):
+    """Cleary–Monaghan Laplacian (2.8) ``(div((1/rho) grad p))_i``. p: (N,) -> (N,).
+
+    ``coef`` from :func:`laplacian_coefficients` may be passed to reuse it (a CG matvec).
+    """
+    if coef is None:
+        coef = laplacian_coefficients(pairs, volume=volume, rho=rho, h=h)
+    return jnp.sum(coef * (p[:, None] - p[pairs.j]), axis=-1)
+

@@ -1,0 +1,113 @@
+"""Typed, ranged scene parameters: one source for the CLI, the Python API and errors.
+
+Every check happens on the host before anything is compiled; a bad value raises
+:class:`ParameterError` (a ``ValueError``) whose message names the parameter and what is
+allowed, e.g. ``nx: must be an integer in [8, 1000], got 0``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Sequence
+
+__all__ = ["Param", "ParameterError", "resolve", "parse_assignments"]
+
+
+class ParameterError(ValueError):
+    """Invalid scene parameter (name, allowed values and the offending value)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Param:
+    """One scene parameter.
+
+    kind: ``int``, ``float``, ``bool`` or ``str``; ``low``/``high`` bound numbers
+    (inclusive; ``low_open`` makes the lower bound exclusive); ``choices`` lists the
+    allowed strings; ``default`` ``None`` means "derived from other parameters".
+    """
+
+    name: str
+    kind: type
+    default: Any
+    doc: str
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    choices: Sequence[str] | None = None
+    optional: bool = False
+
+    def allowed(self) -> str:
+        if self.kind is bool:
+            return "true or false"
+        if self.choices is not None:
+            return "one of " + "|".join(self.choices)
+        word = "an integer" if self.kind is int else "a number"
+        lo = "-inf" if self.low is None else f"{self.low:g}"
+        hi = "inf" if self.high is None else f"{self.high:g}"
+        br = "(" if self.low_open else "["
+        return f"{word} in {br}{lo}, {hi}]"
+
+    def _fail(self, value):
+        raise ParameterError(f"{self.name}: must be {self.allowed()}, got {value!r}")
+
+    def coerce(self, value):
+        """Convert ``value`` (a Python value or a CLI string) and range-check it."""
+        if value is None and (self.optional or self.default is None):
+            return None
+        if self.kind is bool:
+            if isinstance(value, bool):
+                return value
+            if isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
+                return value.lower() in ("true", "1", "yes")
+            self._fail(value)
+        if self.kind is str:
+            if not isinstance(value, str) or (self.choices is not None and value not in self.choices):
+                self._fail(value)
+            return value
+        try:
+            if isinstance(value, bool):
+                raise TypeError
+            if self.kind is int:
+                if isinstance(value, str):
+                    value_c = int(value.strip())
+                elif isinstance(value, float) and not value.is_integer():
+                    raise ValueError
+                else:
+                    value_c = int(value)
+            else:
+                value_c = float(value)
+        except (TypeError, ValueError):
+            self._fail(value)
+        if isinstance(value_c, float) and not math.isfinite(value_c):
+            self._fail(value)
+        if self.low is not None and (value_c < self.low or (self.low_open and value_c == self.low)):
+            self._fail(value)
+        if self.high is not None and value_c > self.high:
+            self._fail(value)
+        return value_c
+
+
+def resolve(specs: Sequence[Param], given: dict) -> dict:
+    """Defaults overridden by ``given``; unknown names and bad values raise
+    :class:`ParameterError`."""
+    by_name = {p.name: p for p in specs}
+    unknown = sorted(set(given) - set(by_name))
+    if unknown:
+        raise ParameterError(
+            f"{unknown[0]}: unknown parameter; allowed: {', '.join(sorted(by_name))}"
+        )
+    out = {}
+    for p in specs:
+        out[p.name] = p.coerce(given[p.name]) if p.name in given else p.default
+    return out
+
+
+def parse_assignments(items: Sequence[str]) -> dict:
+    """``["nx=50", "shifting=xu"]`` -> ``{"nx": "50", "shifting": "xu"}`` (strings)."""
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise ParameterError(f"--set: expected NAME=VALUE, got {item!r}")
+        name, value = item.split("=", 1)
+        out[name.strip()] = value.strip()
+    return out

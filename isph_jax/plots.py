@@ -1,0 +1,98 @@
+"""Matplotlib figures (the paper's Fig. 2–7): phase snapshots with the exact interface,
+a zoom on the final interface, and the V_n(t) / E_V(t) curves.  Each function writes a
+PNG and returns its path; none keeps global figure state."""
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .metrics import accumulated_volume_error  # noqa: E402
+
+__all__ = ["snapshots", "interface_zoom", "volume_history"]
+
+PHASE_COLORS = ("#c6d7ea", "#1f3b73")  # phase 2 light, phase 1 dark (as in the paper)
+
+
+def _curve_segments(curve, periodic):
+    """Split a marker polyline where it wraps around a periodic box."""
+    c = np.asarray(curve)
+    c = np.concatenate([c, c[:1]])
+    if not periodic:
+        return [c]
+    jump = np.nonzero(np.any(np.abs(np.diff(c, axis=0)) > 0.5, axis=1))[0]
+    return np.split(c, jump + 1)
+
+
+def _phase_scatter(ax, frame, fluid, size):
+    x, phi = np.asarray(frame["x"])[fluid], np.asarray(frame["phi"])[fluid]
+    col = np.where(phi < 0, PHASE_COLORS[1], PHASE_COLORS[0])
+    ax.scatter(x[:, 0], x[:, 1], s=size, c=col, linewidths=0, rasterized=True)
+
+
+def snapshots(frames, *, curves, titles, fluid, path, suptitle="", periodic=True):
+    """Panels of particles coloured by phase with the exact interface (red) over them.
+
+    frames: list of dicts with ``x`` (N, 2) and ``phi`` (N,); curves: list of (M, 2)."""
+    n = len(frames)
+    fig, axes = plt.subplots(1, n, figsize=(3.3 * n, 3.6), constrained_layout=True)
+    size = max(0.3, 2.0e4 / max(int(np.sum(fluid)), 1) * 0.25)
+    for ax, fr, cu, ti in zip(np.atleast_1d(axes), frames, curves, titles):
+        _phase_scatter(ax, fr, fluid, size)
+        for seg in _curve_segments(cu, periodic):
+            ax.plot(seg[:, 0], seg[:, 1], "r-", lw=0.6)
+        ax.set_xlim(0, 1)
+        ax.set_ylim(0, 1)
+        ax.set_aspect("equal")
+        ax.set_title(ti, fontsize=9)
+        ax.set_xticks([0, 0.5, 1])
+        ax.set_yticks([0, 0.5, 1])
+    fig.suptitle(suptitle, fontsize=9)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return path
+
+
+def interface_zoom(frame, *, curve, fluid, center, radius, dx, path, title="", width=None):
+    """Zoom on the final interface around the circle's upper-right point (Fig. 3, 4, 6)."""
+    width = 12 * dx if width is None else width
+    cx = center[0] + radius * np.cos(np.pi / 4)
+    cy = center[1] + radius * np.sin(np.pi / 4)
+    fig, ax = plt.subplots(figsize=(4.4, 4.4), constrained_layout=True)
+    x = np.asarray(frame["x"])[fluid]
+    sel = (np.abs(x[:, 0] - cx) < width) & (np.abs(x[:, 1] - cy) < width)
+    sub = {"x": x[sel], "phi": np.asarray(frame["phi"])[fluid][sel]}
+    _phase_scatter(ax, sub, np.ones(int(sel.sum()), bool), 18)
+    cu = np.concatenate([curve, curve[:1]])
+    ax.plot(cu[:, 0], cu[:, 1], "r-", lw=1.0, label="exact interface")
+    ax.set_xlim(cx - width, cx + width)
+    ax.set_ylim(cy - width, cy + width)
+    ax.set_aspect("equal")
+    ax.legend(loc="lower left", fontsize=8)
+    ax.set_title(title, fontsize=8)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return path
+
+
+def volume_history(volume1, *, dt, t_reverse, path, title=""):
+    """V_n(t) (Fig. 7 left) and E_V(t) (5.6, Fig. 7 right) from the per-step volume."""
+    vol = np.asarray(volume1, np.float64)
+    vn = vol / vol[0]
+    t = np.arange(vn.size) * dt
+    ev = accumulated_volume_error(vn, dt)
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.4), constrained_layout=True)
+    a.plot(t, vn, "k-", lw=1)
+    a.axhline(1.0, color="gray", ls="--", lw=1)
+    a.axvline(t_reverse, color="gray", ls=":", lw=1)
+    a.set_xlabel("t")
+    a.set_ylabel("$V_n(t)$")
+    b.plot(t, ev, "k-", lw=1)
+    b.set_xlabel("t")
+    b.set_ylabel("$E_V(t)$")
+    fig.suptitle(title, fontsize=9)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return path

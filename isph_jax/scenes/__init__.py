@@ -1,0 +1,19 @@
+"""Scene registry: ``get_scene(name)``, ``SCENES`` (name -> Scene)."""
+from __future__ import annotations
+
+from .base import Scene, Setup
+from .single_vortex import SCENE as _single_vortex
+from .tg_transport import SCENE as _tg_transport
+
+SCENES: dict[str, Scene] = {s.name: s for s in (_tg_transport, _single_vortex)}
+
+__all__ = ["SCENES", "Scene", "Setup", "get_scene"]
+
+
+def get_scene(name: str) -> Scene:
+    """The scene called ``name``; ``ParameterError`` lists the known ones otherwise."""
+    from ..params import ParameterError
+
+    if name not in SCENES:
+        raise ParameterError(f"scene: must be one of {'|'.join(SCENES)}, got {name!r}")
+    return SCENES[name]

@@ -1,0 +1,43 @@
+"""What a scene is: typed parameters plus a builder of the initial state and chain."""
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable, Sequence
+
+from ..neighbors import Neighbors
+from ..params import Param
+from ..run import RunResult
+from ..state import State
+
+__all__ = ["Scene", "Setup"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Setup:
+    """A built scene, ready for :func:`isph_jax.run.simulate`.
+
+    state: initial State; step: the composed chain; n_steps: total steps;
+    neighbors: the neighbour-list builder; observe: per-step scalars;
+    summarize(result) -> metrics dict; figures(frames, result, out_dir) -> list of paths;
+    dx: particle spacing; dt: time step.
+    """
+
+    state: State
+    step: Callable[[State], State]
+    n_steps: int
+    neighbors: Neighbors
+    observe: Callable[[State], dict]
+    summarize: Callable[[RunResult], dict]
+    figures: Callable
+    dx: float
+    dt: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    """A named scene: its parameters (with defaults and ranges) and its builder."""
+
+    name: str
+    doc: str
+    params: Sequence[Param]
+    build: Callable[[dict], Setup]

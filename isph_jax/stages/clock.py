@@ -1,0 +1,18 @@
+"""The clock stage, last in every chain: ``t += dt``, ``step += 1``.
+
+It also drops the per-step pair-geometry cache (``state.pairs = None``): the geometry is
+rebuilt by the next step's ``refresh_neighbors``, so it is never part of the scan carry
+(smaller carry, and the neighbour capacity can change between chunks).
+"""
+from __future__ import annotations
+
+from ..state import State
+
+
+def advance_clock(*, dt: float):
+    """Advance time by ``dt`` and the step counter by one; clear ``state.pairs``."""
+
+    def stage(state: State) -> State:
+        return state.replace(t=state.t + dt, step=state.step + 1, pairs=None)
+
+    return stage

@@ -1,0 +1,63 @@
+"""Walls made of fixed particles around an axis-aligned fluid box (SPEC §2, boundaries).
+
+Wall particles are ordinary particles with ``kind = WALL``: they sit on the continuation
+of the fluid lattice, ``layers`` deep (enough to fill the kernel support), so pair sums
+near a wall see a full neighbourhood.  This module also keeps shifting from pushing
+fluid through a wall (:meth:`BoxWalls.constrain_shift`).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["BoxWalls", "lattice"]
+
+
+def lattice(lo, hi, dx):
+    """Cell-centred lattice points in the box ``[lo, hi]`` with spacing ``dx``: (M, d)."""
+    axes = [np.arange(l + 0.5 * dx, h - 0.25 * dx, dx) for l, h in zip(lo, hi)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(lo))
+
+
+@dataclasses.dataclass(frozen=True)
+class BoxWalls:
+    """Solid walls on every face of the fluid box ``[lo, hi]``.
+
+    ``band``: fluid particles closer than this to a face have the face-normal component
+    of their shift removed (SPEC §4), defaults to one particle spacing.
+    """
+
+    lo: tuple[float, ...]
+    hi: tuple[float, ...]
+    dx: float
+    layers: int
+
+    @classmethod
+    def for_kernel(cls, lo, hi, *, dx: float, support: float) -> "BoxWalls":
+        return cls(tuple(lo), tuple(hi), dx, int(math.ceil(support / dx - 1e-9)))
+
+    @property
+    def outer_lo(self):
+        return tuple(l - self.layers * self.dx for l in self.lo)
+
+    @property
+    def outer_hi(self):
+        return tuple(h + self.layers * self.dx for h in self.hi)
+
+    def particles(self) -> np.ndarray:
+        """Wall particle positions (M, d): the outer lattice minus the fluid box."""
+        pts = lattice(self.outer_lo, self.outer_hi, self.dx)
+        inside = np.all((pts > np.asarray(self.lo)) & (pts < np.asarray(self.hi)), axis=1)
+        return pts[~inside]
+
+    def constrain_shift(self, x, dxs, band=None):
+        """Remove the wall-normal component of shifts ``dxs`` (N, d) of particles within
+        ``band`` of a face. x: (N, d)."""
+        band = self.dx if band is None else band
+        lo = jnp.asarray(self.lo, dtype=x.dtype)
+        hi = jnp.asarray(self.hi, dtype=x.dtype)
+        near = (x - lo < band) | (hi - x < band)
+        return jnp.where(near, 0.0, dxs)
