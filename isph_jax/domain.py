@@ -58,15 +58,20 @@ class Domain:
         Works on coordinates relative to ``lo`` as jax-md expects, and back.
         """
         lo = jnp.asarray(self.lo, dtype=x.dtype)
-        return self._space()[1](x - lo, dx) + lo
+        return (self._space()[1](x - lo, dx.astype(x.dtype)) + lo).astype(x.dtype)
 
     def pair_displacement(self, x, idx):
         """Displacements ``x_i - x_j`` for a dense neighbour index array.
 
-        x: (N, d), idx: (N, K) (padding index N allowed). Returns (N, K, d).
+        x: (N, d), idx: (N, K) (padding index N allowed). Returns (N, K, d).  The
+        minimum-image wrap is jax-md's ``periodic`` rule written on the whole array.
         """
         xj = x[jnp.minimum(idx, x.shape[0] - 1)]
-        return jax.vmap(jax.vmap(self.displacement, (None, 0)), (0, 0))(x, xj)
+        d = x[:, None, :] - xj
+        if self.periodic:
+            side = self.side.astype(x.dtype)
+            d = jnp.mod(d + 0.5 * side, side) - 0.5 * side
+        return d
 
     def distance_to_exact(self, x, y):
         """Vectorised displacement of matching rows: (N, d), (N, d) -> (N, d)."""

@@ -83,8 +83,22 @@ def gradient(f, pairs: Pairs, *, volume, correction=None):
     vj = volume[pairs.j]
     g = jnp.einsum("nk,nkm,nka->nma", vj, df, pairs.gw)
     if correction is not None:
-        g = jnp.linalg.solve(correction[:, None], g[..., None])[..., 0]
+        g = solve_small(correction, g)
     return g[:, 0] if scalar else g
+
+
+def solve_small(b, g):
+    """Solve ``B_i y = g_i`` for every particle: b (N, d, d), g (N, m, d) -> (N, m, d).
+
+    Closed form in 2D (Cramer's rule: batched LU is slow on CPU), ``linalg.solve``
+    otherwise."""
+    if b.shape[-1] != 2:
+        return jnp.linalg.solve(b[:, None], g[..., None])[..., 0]
+    a, bb, c, d = b[:, 0, 0], b[:, 0, 1], b[:, 1, 0], b[:, 1, 1]
+    inv_det = (1.0 / (a * d - bb * c))[:, None]
+    g0, g1 = g[..., 0], g[..., 1]
+    return jnp.stack([(d[:, None] * g0 - bb[:, None] * g1) * inv_det,
+                      (a[:, None] * g1 - c[:, None] * g0) * inv_det], axis=-1)
 
 
 def divergence(u, pairs: Pairs, *, volume, correction=None):

@@ -155,18 +155,18 @@ def simulate(
                 state = state.replace(nbrs=nbrs)
                 reallocations += 1
             obs = jax.device_get(obs)
-            for name in _CHECKED:
-                key = f"finite_{name}"
-                if key in obs and not np.all(obs[key]):
-                    bad = int(np.argmin(obs[key]))
-                    bad_step = int(state.step) + bad + 1
-                    raise SimulationError(
-                        f"non-finite {name} at step {bad_step} (t = {float(state.t) + 0.0:.6g} "
-                        f"at the last good frame)",
-                        step=bad_step,
-                        quantity=name,
-                        state=state,
-                    )
+            bad = {name: int(np.argmin(obs[f"finite_{name}"])) for name in _CHECKED
+                   if f"finite_{name}" in obs and not np.all(obs[f"finite_{name}"])}
+            if bad:
+                name = min(bad, key=bad.get)  # the quantity that went bad first
+                bad_step = int(state.step) + bad[name] + 1
+                raise SimulationError(
+                    f"non-finite {name} at step {bad_step} (last good frame: step "
+                    f"{int(state.step)}, t = {float(state.t):.6g})",
+                    step=bad_step,
+                    quantity=name,
+                    state=state,
+                )
             for k, v in obs.items():
                 hist[k].append(np.asarray(v))
             state = new_state

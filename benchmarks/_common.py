@@ -1,0 +1,35 @@
+"""Shared helpers for the benchmark scripts: results folder, JSON with provenance."""
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+import subprocess
+
+RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
+
+
+def provenance() -> dict:
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True, cwd=os.path.dirname(RESULTS)).stdout.strip()
+    except OSError:
+        commit = "unknown"
+    import jax
+
+    return {
+        "date": datetime.date.today().isoformat(),
+        "commit": commit,
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_version()}",
+        "jax": jax.__version__,
+        "device": str(jax.devices()[0]),
+    }
+
+
+def write_json(name: str, payload: dict, out_dir: str = RESULTS) -> str:
+    os.makedirs(out_dir, exist_ok=True)
+    path = os.path.join(out_dir, name)
+    with open(path, "w") as f:
+        json.dump({"provenance": provenance(), **payload}, f, indent=1)
+    return path

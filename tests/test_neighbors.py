@@ -1,0 +1,65 @@
+"""jax-md neighbour lists: completeness, skin, and overflow handling (SPEC §3)."""
+import jax.numpy as jnp
+import numpy as np
+
+from isph_jax.domain import Domain
+from isph_jax.neighbors import Neighbors, brute_force_pairs, pair_set
+from isph_jax.run import simulate
+from isph_jax.stages import advance_clock, advect_rk4, chain, refresh_neighbors
+from isph_jax.kernels import QuinticSpline
+from isph_jax.state import FLUID, State
+from isph_jax.walls import BoxWalls, lattice
+
+
+def test_allocation_matches_brute_force_periodic_and_walled():
+    dx = 1 / 24
+    rng = np.random.default_rng(0)
+    x = lattice((0, 0), (1, 1), dx) + 0.3 * dx * rng.uniform(-1, 1, (576, 2))
+    per = Domain((0.0, 0.0), (1.0, 1.0), periodic=True)
+    nb = Neighbors(domain=per, cutoff=3 * dx, skin=0.5 * dx)
+    xs = jnp.asarray(x % 1.0)
+    nbrs = nb.allocate(xs)
+    assert pair_set(nbrs.idx, 576, xs, per, 3 * dx) == brute_force_pairs(xs, per, 3 * dx)
+    walls = BoxWalls.for_kernel((0, 0), (1, 1), dx=dx, support=3 * dx)
+    xw = jnp.asarray(np.concatenate([x, walls.particles()]))
+    dom = Domain(walls.outer_lo, walls.outer_hi, periodic=False)
+    # wall particles sit on an exact lattice: a cutoff of 2.9 dx keeps every pair
+    # distance away from the cutoff (at exactly r = 3 dx, r^2 < rc^2 is a rounding tie)
+    rc = 2.9 * dx
+    nbw = Neighbors(domain=dom, cutoff=rc).allocate(xw)
+    n = xw.shape[0]
+    assert pair_set(nbw.idx, n, xw, dom, rc) == brute_force_pairs(xw, dom, rc)
+
+
+def test_compression_overflow_is_reallocated_and_nothing_dropped():
+    """Particles in a converging flow u = -a (x - 1/2): neighbour counts grow ~e^{2at}
+    until the allocated capacity overflows; the runner must grow the list and re-run,
+    and the final list must hold exactly the brute-force pairs."""
+    nx = 20
+    dx = 1.0 / nx
+    domain = Domain((0.0, 0.0), (1.0, 1.0), periodic=False)
+    k = QuinticSpline(h=dx)
+    nb = Neighbors(domain=domain, cutoff=k.support, skin=0.3 * dx, capacity_multiplier=1.1)
+    x = jnp.asarray(lattice((0, 0), (1, 1), dx))
+    a, dt = 1.0, 0.01
+
+    def field(p, t):
+        return -a * (p - 0.5)
+
+    step = chain(advect_rk4(velocity=field, dt=dt, domain=domain),
+                 refresh_neighbors(neighbors=nb, kernel=k), advance_clock(dt=dt))
+    nbrs0 = nb.allocate(x)
+    n = x.shape[0]
+    state = State(x=x, v=jnp.zeros_like(x), phi=None, kind=jnp.full(n, FLUID, jnp.int8),
+                  volume=jnp.full(n, dx * dx), t=jnp.asarray(0.0), step=jnp.asarray(0),
+                  nbrs=nbrs0, rebuilt=jnp.asarray(False))
+    res = simulate(state, step, n_steps=60, neighbors=nb, save_every=10)
+    # compressed by e^{-0.6} ~ 0.55 in each direction: ~3.3x the initial neighbour count
+    assert res.reallocations >= 1
+    assert res.state.nbrs.max_occupancy > nbrs0.max_occupancy
+    assert not bool(res.state.nbrs.did_buffer_overflow)
+    xf = res.state.x
+    got = pair_set(res.state.nbrs.idx, n, xf, domain, k.support)
+    assert got == brute_force_pairs(xf, domain, k.support)
+    # rebuilds are counted and rarer than steps (Verlet skin)
+    assert 0 < res.rebuilds < 60

@@ -1,0 +1,52 @@
+"""The runner's failure handling and the HDF5 trajectory."""
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from isph_jax.io import TrajectoryWriter, read_trajectory
+from isph_jax.run import SimulationError, simulate
+from isph_jax.stages import advance_clock, chain
+from isph_jax.state import FLUID, State
+
+
+def _state(n=50):
+    x = jnp.linspace(0, 1, 2 * n).reshape(n, 2)
+    return State(x=x, v=jnp.ones_like(x), phi=x[:, 0] - 0.5, kind=jnp.full(n, FLUID, jnp.int8),
+                 volume=jnp.full(n, 0.01), t=jnp.asarray(0.0), step=jnp.asarray(0), nbrs=None,
+                 rebuilt=jnp.asarray(False))
+
+
+def _poison_v_at(k):
+    def stage(s):
+        return s.replace(v=jnp.where(s.step == k - 1, jnp.nan, s.v), x=s.x + 0.001 * s.v)
+    return stage
+
+
+def test_nan_stops_with_step_and_quantity_and_keeps_frames(tmp_path):
+    path = tmp_path / "traj.h5"
+    step = chain(_poison_v_at(13), advance_clock(dt=0.1))
+    with TrajectoryWriter(path, attrs={"scene": "test", "nx": 5}) as w:
+        with pytest.raises(SimulationError) as info:
+            simulate(_state(), step, n_steps=40, save_every=5, on_frame=w.write_frame)
+    assert info.value.step == 13 and info.value.quantity == "v"
+    assert "step 13" in str(info.value) and "v" in str(info.value)
+    tr = read_trajectory(path)
+    # frames 0, 5, 10 were good and stay readable; nothing after the failure
+    np.testing.assert_array_equal(tr["step"], [0, 5, 10])
+    assert np.all(np.isfinite(tr["v"]))
+    assert tr["attrs"]["scene"] == "test" and tr["attrs"]["nx"] == 5
+    assert "isph_jax_version" in tr["attrs"]
+
+
+def test_history_and_phase_round_trip(tmp_path):
+    path = tmp_path / "t.h5"
+    s = _state()
+    res = simulate(s, chain(advance_clock(dt=0.5)), n_steps=6, save_every=3,
+                   observe=lambda st: {"tt": st.t})
+    np.testing.assert_allclose(res.history["tt"], np.arange(7) * 0.5)
+    with TrajectoryWriter(path) as w:
+        w.write_frame(res.state)
+        w.write_history(res.history)
+    tr = read_trajectory(path)
+    np.testing.assert_array_equal(tr["phase"][0], (np.asarray(s.phi) < 0).astype(np.int8))
+    np.testing.assert_allclose(tr["history"]["tt"], res.history["tt"])
