@@ -41,7 +41,7 @@ VARIANTS = {"none": dict(shifting="none"), "xu": dict(shifting="xu", phi_correct
             "xu+phi": dict(shifting="xu", phi_correction=True)}
 KEYS = ("n_particles", "n_phase1", "steps_total", "misclassified", "misclassified_deep",
         "misclassified_fraction", "position_error_max_dx", "volume_error_max",
-        "volume_error_final", "E_V_final", "neighbor_rebuilds", "neighbor_reallocations",
+        "volume_error_final", "E_V_final", "E_V_linear_r2", "neighbor_rebuilds", "neighbor_reallocations",
         "compile_s", "wall_s", "ms_per_step")
 
 

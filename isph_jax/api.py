@@ -53,7 +53,8 @@ def run_scene(name: str, *, out=None, progress: bool = False, figures: bool = Tr
         writer = TrajectoryWriter(os.path.join(out, "trajectory.h5"), attrs={"scene": name, **prm})
 
     def on_frame(state):
-        frames[int(state.step)] = {"x": np.asarray(state.x), "phi": None if state.phi is None else np.asarray(state.phi)}
+        frames[int(state.step)] = {"x": np.asarray(state.x), "v": np.asarray(state.v),
+                                   "phi": None if state.phi is None else np.asarray(state.phi)}
         if writer is not None:
             writer.write_frame(state)
 
@@ -61,7 +62,7 @@ def run_scene(name: str, *, out=None, progress: bool = False, figures: bool = Tr
         res = simulate(
             setup.state, setup.step, n_steps=setup.n_steps, neighbors=setup.neighbors,
             observe=setup.observe, save_every=prm.get("save_every", 50), on_frame=on_frame,
-            progress=progress,
+            progress=progress, until=setup.until,
         )
     except SimulationError as err:
         if out is not None:

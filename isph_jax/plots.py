@@ -96,3 +96,52 @@ def volume_history(volume1, *, dt, t_reverse, path, title=""):
     fig.savefig(path, dpi=150)
     plt.close(fig)
     return path
+
+
+def error_history(series: dict, *, dt, path, title="", ylabel="relative L1 velocity error"):
+    """Error against time, one line per named series (each (T,) over steps 0..T-1)."""
+    fig, ax = plt.subplots(figsize=(5, 3.6), constrained_layout=True)
+    for name, y in series.items():
+        y = np.asarray(y)
+        ax.plot(np.arange(y.size) * dt, y, label=name)
+    ax.set_xlabel("t")
+    ax.set_ylabel(ylabel)
+    ax.set_yscale("log")
+    ax.legend()
+    ax.set_title(title, fontsize=9)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return path
+
+
+def speed_map(frame, *, path, title="", fluid=None):
+    """Particles coloured by speed |v|."""
+    x, v = np.asarray(frame["x"]), np.asarray(frame["v"])
+    fluid = np.ones(len(x), bool) if fluid is None else fluid
+    fig, ax = plt.subplots(figsize=(4.6, 4), constrained_layout=True)
+    sc = ax.scatter(x[fluid, 0], x[fluid, 1], c=np.linalg.norm(v[fluid], axis=1), s=2,
+                    cmap="viridis", linewidths=0, rasterized=True)
+    fig.colorbar(sc, ax=ax, label="|v|")
+    ax.set_aspect("equal")
+    ax.set_title(title, fontsize=9)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return path
+
+
+def centrelines(s, u_line, v_line, ref, *, path, title=""):
+    """u(0.5, y) and v(x, 0.5) from the particles against reference points (Ghia 1982)."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 4), constrained_layout=True)
+    a.plot(u_line, s, "b-", label="isph-jax")
+    a.plot(ref["u"], ref["y"], "ko", mfc="none", label="Ghia et al. 1982")
+    a.set_xlabel("u(0.5, y)")
+    a.set_ylabel("y")
+    a.legend(fontsize=8)
+    b.plot(s, v_line, "b-", label="isph-jax")
+    b.plot(ref["x"], ref["v"], "ko", mfc="none", label="Ghia et al. 1982")
+    b.set_xlabel("x")
+    b.set_ylabel("v(x, 0.5)")
+    fig.suptitle(title, fontsize=9)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return path

@@ -6,8 +6,10 @@
 1. checks jax-md's sticky neighbour-overflow bit; on overflow it reallocates a larger
    list and re-runs the chunk from its saved start (the chunk's results are discarded),
    so no pair is ever silently dropped;
-2. checks that positions, velocities, Φ and pressure are finite, and otherwise raises
-   :class:`SimulationError` naming the first bad step and the quantity;
+2. checks that positions, velocities, Φ and pressure are finite, and that every
+   observation named ``ok_<quantity>`` is true (a scene's own bounds, e.g. the CG
+   residual); otherwise raises :class:`SimulationError` naming the first bad step and
+   the quantity;
 3. hands the state to ``on_frame`` (e.g. the HDF5 writer).
 
 Per-step observations (``observe(state) -> dict of scalars``) come back stacked.
@@ -71,7 +73,7 @@ def _finite_flags(state: State) -> dict:
 def _observe_all(observe, state):
     obs = dict(observe(state))
     obs.update(_finite_flags(state))
-    obs["rebuilt"] = state.rebuilt if state.rebuilt is not None else jnp.asarray(False)
+    obs["rebuilds"] = state.rebuilds if state.rebuilds is not None else jnp.asarray(0, jnp.int32)
     return obs
 
 
@@ -86,10 +88,12 @@ def simulate(
     on_frame: Callable[[State], None] | None = None,
     progress: bool = False,
     max_reallocations: int = 8,
+    until: Callable[[dict], bool] | None = None,
 ) -> RunResult:
     """Run ``n_steps`` of ``step`` in jit-compiled scanned chunks of ``save_every``.
 
-    ``on_frame(state)`` is called for the initial state and after every chunk.  Raises
+    ``on_frame(state)`` is called for the initial state and after every chunk;
+    ``until(history)`` (host, the per-step history so far) ends the run early when true.  Raises
     :class:`SimulationError` on non-finite values or on an overflow that persists after
     ``max_reallocations`` reallocations; frames already handed out stay valid.
     """
@@ -119,7 +123,6 @@ def simulate(
         return compiled[key]
 
     first = jax.device_get(jax.jit(lambda s: _observe_all(observe, s))(state))
-    first["rebuilt"] = np.asarray(False)
     hist = {k: [np.asarray(v)[None]] for k, v in first.items()}
     if on_frame is not None:
         on_frame(state)
@@ -155,14 +158,21 @@ def simulate(
                 state = state.replace(nbrs=nbrs)
                 reallocations += 1
             obs = jax.device_get(obs)
-            bad = {name: int(np.argmin(obs[f"finite_{name}"])) for name in _CHECKED
-                   if f"finite_{name}" in obs and not np.all(obs[f"finite_{name}"])}
+            bad = {}
+            for key, flags in obs.items():
+                for prefix, what in (("finite_", "non-finite {}"), ("ok_", "{} out of bounds")):
+                    if key.startswith(prefix) and not np.all(flags):
+                        bad[key[len(prefix):]] = (int(np.argmin(flags)), what)
             if bad:
-                name = min(bad, key=bad.get)  # the quantity that went bad first
-                bad_step = int(state.step) + bad[name] + 1
+                name = min(bad, key=lambda k: bad[k][0])  # the quantity that went bad first
+                first_bad, what = bad[name]
+                bad_step = int(state.step) + first_bad + 1
+                detail = ""
+                if name in obs:
+                    detail = f" (value {float(np.asarray(obs[name])[first_bad]):.3g})"
                 raise SimulationError(
-                    f"non-finite {name} at step {bad_step} (last good frame: step "
-                    f"{int(state.step)}, t = {float(state.t):.6g})",
+                    f"{what.format(name)} at step {bad_step}{detail}; last good frame: step "
+                    f"{int(state.step)}, t = {float(state.t):.6g}",
                     step=bad_step,
                     quantity=name,
                     state=state,
@@ -174,6 +184,8 @@ def simulate(
             bar.update(length)
             if on_frame is not None:
                 on_frame(state)
+            if until is not None and until({k: np.concatenate(v) for k, v in hist.items()}):
+                break
     finally:
         bar.close()
     history = {k: np.concatenate(v) for k, v in hist.items()}
@@ -182,6 +194,6 @@ def simulate(
         history=history,
         compile_s=compile_s,
         wall_s=wall_s,
-        rebuilds=int(np.sum(history["rebuilt"])),
+        rebuilds=int(history["rebuilds"][-1] - history["rebuilds"][0]),
         reallocations=reallocations,
     )

@@ -60,8 +60,11 @@ class State:
       nbrs:   jax-md NeighborList
       pairs:  :class:`Pairs` of the positions at the last neighbour refresh
       shift:  (N, d) displacement applied by the last shifting stage (zeros if none)
-      rebuilt: () bool, whether the last refresh rebuilt the neighbour list
+      rebuilds: () int32, neighbour-list rebuilds so far (cumulative)
       p:      (N,) pressure, or None
+      rho, mu: (N,) density and dynamic viscosity (solver scenes), or None
+      x_n, v_n: (N, d) positions and velocities at the start of the step (projection)
+      cg_iters, cg_residual: () iterations and relative residual of the last solve
     """
 
     x: jax.Array
@@ -74,8 +77,14 @@ class State:
     nbrs: Any
     pairs: Any = None
     shift: Any = None
-    rebuilt: Any = None
+    rebuilds: Any = None
     p: Any = None
+    rho: Any = None
+    mu: Any = None
+    x_n: Any = None
+    v_n: Any = None
+    cg_iters: Any = None
+    cg_residual: Any = None
 
     @property
     def n(self) -> int:

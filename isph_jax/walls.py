@@ -61,3 +61,22 @@ class BoxWalls:
         hi = jnp.asarray(self.hi, dtype=x.dtype)
         near = (x - lo < band) | (hi - x < band)
         return jnp.where(near, 0.0, dxs)
+
+
+def extrapolated_wall_velocity(*, prescribed):
+    """Stage: wall particles take ``v_w = 2 v_prescribed - v~_w`` with ``v~_w`` the
+    Shepard average of the fluid velocities around them (Adami, Hu & Adams 2012), so the
+    no-slip, no-penetration condition holds on the wall surface rather than at the wall
+    particles; fluid particles are untouched.  ``prescribed``: (N, d) array (zero rows
+    for fluid).  Needs ``state.pairs``."""
+    import jax.numpy as jnp  # local: this module is otherwise numpy-only
+
+    def stage(s):
+        p = s.pairs
+        w = jnp.where(p.mask & s.fluid[p.j], p.w, 0.0)
+        wsum = jnp.sum(w, axis=1)
+        vt = jnp.einsum("nk,nkd->nd", w, s.v[p.j]) / jnp.where(wsum > 0, wsum, 1.0)[:, None]
+        vw = jnp.where((wsum > 0)[:, None], 2.0 * prescribed - vt, prescribed)
+        return s.replace(v=jnp.where(s.fluid[:, None], s.v, vw.astype(s.v.dtype)))
+
+    return stage

@@ -13,7 +13,7 @@ def _state(n=50):
     x = jnp.linspace(0, 1, 2 * n).reshape(n, 2)
     return State(x=x, v=jnp.ones_like(x), phi=x[:, 0] - 0.5, kind=jnp.full(n, FLUID, jnp.int8),
                  volume=jnp.full(n, 0.01), t=jnp.asarray(0.0), step=jnp.asarray(0), nbrs=None,
-                 rebuilt=jnp.asarray(False))
+                 rebuilds=jnp.asarray(0, jnp.int32))
 
 
 def _poison_v_at(k):

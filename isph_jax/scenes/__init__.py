@@ -2,10 +2,12 @@
 from __future__ import annotations
 
 from .base import Scene, Setup
+from .cavity import SCENE as _cavity
 from .single_vortex import SCENE as _single_vortex
 from .tg_transport import SCENE as _tg_transport
+from .tgv import SCENE as _tgv
 
-SCENES: dict[str, Scene] = {s.name: s for s in (_tg_transport, _single_vortex)}
+SCENES: dict[str, Scene] = {s.name: s for s in (_tg_transport, _single_vortex, _tgv, _cavity)}
 
 __all__ = ["SCENES", "Scene", "Setup", "get_scene"]
 

@@ -19,7 +19,7 @@ class Setup:
     state: initial State; step: the composed chain; n_steps: total steps;
     neighbors: the neighbour-list builder; observe: per-step scalars;
     summarize(result) -> metrics dict; figures(frames, result, out_dir) -> list of paths;
-    dx: particle spacing; dt: time step.
+    dx: particle spacing; dt: time step; until(history) -> bool: stop early (steady state).
     """
 
     state: State
@@ -31,6 +31,7 @@ class Setup:
     figures: Callable
     dx: float
     dt: float
+    until: Callable[[dict], bool] | None = None
 
 
 @dataclasses.dataclass(frozen=True)

@@ -79,6 +79,15 @@ def signed_distance(x, center, radius, domain: Domain):
     return jnp.sqrt(jnp.sum(d * d, axis=-1)) - radius
 
 
+def linear_r2(t, y) -> float:
+    """R^2 of the least-squares line through (t, y): how linearly E_V grows (paper §5.1)."""
+    y = np.asarray(y, np.float64)
+    if np.ptp(y) == 0:
+        return 1.0
+    fit = np.polyval(np.polyfit(t, y, 1), t)
+    return float(1.0 - np.sum((y - fit) ** 2) / np.sum((y - y.mean()) ** 2))
+
+
 def _exact_phi_np(x, center, radius, periodic):
     d = np.asarray(x, np.float64) - np.asarray(center)
     if periodic:
@@ -130,7 +139,7 @@ def _build(case: ReversalCase, prm: dict) -> Setup:
         step=jnp.asarray(0, jnp.int32),
         nbrs=neighbors.allocate(x) if shifting else None,
         shift=jnp.zeros_like(x),
-        rebuilt=jnp.asarray(False),
+        rebuilds=jnp.asarray(0, jnp.int32),
     )
     if state.phi is not None and not bool(jnp.any(state.phi[:n_fluid] < 0)):
         raise ParameterError(f"radius: the disc holds no particle at nx={nx}; increase radius or nx")
@@ -164,6 +173,7 @@ def _build(case: ReversalCase, prm: dict) -> Setup:
             "volume_error_max": float(np.max(np.abs(1.0 - vn))),
             "volume_error_final": float(abs(1.0 - vn[-1])),
             "E_V_final": float(ev[-1]),
+            "E_V_linear_r2": linear_r2(np.arange(ev.size) * dt, ev),
             "neighbor_rebuilds": res.rebuilds,
             "neighbor_reallocations": res.reallocations,
             "neighbor_capacity": int(fin.nbrs.max_occupancy) if fin.nbrs is not None else 0,
@@ -183,7 +193,7 @@ def _build(case: ReversalCase, prm: dict) -> Setup:
         ms = State(x=jnp.asarray(m, dtype), v=jnp.zeros_like(jnp.asarray(m, dtype)), phi=None,
                    kind=jnp.zeros(n_markers, jnp.int8), volume=jnp.zeros(n_markers, dtype),
                    t=jnp.asarray(0.0, dtype), step=jnp.asarray(0, jnp.int32), nbrs=None,
-                   rebuilt=jnp.asarray(False))
+                   rebuilds=jnp.asarray(0, jnp.int32))
         out = {0: m}
         targets = sorted(set(int(k) for k in frame_steps if k > 0))
         done = 0

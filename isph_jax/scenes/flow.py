@@ -1,0 +1,94 @@
+"""What the ISPH flow scenes share: the stage chain, the time-step rule, CG statistics."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..domain import Domain
+from ..kernels import Kernel
+from ..neighbors import Neighbors
+from ..params import Param
+from ..stages import advance_clock, chain, refresh_neighbors, shift_xu, taylor_correct
+from ..stages.projection import begin_step, pressure_project, update_positions
+from ..stages.viscosity import implicit_viscous_predict, viscous_predict
+from ..walls import BoxWalls, extrapolated_wall_velocity
+
+__all__ = ["solver_params", "isph_chain", "stable_dt", "cg_metrics"]
+
+
+def solver_params(*, nx: int, dtype: str = "float64", save_every: int = 50) -> list[Param]:
+    """Parameters every ISPH flow scene takes."""
+    return [
+        Param("nx", int, nx, "particles per side of the unit square", 8, 1000),
+        Param("dt", float, None, "time step (default: the advective/viscous limit)", 0.0, 1.0,
+              low_open=True, optional=True),
+        Param("cfl", float, 1.0, "fraction of the stable time step used when dt is not set", 0.0, 4.0,
+              low_open=True),
+        Param("shifting", str, "xu", "particle shifting", choices=("none", "xu")),
+        Param("shift_c", float, 0.04, "Xu shifting constant C in (4.1)", 0.0, 1.0, low_open=True),
+        Param("velocity_correction", bool, False, "Taylor-correct velocity after shifting (4.3)"),
+        Param("cg_tol", float, 1e-6, "CG relative residual tolerance", 0.0, 0.1, low_open=True),
+        Param("cg_maxiter", int, 1000, "CG iteration cap", 1, 100000),
+        Param("kernel", str, "quintic", "smoothing kernel", choices=("quintic", "wendland_c2")),
+        Param("h_factor", float, 1.0, "smoothing length h in units of dx", 0.5, 3.0),
+        Param("skin", float, 0.5, "Verlet skin in units of dx", 0.0, 3.0),
+        Param("dtype", str, dtype, "floating-point precision", choices=("float32", "float64")),
+        Param("save_every", int, save_every, "steps between saved frames", 1, 10**6),
+    ]
+
+
+def stable_dt(*, h: float, u_ref: float, nu_max: float) -> float:
+    """SPEC §2: ``dt <= 0.25 h / V_max`` (advective) and ``dt <= 0.125 h^2 / nu_max``
+    (viscous); no sound speed."""
+    return min(0.25 * h / u_ref, 0.125 * h * h / nu_max)
+
+
+def isph_chain(*, dt: float, domain: Domain, neighbors: Neighbors, kernel: Kernel,
+               prm: dict, walls: BoxWalls | None = None, gravity=None, harmonic=False,
+               interface_stages=(), wall_velocity=None):
+    """The projection step (3.1)-(3.5), then (if asked) shifting, its Taylor corrections
+    and any interface stages, then the clock."""
+    h = kernel.h
+    wall_bc = [] if wall_velocity is None else [extrapolated_wall_velocity(prescribed=wall_velocity)]
+    stages = [
+        begin_step(dt=dt, domain=domain),
+        refresh_neighbors(neighbors=neighbors, kernel=kernel),
+        *wall_bc,
+        viscous_predict(dt=dt, h=h, gravity=gravity, harmonic=harmonic),
+        *wall_bc,
+        pressure_project(dt=dt, h=h, tol=prm["cg_tol"], maxiter=prm["cg_maxiter"]),
+        update_positions(dt=dt, domain=domain),
+    ]
+    if prm["shifting"] == "xu":
+        stages += [refresh_neighbors(neighbors=neighbors, kernel=kernel),
+                   shift_xu(c=prm["shift_c"], dt=dt, domain=domain, walls=walls)]
+        if prm["velocity_correction"]:
+            stages.append(taylor_correct("v"))
+        stages += list(interface_stages)
+    stages.append(advance_clock(dt=dt))
+    return chain(*stages)
+
+
+CG_FAIL_FACTOR = 100.0  # a solve this far above tolerance ends the run
+BLOWUP_FACTOR = 10.0  # a fluid speed this many times the reference speed ends the run
+
+
+def stability_guards(s, *, umax, u_ref: float, cg_tol: float) -> dict:
+    """Per-step ``ok_*`` observations the runner enforces: the CG relative residual must
+    stay within ``CG_FAIL_FACTOR x cg_tol`` (a solve between 1x and 100x the tolerance
+    is kept but counted in ``cg_not_converged`` and warned about), and the fluid speed
+    below ``BLOWUP_FACTOR x u_ref`` (these flows never exceed their reference speed)."""
+    return {"ok_cg_residual": s.cg_residual <= CG_FAIL_FACTOR * cg_tol,
+            "ok_umax": umax <= BLOWUP_FACTOR * u_ref}
+
+
+def cg_metrics(history: dict, tol: float) -> dict:
+    it = np.asarray(history["cg_iters"][1:])
+    res = np.asarray(history["cg_residual"][1:])
+    return {
+        "cg_iters_mean": float(it.mean()) if it.size else 0.0,
+        "cg_iters_max": int(it.max()) if it.size else 0,
+        "cg_residual_max": float(res.max()) if res.size else 0.0,
+        "cg_not_converged": int(np.sum(res > tol)),
+    }
+
+

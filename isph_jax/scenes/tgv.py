@@ -1,0 +1,107 @@
+"""``tgv``: the decaying Taylor–Green vortex, periodic unit square (SPEC §6, validation).
+
+``u = -U e^{-8 pi^2 nu t} cos(2 pi x) sin(2 pi y)``, ``v = U e^{-8 pi^2 nu t} sin(2 pi x)
+cos(2 pi y)``, ``p = -(rho U^2 / 4) e^{-16 pi^2 nu t} (cos 4 pi x + cos 4 pi y)``, with
+``U = 1``, ``rho = 1``, ``nu = 1 / Re``.  Single phase: no Φ.
+"""
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from .. import plots
+from ..domain import Domain
+from ..kernels import make_kernel
+from ..neighbors import Neighbors
+from ..params import Param
+from ..run import RunResult
+from ..state import FLUID, State
+from ..walls import lattice
+from .base import Scene, Setup
+from .flow import cg_metrics, isph_chain, solver_params, stability_guards, stable_dt
+
+
+def exact_velocity(x, t, nu):
+    """Analytic TGV velocity at positions x (N, 2), time t."""
+    a, b = 2 * jnp.pi * x[:, 0], 2 * jnp.pi * x[:, 1]
+    decay = jnp.exp(-8 * jnp.pi**2 * nu * t)
+    return decay * jnp.stack([-jnp.cos(a) * jnp.sin(b), jnp.sin(a) * jnp.cos(b)], axis=1)
+
+
+def exact_pressure(x, t, nu):
+    a, b = 4 * jnp.pi * x[:, 0], 4 * jnp.pi * x[:, 1]
+    return -0.25 * jnp.exp(-16 * jnp.pi**2 * nu * t) * (jnp.cos(a) + jnp.cos(b))
+
+
+PARAMS = [
+    Param("re", float, 100.0, "Reynolds number U L / nu", 1.0, 1e5),
+    Param("t_end", float, 1.0, "end time", 0.0, 100.0, low_open=True),
+    *solver_params(nx=50, save_every=50),
+]
+
+
+def _build(prm: dict) -> Setup:
+    dtype = jnp.float64 if prm["dtype"] == "float64" else jnp.float32
+    nx = prm["nx"]
+    dx = 1.0 / nx
+    nu = 1.0 / prm["re"]
+    kernel = make_kernel(prm["kernel"], h=prm["h_factor"] * dx, dim=2)
+    dt = prm["dt"] or prm["cfl"] * stable_dt(h=kernel.h, u_ref=1.0, nu_max=nu)
+    n_steps = max(1, int(round(prm["t_end"] / dt)))
+    dt = prm["t_end"] / n_steps  # land exactly on t_end
+    domain = Domain((0.0, 0.0), (1.0, 1.0), periodic=True)
+    neighbors = Neighbors(domain=domain, cutoff=kernel.support, skin=prm["skin"] * dx)
+    x = jnp.asarray(lattice((0.0, 0.0), (1.0, 1.0), dx), dtype)
+    n = x.shape[0]
+    state = State(
+        x=x, v=exact_velocity(x, 0.0, nu).astype(dtype), phi=None,
+        kind=jnp.full(n, FLUID, jnp.int8), volume=jnp.full(n, dx * dx, dtype),
+        t=jnp.asarray(0.0, dtype), step=jnp.asarray(0, jnp.int32), nbrs=neighbors.allocate(x),
+        shift=jnp.zeros_like(x), rebuilds=jnp.asarray(0, jnp.int32),
+        p=exact_pressure(x, 0.0, nu).astype(dtype), rho=jnp.ones(n, dtype),
+        mu=jnp.full(n, nu, dtype), cg_iters=jnp.asarray(0), cg_residual=jnp.asarray(0.0, dtype),
+    )
+    step = isph_chain(dt=dt, domain=domain, neighbors=neighbors, kernel=kernel, prm=prm)
+
+    def observe(s: State) -> dict:
+        ue = exact_velocity(s.x, s.t, nu)
+        sp, se = jnp.linalg.norm(s.v, axis=1), jnp.linalg.norm(ue, axis=1)
+        return {
+            "ke": 0.5 * jnp.sum(s.volume * sp**2),
+            "umax": jnp.max(sp),
+            "vel_l1": jnp.mean(jnp.abs(sp - se)) / jnp.mean(se),
+            "cg_iters": s.cg_iters, "cg_residual": s.cg_residual,
+            **stability_guards(s, umax=jnp.max(sp), u_ref=1.0, cg_tol=prm["cg_tol"]),
+        }
+
+    def summarize(res: RunResult) -> dict:
+        h = res.history
+        t = float(res.state.t)
+        decay = np.exp(-8 * np.pi**2 * nu * t)
+        ke_exact = 0.25 * decay**2  # (1/2) * mean(|u|^2) = 1/4 at t = 0 on the unit square
+        ke0 = float(h["ke"][0])
+        return {
+            "scene": "tgv", "n_particles": n, "steps_total": int(res.state.step), "dt": dt,
+            "t_end": t, "re": prm["re"],
+            "ke_rel_error": abs(float(h["ke"][-1]) / (ke0 / 0.25 * ke_exact) - 1.0),
+            "umax_rel_error": abs(float(h["umax"][-1]) / decay - 1.0),
+            "vel_l1_error": float(h["vel_l1"][-1]),
+            **cg_metrics(h, prm["cg_tol"]),
+            "neighbor_rebuilds": res.rebuilds, "neighbor_reallocations": res.reallocations,
+            "compile_s": res.compile_s, "wall_s": res.wall_s,
+            "ms_per_step": 1e3 * res.wall_s / max(int(res.state.step), 1),
+        }
+
+    def figures(frames, res: RunResult, out_dir):
+        return [plots.error_history({"vel_l1": res.history["vel_l1"]}, dt=dt,
+                                    path=f"{out_dir}/error.png",
+                                    title=f"tgv Re={prm['re']:g} nx={nx} shifting={prm['shifting']}"),
+                plots.speed_map(frames[max(frames)], path=f"{out_dir}/speed.png",
+                                title=f"tgv t={float(res.state.t):.3g}")]
+
+    return Setup(state=state, step=step, n_steps=n_steps, neighbors=neighbors, observe=observe,
+                 summarize=summarize, figures=figures, dx=dx, dt=dt)
+
+
+SCENE = Scene(name="tgv", doc="decaying Taylor-Green vortex, periodic (ISPH validation)",
+              params=PARAMS, build=_build)

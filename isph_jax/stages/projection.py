@@ -1,0 +1,85 @@
+"""The ISPH projection step of Cummins & Rudman (1999) (paper §3; SPEC §2), as stages.
+
+A step is ``begin_step`` (3.1) -> ``refresh_neighbors`` -> a viscous predictor (3.2)
+(:mod:`isph_jax.stages.viscosity`) ->
+``pressure_project`` (3.3)-(3.4) -> ``update_positions`` (3.5), optionally followed by
+shifting.  Boundary treatment (SPEC §2): wall particles carry their prescribed velocity
+(no-slip, a moving lid) and enter the velocity divergence and the viscous sum; the
+pressure Laplacian couples fluid particles only and the pressure gradient takes
+``p_wall = p_i`` (a mirror), which is the homogeneous Neumann condition.
+"""
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from ..domain import Domain
+from ..linalg import solve_spd
+from ..operators import divergence, laplacian_coefficients
+from ..state import State
+
+
+def begin_step(*, dt: float, domain: Domain):
+    """Keep ``x^n, v^n`` and move fluid to ``x* = x^n + dt v^n`` (3.1)."""
+
+    def stage(s: State) -> State:
+        dx = jnp.where(s.fluid[:, None], dt * s.v, 0.0)
+        return s.replace(x_n=s.x, v_n=s.v, x=domain.shift(s.x, dx))
+
+    return stage
+
+
+def pressure_operator(s: State, *, h: float):
+    """The SPD form of the PPE operator and its Jacobi diagonal.
+
+    ``A p = -sum_j c_ij (p_i - p_j) + sigma mean(p)`` on fluid rows (``c_ij`` of the
+    Cleary–Monaghan Laplacian (2.8), fluid–fluid pairs only, so ``-L`` is symmetric
+    positive semi-definite for equal volumes), identity on wall rows.  The rank-one
+    ``sigma mean(p)`` term pins the mean pressure: for a zero-mean right-hand side the
+    solution is the zero-mean solution of ``-L p = b`` and ``A`` is definite, so CG and
+    its adjoint are well posed.  Returns ``(matvec, diag)``."""
+    coef = jnp.where(s.pairs.mask, -laplacian_coefficients(s.pairs, volume=s.volume, rho=s.rho, h=h), 0.0)
+    diag_l = jnp.sum(coef, axis=1)
+    n = s.n
+    sigma = jnp.mean(diag_l)  # mean diagonal: O(1) scaling
+
+    def matvec(p):
+        lp = diag_l * p - jnp.sum(coef * p[s.pairs.j], axis=1)
+        return lp + sigma * jnp.mean(p) / n
+
+    diag = diag_l + sigma / n**2
+    return matvec, diag
+
+
+def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 500):
+    """Solve ``div((1/rho) grad p) = div(v*) / dt`` (3.3) by Jacobi-preconditioned,
+    matrix-free CG warm-started from the previous pressure, then
+    ``v^{n+1} = v* - dt (1/rho) grad p`` (3.4) with the difference-form gradient (2.6).
+
+    The right-hand side is projected onto zero mean over the fluid (all-Neumann /
+    periodic null space) and the mean pressure is pinned to zero.  Stores ``p``,
+    ``cg_iters`` and ``cg_residual``."""
+
+    def stage(s: State) -> State:
+        fluid = s.fluid
+        div = divergence(s.v, s.pairs, volume=s.volume)
+        b = jnp.where(fluid, -div / dt, 0.0)
+        b = b - jnp.mean(b)
+        matvec, diag = pressure_operator(s, h=h)
+        p, info = solve_spd(matvec, b, x0=s.p, tol=tol, maxiter=maxiter,
+                            precond=lambda r: r / diag)
+        p = p - jnp.mean(p)
+        gp = jnp.einsum("nk,nk,nkd->nd", s.volume[s.pairs.j], p[s.pairs.j] - p[:, None], s.pairs.gw)
+        v = jnp.where(fluid[:, None], s.v - dt * gp / s.rho[:, None], s.v)
+        return s.replace(v=v, p=p, cg_iters=info.iterations, cg_residual=info.residual)
+
+    return stage
+
+
+def update_positions(*, dt: float, domain: Domain):
+    """``x^{n+1} = x^n + dt/2 (v^{n+1} + v^n)`` (3.5) for fluid particles."""
+
+    def stage(s: State) -> State:
+        dx = jnp.where(s.fluid[:, None], 0.5 * dt * (s.v + s.v_n), 0.0)
+        return s.replace(x=domain.shift(s.x_n, dx), x_n=None, v_n=None)
+
+    return stage

@@ -1,0 +1,84 @@
+"""The ISPH pressure solve: operator properties, CG on a manufactured problem, walls,
+and the stability stops (SPEC §2)."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from isph_jax import build_scene, run_scene
+from isph_jax.linalg import cg
+from isph_jax.operators import pair_geometry
+from isph_jax.run import SimulationError
+from isph_jax.stages.projection import pressure_operator
+
+
+@pytest.fixture(scope="module")
+def walled_state():
+    setup, prm = build_scene("cavity", nx=20)
+    s = setup.state
+    rng = np.random.default_rng(0)
+    jitter = 0.25 * setup.dx * rng.uniform(-1, 1, s.x.shape) * np.asarray(s.fluid)[:, None]
+    x = s.x + jnp.asarray(jitter)
+    nb = setup.neighbors
+    nbrs = nb.allocate(x)
+    from isph_jax.kernels import QuinticSpline
+    pairs = pair_geometry(x, nbrs.idx, domain=nb.domain, kernel=QuinticSpline(h=setup.dx))
+    return s.replace(x=x, nbrs=nbrs, pairs=pairs), setup.dx
+
+
+def test_operator_symmetric_positive_semidefinite_with_walls(walled_state):
+    s, dx = walled_state
+    matvec, diag = pressure_operator(s, h=dx)
+    rng = np.random.default_rng(1)
+    fluid = np.asarray(s.fluid)
+    for _ in range(3):
+        a = jnp.asarray(rng.normal(size=s.n) * fluid)
+        b = jnp.asarray(rng.normal(size=s.n) * fluid)
+        lhs, rhs = float(a @ matvec(b)), float(matvec(a) @ b)
+        assert abs(lhs - rhs) <= 1e-12 * abs(lhs)
+        assert float(a @ matvec(a)) > 0
+    # the Laplacian part alone (no pin) annihilates constants on the fluid: -A is the
+    # Neumann Laplacian, negative semi-definite with the constants as null space
+    ones = jnp.asarray(fluid, jnp.float64)
+    pinned = matvec(ones)  # = sigma / nf on every fluid row (the pin term only)
+    assert float(jnp.std(pinned[fluid])) < 1e-12 * float(jnp.max(diag))
+
+
+def test_cg_recovers_manufactured_pressure(walled_state):
+    s, dx = walled_state
+    matvec, diag = pressure_operator(s, h=dx)
+    fluid = np.asarray(s.fluid)
+    x = np.asarray(s.x)
+    p_true = np.where(fluid, np.cos(np.pi * x[:, 0]) * np.cos(2 * np.pi * x[:, 1]), 0.0)
+    p_true = np.where(fluid, p_true - p_true[fluid].mean(), 0.0)
+    b = matvec(jnp.asarray(p_true))
+    p, info = jax.jit(lambda b: cg(matvec, b, tol=1e-10, maxiter=2000, precond=lambda r: r / diag))(b)
+    assert float(info.residual) <= 1e-10
+    err = np.linalg.norm(np.asarray(p) - p_true) / np.linalg.norm(p_true)
+    # condition number of the nx = 20 Neumann Laplacian is ~1e3: 1e-10 residual -> ~1e-7
+    assert err < 1e-6, err
+
+
+def test_cavity_fluid_stays_inside_walls():
+    _, m = run_scene("cavity", nx=20, t_end=1.0, steady_tol=0.0)
+    assert m["fluid_outside_box"] == 0
+    assert m["cg_not_converged"] == 0
+    assert m["steps_total"] == 100  # dt = 0.01 at nx = 20, Re = 100
+
+
+def test_unstable_dt_stops_with_step_and_quantity(tmp_path):
+    with pytest.raises(SimulationError) as info:
+        run_scene("tgv", nx=20, dt=0.1, t_end=2.0, out=tmp_path, save_every=2)
+    err = info.value
+    assert err.quantity in ("umax", "x", "v", "p", "cg_residual") and err.step > 0
+    assert f"step {err.step}" in str(err)
+    from isph_jax.io import read_trajectory
+    tr = read_trajectory(tmp_path / "trajectory.h5")
+    assert tr["step"][-1] < err.step and np.all(np.isfinite(tr["v"]))
+    assert '"status": "failed"' in (tmp_path / "metrics.json").read_text()
+
+
+def test_cg_cap_stops_with_residual_named():
+    with pytest.raises(SimulationError) as info:
+        run_scene("tgv", nx=20, t_end=0.1, cg_maxiter=2)
+    assert info.value.quantity == "cg_residual" and "cg_residual out of bounds" in str(info.value)
