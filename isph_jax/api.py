@@ -61,7 +61,8 @@ def run_scene(name: str, *, out=None, progress: bool = False, figures: bool = Tr
     try:
         res = simulate(
             setup.state, setup.step, n_steps=setup.n_steps, neighbors=setup.neighbors,
-            observe=setup.observe, save_every=prm.get("save_every", 50), on_frame=on_frame,
+            observe=setup.observe, save_every=setup.save_every or prm.get("save_every") or 50,
+            on_frame=on_frame,
             progress=progress, until=setup.until,
         )
     except SimulationError as err:

@@ -39,9 +39,10 @@ def snapshots(frames, *, curves, titles, fluid, path, suptitle="", periodic=True
     n = len(frames)
     fig, axes = plt.subplots(1, n, figsize=(3.3 * n, 3.6), constrained_layout=True)
     size = max(0.3, 2.0e4 / max(int(np.sum(fluid)), 1) * 0.25)
+    curves = [None] * n if curves is None else curves
     for ax, fr, cu, ti in zip(np.atleast_1d(axes), frames, curves, titles):
         _phase_scatter(ax, fr, fluid, size)
-        for seg in _curve_segments(cu, periodic):
+        for seg in ([] if cu is None else _curve_segments(cu, periodic)):
             ax.plot(seg[:, 0], seg[:, 1], "r-", lw=0.6)
         ax.set_xlim(0, 1)
         ax.set_ylim(0, 1)
@@ -86,7 +87,8 @@ def volume_history(volume1, *, dt, t_reverse, path, title=""):
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.4), constrained_layout=True)
     a.plot(t, vn, "k-", lw=1)
     a.axhline(1.0, color="gray", ls="--", lw=1)
-    a.axvline(t_reverse, color="gray", ls=":", lw=1)
+    if t_reverse is not None:
+        a.axvline(t_reverse, color="gray", ls=":", lw=1)
     a.set_xlabel("t")
     a.set_ylabel("$V_n(t)$")
     b.plot(t, ev, "k-", lw=1)

@@ -63,6 +63,25 @@ class BoxWalls:
         return jnp.where(near, 0.0, dxs)
 
 
+def confine(*, walls: "BoxWalls", margin: float = 0.25):
+    """Stage: a fluid particle that ended a step closer than ``margin * dx`` to a wall face
+    (or beyond it) is put back at that distance and loses its outward normal velocity.
+    A safeguard that makes "fluid never crosses a wall" hold by construction; how often
+    it acts is a measure of the wall treatment (``state``-independent, no flags)."""
+    import jax.numpy as jnp
+
+    def stage(s):
+        lo = jnp.asarray(walls.lo, s.x.dtype) + margin * walls.dx
+        hi = jnp.asarray(walls.hi, s.x.dtype) - margin * walls.dx
+        f = s.fluid[:, None]
+        below, above = s.x < lo, s.x > hi
+        x = jnp.where(f, jnp.clip(s.x, lo, hi), s.x)
+        v = jnp.where(f & ((below & (s.v < 0)) | (above & (s.v > 0))), 0.0, s.v)
+        return s.replace(x=x, v=v)
+
+    return stage
+
+
 def extrapolated_wall_velocity(*, prescribed):
     """Stage: wall particles take ``v_w = 2 v_prescribed - v~_w`` with ``v~_w`` the
     Shepard average of the fluid velocities around them (Adami, Hu & Adams 2012), so the

@@ -30,27 +30,24 @@ def test_operator_symmetric_positive_semidefinite_with_walls(walled_state):
     s, dx = walled_state
     matvec, diag = pressure_operator(s, h=dx)
     rng = np.random.default_rng(1)
-    fluid = np.asarray(s.fluid)
     for _ in range(3):
-        a = jnp.asarray(rng.normal(size=s.n) * fluid)
-        b = jnp.asarray(rng.normal(size=s.n) * fluid)
+        a = jnp.asarray(rng.normal(size=s.n))
+        b = jnp.asarray(rng.normal(size=s.n))
         lhs, rhs = float(a @ matvec(b)), float(matvec(a) @ b)
         assert abs(lhs - rhs) <= 1e-12 * abs(lhs)
         assert float(a @ matvec(a)) > 0
-    # the Laplacian part alone (no pin) annihilates constants on the fluid: -A is the
-    # Neumann Laplacian, negative semi-definite with the constants as null space
-    ones = jnp.asarray(fluid, jnp.float64)
-    pinned = matvec(ones)  # = sigma / nf on every fluid row (the pin term only)
-    assert float(jnp.std(pinned[fluid])) < 1e-12 * float(jnp.max(diag))
+    # the Laplacian part annihilates constants (Neumann null space): A 1 is the pin term
+    # alone, the same on every row
+    pinned = matvec(jnp.ones(s.n))
+    assert float(jnp.std(pinned)) < 1e-12 * float(jnp.max(diag))
 
 
 def test_cg_recovers_manufactured_pressure(walled_state):
     s, dx = walled_state
     matvec, diag = pressure_operator(s, h=dx)
-    fluid = np.asarray(s.fluid)
     x = np.asarray(s.x)
-    p_true = np.where(fluid, np.cos(np.pi * x[:, 0]) * np.cos(2 * np.pi * x[:, 1]), 0.0)
-    p_true = np.where(fluid, p_true - p_true[fluid].mean(), 0.0)
+    p_true = np.cos(np.pi * x[:, 0]) * np.cos(2 * np.pi * x[:, 1])
+    p_true = p_true - p_true.mean()
     b = matvec(jnp.asarray(p_true))
     p, info = jax.jit(lambda b: cg(matvec, b, tol=1e-10, maxiter=2000, precond=lambda r: r / diag))(b)
     assert float(info.residual) <= 1e-10
@@ -63,12 +60,13 @@ def test_cavity_fluid_stays_inside_walls():
     _, m = run_scene("cavity", nx=20, t_end=1.0, steady_tol=0.0)
     assert m["fluid_outside_box"] == 0
     assert m["cg_not_converged"] == 0
-    assert m["steps_total"] == 100  # dt = 0.01 at nx = 20, Re = 100
+    assert m["steps_total"] == 80  # dt = 0.25 h / U = 0.0125 at nx = 20, Re = 100
 
 
 def test_unstable_dt_stops_with_step_and_quantity(tmp_path):
     with pytest.raises(SimulationError) as info:
-        run_scene("tgv", nx=20, dt=0.1, t_end=2.0, out=tmp_path, save_every=2)
+        # Re = 10: dt = 0.05 is 8x the viscous limit 0.125 h^2 / nu = 0.0031
+        run_scene("tgv", nx=20, re=10.0, dt=0.05, t_end=2.0, out=tmp_path, save_every=2)
     err = info.value
     assert err.quantity in ("umax", "x", "v", "p", "cg_residual") and err.step > 0
     assert f"step {err.step}" in str(err)

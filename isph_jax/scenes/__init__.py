@@ -6,8 +6,10 @@ from .cavity import SCENE as _cavity
 from .single_vortex import SCENE as _single_vortex
 from .tg_transport import SCENE as _tg_transport
 from .tgv import SCENE as _tgv
+from .two_phase_cavity import SCENE as _two_phase_cavity
 
-SCENES: dict[str, Scene] = {s.name: s for s in (_tg_transport, _single_vortex, _tgv, _cavity)}
+SCENES: dict[str, Scene] = {s.name: s for s in (_tg_transport, _single_vortex, _tgv, _cavity,
+                                               _two_phase_cavity)}
 
 __all__ = ["SCENES", "Scene", "Setup", "get_scene"]
 

@@ -19,7 +19,8 @@ class Setup:
     state: initial State; step: the composed chain; n_steps: total steps;
     neighbors: the neighbour-list builder; observe: per-step scalars;
     summarize(result) -> metrics dict; figures(frames, result, out_dir) -> list of paths;
-    dx: particle spacing; dt: time step; until(history) -> bool: stop early (steady state).
+    dx: particle spacing; dt: time step; until(history) -> bool: stop early (steady state); save_every: frame interval when
+    the scene derives it (else the ``save_every`` parameter).
     """
 
     state: State
@@ -32,6 +33,7 @@ class Setup:
     dx: float
     dt: float
     until: Callable[[dict], bool] | None = None
+    save_every: int | None = None
 
 
 @dataclasses.dataclass(frozen=True)

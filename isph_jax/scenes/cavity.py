@@ -1,8 +1,9 @@
 """``cavity``: the lid-driven cavity, unit square, lid ``u = (1, 0)`` on top, no-slip
 walls elsewhere, validated against Ghia, Ghia & Shin (1982) (SPEC §6).
 
-Walls are ``ceil(support/dx)`` layers of fixed particles; every top-wall particle
-(corners included) moves with the lid.  Steady state: the run stops at ``t_end`` or
+Walls are ``ceil(support/dx)`` layers of fixed particles; the top-wall particles above
+the fluid (0 < x < 1; the corner blocks stay at rest) move with the lid; the wall
+velocity seen by the fluid is extrapolated (Adami et al. 2012, :mod:`isph_jax.walls`).  Steady state: the run stops at ``t_end`` or
 earlier once the kinetic energy changes by less than ``steady_tol`` (relative) over one
 time unit, checked after every saved chunk.
 """
@@ -72,14 +73,15 @@ def centreline_errors(state_x, state_v, kernel, ref):
             "ghia_u_max": float(np.max(np.abs(du))), "ghia_v_max": float(np.max(np.abs(dv)))}, (u_sph, v_sph)
 
 
-def _build(prm: dict) -> Setup:
+def cavity_particles(prm: dict, *, mu, phi=None):
+    """Fluid lattice plus wall layers with the lid (top wall, 0 < x < 1) at u = 1.
+
+    ``mu``: viscosity, a number or a function of the positions (N, 2) -> (N,);
+    ``phi``: None or a function of the positions -> (N,) (two-phase scenes).
+    Returns ``(state, walls, domain, neighbors, kernel, n_fluid)``."""
     dtype = jnp.float64 if prm["dtype"] == "float64" else jnp.float32
-    nx = prm["nx"]
-    dx = 1.0 / nx
-    nu = 1.0 / prm["re"]
+    dx = 1.0 / prm["nx"]
     kernel = make_kernel(prm["kernel"], h=prm["h_factor"] * dx, dim=2)
-    dt = prm["dt"] or prm["cfl"] * stable_dt(h=kernel.h, u_ref=1.0, nu_max=nu)
-    n_steps = max(1, int(round(prm["t_end"] / dt)))
     walls = BoxWalls.for_kernel((0.0, 0.0), (1.0, 1.0), dx=dx, support=kernel.support)
     domain = Domain(walls.outer_lo, walls.outer_hi, periodic=False)
     neighbors = Neighbors(domain=domain, cutoff=kernel.support, skin=prm["skin"] * dx)
@@ -92,13 +94,26 @@ def _build(prm: dict) -> Setup:
     v = np.zeros_like(x)
     v[nf:, 0] = np.where((xw[:, 1] > 1.0) & (xw[:, 0] > 0.0) & (xw[:, 0] < 1.0), 1.0, 0.0)  # the lid
     x = jnp.asarray(x, dtype)
+    mu_arr = mu(x) if callable(mu) else jnp.full(n, mu)
     state = State(
-        x=x, v=jnp.asarray(v, dtype), phi=None, kind=jnp.asarray(kind),
+        x=x, v=jnp.asarray(v, dtype), phi=None if phi is None else phi(x).astype(dtype),
+        kind=jnp.asarray(kind),
         volume=jnp.full(n, dx * dx, dtype), t=jnp.asarray(0.0, dtype),
         step=jnp.asarray(0, jnp.int32), nbrs=neighbors.allocate(x), shift=jnp.zeros_like(x),
         rebuilds=jnp.asarray(0, jnp.int32), p=jnp.zeros(n, dtype), rho=jnp.ones(n, dtype),
-        mu=jnp.full(n, nu, dtype), cg_iters=jnp.asarray(0), cg_residual=jnp.asarray(0.0, dtype),
+        mu=mu_arr.astype(dtype), cg_iters=jnp.asarray(0), cg_residual=jnp.asarray(0.0, dtype),
     )
+    return state, walls, domain, neighbors, kernel, nf
+
+
+def _build(prm: dict) -> Setup:
+    nx = prm["nx"]
+    dx = 1.0 / nx
+    nu = 1.0 / prm["re"]
+    state, walls, domain, neighbors, kernel, nf = cavity_particles(prm, mu=nu)
+    n = state.n
+    dt = prm["dt"] or prm["cfl"] * stable_dt(h=kernel.h, u_ref=1.0, nu_max=nu)
+    n_steps = max(1, int(round(prm["t_end"] / dt)))
     step = isph_chain(dt=dt, domain=domain, neighbors=neighbors, kernel=kernel, prm=prm, walls=walls,
                       wall_velocity=state.v)
     ref = ghia_reference(prm["re"])

@@ -10,7 +10,7 @@ from ..params import Param
 from ..stages import advance_clock, chain, refresh_neighbors, shift_xu, taylor_correct
 from ..stages.projection import begin_step, pressure_project, update_positions
 from ..stages.viscosity import implicit_viscous_predict, viscous_predict
-from ..walls import BoxWalls, extrapolated_wall_velocity
+from ..walls import BoxWalls, confine, extrapolated_wall_velocity
 
 __all__ = ["solver_params", "isph_chain", "stable_dt", "cg_metrics"]
 
@@ -36,15 +36,16 @@ def solver_params(*, nx: int, dtype: str = "float64", save_every: int = 50) -> l
     ]
 
 
-def stable_dt(*, h: float, u_ref: float, nu_max: float) -> float:
+def stable_dt(*, h: float, u_ref: float, nu_max: float | None) -> float:
     """SPEC §2: ``dt <= 0.25 h / V_max`` (advective) and ``dt <= 0.125 h^2 / nu_max``
-    (viscous); no sound speed."""
-    return min(0.25 * h / u_ref, 0.125 * h * h / nu_max)
+    (viscous; ``nu_max=None`` for an implicit viscous step); no sound speed."""
+    adv = 0.25 * h / u_ref
+    return adv if nu_max is None else min(adv, 0.125 * h * h / nu_max)
 
 
 def isph_chain(*, dt: float, domain: Domain, neighbors: Neighbors, kernel: Kernel,
                prm: dict, walls: BoxWalls | None = None, gravity=None, harmonic=False,
-               interface_stages=(), wall_velocity=None):
+               interface_stages=(), wall_velocity=None, implicit_viscosity=False):
     """The projection step (3.1)-(3.5), then (if asked) shifting, its Taylor corrections
     and any interface stages, then the clock."""
     h = kernel.h
@@ -53,14 +54,19 @@ def isph_chain(*, dt: float, domain: Domain, neighbors: Neighbors, kernel: Kerne
         begin_step(dt=dt, domain=domain),
         refresh_neighbors(neighbors=neighbors, kernel=kernel),
         *wall_bc,
-        viscous_predict(dt=dt, h=h, gravity=gravity, harmonic=harmonic),
+        (implicit_viscous_predict if implicit_viscosity else viscous_predict)(
+            dt=dt, h=h, gravity=gravity, harmonic=harmonic),
         *wall_bc,
         pressure_project(dt=dt, h=h, tol=prm["cg_tol"], maxiter=prm["cg_maxiter"]),
         update_positions(dt=dt, domain=domain),
     ]
+    if walls is not None:
+        stages.append(confine(walls=walls))
     if prm["shifting"] == "xu":
         stages += [refresh_neighbors(neighbors=neighbors, kernel=kernel),
                    shift_xu(c=prm["shift_c"], dt=dt, domain=domain, walls=walls)]
+        if walls is not None:
+            stages.append(confine(walls=walls))
         if prm["velocity_correction"]:
             stages.append(taylor_correct("v"))
         stages += list(interface_stages)

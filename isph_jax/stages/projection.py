@@ -3,10 +3,13 @@
 A step is ``begin_step`` (3.1) -> ``refresh_neighbors`` -> a viscous predictor (3.2)
 (:mod:`isph_jax.stages.viscosity`) ->
 ``pressure_project`` (3.3)-(3.4) -> ``update_positions`` (3.5), optionally followed by
-shifting.  Boundary treatment (SPEC §2): wall particles carry their prescribed velocity
-(no-slip, a moving lid) and enter the velocity divergence and the viscous sum; the
-pressure Laplacian couples fluid particles only and the pressure gradient takes
-``p_wall = p_i`` (a mirror), which is the homogeneous Neumann condition.
+shifting.  Boundary treatment (SPEC §2): wall particles carry a velocity (prescribed, or
+extrapolated for no-slip by :func:`isph_jax.walls.extrapolated_wall_velocity`) that
+enters the velocity divergence and the viscous sum.  The pressure Poisson equation is
+solved on fluid *and* wall particles: fluid rows carry ``div(v*)/dt``, wall rows a
+zero right-hand side, so the pressure extends smoothly into the wall layers (the outer
+layer's truncated support acts as a no-flux, homogeneous Neumann boundary) and the
+pressure gradient near a wall is a full two-sided sum that keeps fluid out.
 """
 from __future__ import annotations
 
@@ -29,14 +32,14 @@ def begin_step(*, dt: float, domain: Domain):
 
 
 def pressure_operator(s: State, *, h: float):
-    """The SPD form of the PPE operator and its Jacobi diagonal.
+    """The SPD form of the PPE operator and its Jacobi diagonal, over all particles.
 
-    ``A p = -sum_j c_ij (p_i - p_j) + sigma mean(p)`` on fluid rows (``c_ij`` of the
-    Cleary–Monaghan Laplacian (2.8), fluid–fluid pairs only, so ``-L`` is symmetric
-    positive semi-definite for equal volumes), identity on wall rows.  The rank-one
-    ``sigma mean(p)`` term pins the mean pressure: for a zero-mean right-hand side the
-    solution is the zero-mean solution of ``-L p = b`` and ``A`` is definite, so CG and
-    its adjoint are well posed.  Returns ``(matvec, diag)``."""
+    ``A p = -sum_j c_ij (p_i - p_j) + (sigma / N) mean(p)`` with ``c_ij <= 0`` the
+    Cleary–Monaghan weights (2.8): ``-L`` is symmetric positive semi-definite for equal
+    volumes, its null space the constants (all-Neumann or periodic).  The rank-one term
+    pins the mean pressure: for a zero-mean right-hand side the solution is the
+    zero-mean solution of ``-L p = b``, and ``A`` is definite, so CG and its adjoint are
+    well posed.  Returns ``(matvec, diag)``."""
     coef = jnp.where(s.pairs.mask, -laplacian_coefficients(s.pairs, volume=s.volume, rho=s.rho, h=h), 0.0)
     diag_l = jnp.sum(coef, axis=1)
     n = s.n

@@ -38,9 +38,8 @@ def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: boo
     ``v_i + dt sum_j k_ij (v_i - v_j) = v_i^n + dt g``; wall neighbours have known
     (prescribed) velocities and move to the right-hand side.  Multiplying row i by
     ``m_i = rho_i V_i`` makes the operator symmetric positive definite, so CG applies;
-    both velocity components are solved together (block-diagonal system).  The solve's
-    iteration count is added to ``cg_iters``' companion ``visc_iters`` only through the
-    returned state's ``cg_iters`` of the pressure stage (kept separate: not stored)."""
+    both velocity components are solved together (block-diagonal system), warm-started
+    from ``v^n``.  (Its iteration count is not kept; ``cg_iters`` is the pressure's.)"""
 
     def stage(s: State) -> State:
         p = s.pairs

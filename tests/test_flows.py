@@ -1,0 +1,37 @@
+"""Reduced-size solver validations (benchmarks/solver_study.py runs the full ones)."""
+import numpy as np
+import pytest
+
+from isph_jax import run_scene
+
+
+@pytest.fixture(scope="module")
+def tgv_runs():
+    kw = dict(nx=24, t_end=0.5)
+    return {s: run_scene("tgv", shifting=s, **kw)[1] for s in ("xu", "none")}
+
+
+def test_tgv_with_shifting_tracks_the_analytic_decay(tgv_runs):
+    m = tgv_runs["xu"]
+    # nx = 24 is half the benchmark resolution: the velocity L1 error measured here is
+    # ~2-3 %; 6 % still fails a solver whose decay rate or projection is wrong (an
+    # unprojected run or a wrong viscous factor errs by > 20 % at t = 0.5)
+    assert m["vel_l1_error"] < 0.06, m
+    assert m["umax_rel_error"] < 0.06, m
+    assert m["cg_not_converged"] == 0 and m["cg_iters_max"] < 1000
+    assert m["steps_total"] == round(0.5 / m["dt"])
+
+
+def test_tgv_without_shifting_degrades(tgv_runs):
+    # clumping along the stretching directions: the error grows several-fold
+    assert tgv_runs["none"]["vel_l1_error"] > 2 * tgv_runs["xu"]["vel_l1_error"]
+
+
+def test_two_phase_cavity_reduced(tmp_path):
+    _, m = run_scene("two-phase-cavity", nx=20, t_end=1.0, out=tmp_path)
+    assert m["status"] == "ok" and m["cg_not_converged"] == 0
+    assert abs(m["t_end"] - 1.0) < 1e-9
+    # the interface stays a boundary between two bodies of fluid, not a mixture
+    assert m["interface_outliers"] < 0.15
+    assert (tmp_path / "snapshots.png").stat().st_size > 10000
+    assert np.isfinite(m["volume_error_max"])
