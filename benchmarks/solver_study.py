@@ -1,0 +1,153 @@
+"""Validation of the ISPH solver (issue: projection solver).
+
+    python benchmarks/solver_study.py [--quick] [--only tgv|cavity|two-phase]
+
+Writes under benchmarks/results/:
+  tgv.json, tgv_error.png        Taylor-Green vortex Re = 100 to t = 1, nx in {25, 50,
+                                 100}, with and without Xu shifting; convergence order;
+                                 error against time; per-step split (neighbours, CG, rest)
+  cavity.json, cavity/*.png      lid-driven cavity against Ghia et al. (1982)
+  two_phase.json, two_phase/*    the paper's two-phase cavity, with and without Φ correction
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _common import RESULTS, write_json  # noqa: E402
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from isph_jax import build_scene, run_scene, simulate  # noqa: E402
+from isph_jax.stages import chain  # noqa: E402
+
+TGV_KEYS = ("n_particles", "steps_total", "dt", "vel_l1_error", "umax_rel_error", "ke_rel_error",
+            "cg_iters_mean", "cg_iters_max", "cg_not_converged", "neighbor_rebuilds",
+            "compile_s", "wall_s", "ms_per_step")
+
+
+def tgv_split(nx, quick):
+    """Per-step time of chain prefixes: the projection step without the solve, with it,
+    and with shifting; CG time per iteration from the difference."""
+    setup, prm = build_scene("tgv", nx=nx, t_end=0.1 if quick else 0.25)
+    st = setup.step.stages
+    names = ["begin", "refresh", "visc", "project", "update", "refresh2", "shift", "clock"]
+    by = dict(zip(names, st))
+    prefixes = {
+        "neighbours only": ("begin", "refresh", "update", "refresh2", "clock"),
+        "no pressure solve": ("begin", "refresh", "visc", "update", "refresh2", "clock"),
+        "projection (no shifting)": ("begin", "refresh", "visc", "project", "update", "refresh2", "clock"),
+        "full": tuple(names),
+    }
+    out = {}
+    for key, seq in prefixes.items():
+        res = simulate(setup.state, chain(*[by[k] for k in seq]), n_steps=setup.n_steps,
+                       neighbors=setup.neighbors, observe=setup.observe, save_every=setup.n_steps)
+        out[key] = {"ms_per_step": 1e3 * res.wall_s / setup.n_steps,
+                    "cg_iters_mean": float(np.mean(res.history["cg_iters"][1:]))}
+    t = {k: v["ms_per_step"] for k, v in out.items()}
+    it = out["projection (no shifting)"]["cg_iters_mean"]
+    out["split_ms"] = {"neighbour update + geometry": t["neighbours only"],
+                       "viscous + rest": t["no pressure solve"] - t["neighbours only"],
+                       "pressure solve (CG)": t["projection (no shifting)"] - t["no pressure solve"],
+                       "shifting": t["full"] - t["projection (no shifting)"]}
+    out["cg_ms_per_iteration"] = out["split_ms"]["pressure solve (CG)"] / max(it, 1)
+    return out
+
+
+def tgv(out_dir, quick):
+    nxs = (16, 24) if quick else (25, 50, 100)
+    t_end = 0.25 if quick else 1.0
+    rows, hist = [], {}
+    for nx in nxs:
+        for sh in ("xu", "none"):
+            for vc in ((False, True) if (sh == "xu" and nx == nxs[1]) else (False,)):
+                setup, prm = build_scene("tgv", nx=nx, t_end=t_end, shifting=sh, velocity_correction=vc)
+                res = simulate(setup.state, setup.step, n_steps=setup.n_steps,
+                               neighbors=setup.neighbors, observe=setup.observe,
+                               save_every=max(1, setup.n_steps // 4))
+                m = setup.summarize(res)
+                row = {"nx": nx, "shifting": sh, "velocity_correction": vc,
+                       **{k: m[k] for k in TGV_KEYS}}
+                rows.append(row)
+                hist[(nx, sh, vc)] = (np.arange(res.history["vel_l1"].size) * setup.dt,
+                                      res.history["vel_l1"])
+                print("tgv", row, flush=True)
+    xu = [r for r in rows if r["shifting"] == "xu" and not r["velocity_correction"]]
+    dxs = np.array([1.0 / r["nx"] for r in xu])
+    order = {k: float(np.polyfit(np.log(dxs), np.log([r[k] for r in xu]), 1)[0])
+             for k in ("vel_l1_error", "umax_rel_error")}
+    fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+    for (nx, sh, vc), (t, e) in hist.items():
+        ax.plot(t, e, ("-" if sh == "xu" else "--"),
+                label=f"nx={nx} {sh}" + (" +v-corr" if vc else ""))
+    ax.set_yscale("log")
+    ax.set_xlabel("t")
+    ax.set_ylabel("relative L1 velocity error")
+    ax.set_title("Taylor-Green vortex, Re = 100")
+    ax.legend(fontsize=7)
+    fig.savefig(os.path.join(out_dir, "tgv_error.png"), dpi=130)
+    plt.close(fig)
+    split = {str(nx): tgv_split(nx, quick) for nx in nxs[:2]}
+    print("split", split, flush=True)
+    write_json("tgv.json", {"rows": rows, "order_xu": order, "split": split}, out_dir)
+
+
+def cavity(out_dir, quick):
+    cases = [(100, 20, 5.0)] if quick else [(100, 50, 30.0)]
+    rows = []
+    for re, nx, t_end in cases:
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            _, m = run_scene("cavity", re=re, nx=nx, t_end=t_end, out=tmp)
+            m["total_s"] = time.perf_counter() - t0
+            d = os.path.join(out_dir, "cavity")
+            os.makedirs(d, exist_ok=True)
+            for f in m["figures"]:
+                shutil.copy(os.path.join(tmp, f), os.path.join(d, f"re{int(re)}_nx{nx}_{f}"))
+        m.pop("params")
+        rows.append(m)
+        print("cavity", m, flush=True)
+    write_json("cavity.json", {"rows": rows}, out_dir)
+
+
+def two_phase(out_dir, quick):
+    kw = dict(nx=20, t_end=2.0) if quick else dict(nx=50, t_end=8.0)
+    rows = []
+    for pc in (True, False):
+        with tempfile.TemporaryDirectory() as tmp:
+            _, m = run_scene("two-phase-cavity", phi_correction=pc, out=tmp, **kw)
+            d = os.path.join(out_dir, "two_phase")
+            os.makedirs(d, exist_ok=True)
+            for f in m["figures"]:
+                shutil.copy(os.path.join(tmp, f), os.path.join(d, f"phi_{'on' if pc else 'off'}_{f}"))
+        m.pop("params")
+        rows.append({"phi_correction": pc, **m})
+        print("two-phase", rows[-1], flush=True)
+    write_json("two_phase.json", {"rows": rows}, out_dir)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", default=RESULTS)
+    ap.add_argument("--only", choices=("tgv", "cavity", "two-phase"), default=None)
+    a = ap.parse_args(argv)
+    os.makedirs(a.out, exist_ok=True)
+    for name, fn in (("tgv", tgv), ("cavity", cavity), ("two-phase", two_phase)):
+        if a.only in (None, name):
+            fn(a.out, a.quick)
+
+
+if __name__ == "__main__":
+    main()
