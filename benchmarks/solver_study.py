@@ -18,6 +18,7 @@ import sys
 import tempfile
 import time
 
+import jax
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -36,33 +37,53 @@ TGV_KEYS = ("n_particles", "steps_total", "dt", "vel_l1_error", "umax_rel_error"
             "compile_s", "wall_s", "ms_per_step")
 
 
+def _time(fn, *args, reps=10):
+    fn = jax.jit(fn)
+    jax.block_until_ready(fn(*args))
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        out = fn(*args)
+    jax.block_until_ready(out)
+    return 1e3 * (time.perf_counter() - t0) / reps
+
+
 def tgv_split(nx, quick):
-    """Per-step time of chain prefixes: the projection step without the solve, with it,
-    and with shifting; CG time per iteration from the difference."""
-    setup, prm = build_scene("tgv", nx=nx, t_end=0.1 if quick else 0.25)
-    st = setup.step.stages
+    """Where a step's time goes.  A run to t = 0.5 gives a realistic (disordered,
+    warm-started) state and the rebuild rate; each stage of the chain is then timed
+    alone on the states of one step.  Neighbour cost per step = two refreshes without a
+    rebuild plus (rebuilds per step) x the extra cost of a rebuild."""
+    setup, prm = build_scene("tgv", nx=nx, t_end=0.1 if quick else 0.5)
+    res = simulate(setup.state, setup.step, n_steps=setup.n_steps, neighbors=setup.neighbors,
+                   observe=setup.observe, save_every=setup.n_steps)
     names = ["begin", "refresh", "visc", "project", "update", "refresh2", "shift", "clock"]
-    by = dict(zip(names, st))
-    prefixes = {
-        "neighbours only": ("begin", "refresh", "update", "refresh2", "clock"),
-        "no pressure solve": ("begin", "refresh", "visc", "update", "refresh2", "clock"),
-        "projection (no shifting)": ("begin", "refresh", "visc", "project", "update", "refresh2", "clock"),
-        "full": tuple(names),
+    s = res.state
+    stage_ms, iters = {}, None
+    for name, stage in zip(names, setup.step.stages):
+        stage_ms[name] = _time(stage, s)
+        s = jax.jit(stage)(s)
+        if name == "project":
+            iters = int(s.cg_iters)
+    refresh = setup.step.stages[1]
+    skin = prm["skin"] * setup.dx
+    forced = _time(lambda st: refresh(st.replace(x=st.x + 0.6 * skin)), res.state)
+    rebuild_rate = res.rebuilds / setup.n_steps
+    neighbours = stage_ms["refresh"] + stage_ms["refresh2"] + rebuild_rate * max(forced - stage_ms["refresh"], 0.0)
+    step_ms = 1e3 * res.wall_s / setup.n_steps
+    return {
+        "run_ms_per_step": step_ms,
+        "rebuilds_per_step": rebuild_rate,
+        "stage_ms_no_rebuild": stage_ms,
+        "refresh_with_rebuild_ms": forced,
+        "cg_iterations_in_timed_step": iters,
+        "cg_ms_per_iteration": stage_ms["project"] / max(iters, 1),
+        "split_ms": {
+            "neighbour update + pair geometry": neighbours,
+            "pressure solve (CG + divergence + gradient)": stage_ms["project"],
+            "viscous": stage_ms["visc"],
+            "shifting": stage_ms["shift"],
+            "rest (predictor, update, clock)": stage_ms["begin"] + stage_ms["update"] + stage_ms["clock"],
+        },
     }
-    out = {}
-    for key, seq in prefixes.items():
-        res = simulate(setup.state, chain(*[by[k] for k in seq]), n_steps=setup.n_steps,
-                       neighbors=setup.neighbors, observe=setup.observe, save_every=setup.n_steps)
-        out[key] = {"ms_per_step": 1e3 * res.wall_s / setup.n_steps,
-                    "cg_iters_mean": float(np.mean(res.history["cg_iters"][1:]))}
-    t = {k: v["ms_per_step"] for k, v in out.items()}
-    it = out["projection (no shifting)"]["cg_iters_mean"]
-    out["split_ms"] = {"neighbour update + geometry": t["neighbours only"],
-                       "viscous + rest": t["no pressure solve"] - t["neighbours only"],
-                       "pressure solve (CG)": t["projection (no shifting)"] - t["no pressure solve"],
-                       "shifting": t["full"] - t["projection (no shifting)"]}
-    out["cg_ms_per_iteration"] = out["split_ms"]["pressure solve (CG)"] / max(it, 1)
-    return out
 
 
 def tgv(out_dir, quick):
@@ -98,13 +119,13 @@ def tgv(out_dir, quick):
     ax.legend(fontsize=7)
     fig.savefig(os.path.join(out_dir, "tgv_error.png"), dpi=130)
     plt.close(fig)
-    split = {str(nx): tgv_split(nx, quick) for nx in nxs[:2]}
+    split = {str(nx): tgv_split(nx, quick) for nx in (nxs[1:] if quick else (50, 100))}
     print("split", split, flush=True)
     write_json("tgv.json", {"rows": rows, "order_xu": order, "split": split}, out_dir)
 
 
 def cavity(out_dir, quick):
-    cases = [(100, 20, 5.0)] if quick else [(100, 50, 30.0)]
+    cases = [(100, 20, 5.0)] if quick else [(100, 50, 30.0), (1000, 50, 40.0)]
     rows = []
     for re, nx, t_end in cases:
         with tempfile.TemporaryDirectory() as tmp:
