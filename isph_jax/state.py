@@ -64,7 +64,8 @@ class State:
       p:      (N,) pressure, or None
       rho, mu: (N,) density and dynamic viscosity (solver scenes), or None
       x_n, v_n: (N, d) positions and velocities at the start of the step (projection)
-      cg_iters, cg_residual: () iterations and relative residual of the last solve
+      cg_iters, cg_residual: () iterations and relative residual of the last pressure solve
+      visc_iters: () iterations of the last implicit viscous solve, or None
     """
 
     x: jax.Array
@@ -85,6 +86,7 @@ class State:
     v_n: Any = None
     cg_iters: Any = None
     cg_residual: Any = None
+    visc_iters: Any = None
 
     @property
     def n(self) -> int:

@@ -66,8 +66,9 @@ class BoxWalls:
 def confine(*, walls: "BoxWalls", margin: float = 0.25):
     """Stage: a fluid particle that ended a step closer than ``margin * dx`` to a wall face
     (or beyond it) is put back at that distance and loses its outward normal velocity.
-    A safeguard that makes "fluid never crosses a wall" hold by construction; how often
-    it acts is a measure of the wall treatment (``state``-independent, no flags)."""
+    A safeguard that makes "fluid never crosses a wall" hold by construction.  It is not
+    a wall model: where the pressure does not hold fluid off a wall, particles collect on
+    the plane ``margin * dx`` from it (seen in the two-phase cavity, see the README)."""
     import jax.numpy as jnp
 
     def stage(s):

@@ -68,6 +68,8 @@ def _build(prm: dict) -> Setup:
     state, walls, domain, neighbors, kernel, nf = cavity_particles(
         prm, mu=lambda x: jnp.where(phi0(x) < 0, mu1, mu2), phi=phi0)
     implicit = prm["viscous"] == "implicit"
+    if implicit:
+        state = state.replace(visc_iters=jnp.asarray(0))
     dt = prm["dt"] or prm["cfl"] * stable_dt(h=kernel.h, u_ref=1.0,
                                              nu_max=None if implicit else mu1)
     n_steps = max(1, int(round(prm["t_end"] / dt)))
@@ -82,7 +84,8 @@ def _build(prm: dict) -> Setup:
         sp2 = jnp.sum(s.v**2, axis=1)
         umax = jnp.sqrt(jnp.max(jnp.where(s.fluid, sp2, 0.0)))
         lower = jnp.sum(jnp.where(s.fluid & (s.phi >= 0), s.volume, 0.0))
-        return {"volume_lower": lower, "umax": umax, "cg_iters": s.cg_iters,
+        extra = {} if s.visc_iters is None else {"visc_iters": s.visc_iters}
+        return {"volume_lower": lower, "umax": umax, "cg_iters": s.cg_iters, **extra,
                 "cg_residual": s.cg_residual,
                 **stability_guards(s, umax=umax, u_ref=1.0, cg_tol=prm["cg_tol"])}
 
@@ -99,6 +102,8 @@ def _build(prm: dict) -> Setup:
             "volume_error_final": float(abs(1 - vn[-1])), "E_V_final": float(ev[-1]),
             "interface_outliers": interface_sharpness(fin.x, fin.phi, fin.fluid, neighbors, kernel),
             **cg_metrics(h, prm["cg_tol"]),
+            **({"visc_cg_iters_mean": float(np.mean(h["visc_iters"][1:])),
+                "visc_cg_iters_max": int(np.max(h["visc_iters"][1:]))} if "visc_iters" in h else {}),
             "neighbor_rebuilds": res.rebuilds, "neighbor_reallocations": res.reallocations,
             "compile_s": res.compile_s, "wall_s": res.wall_s,
             "ms_per_step": 1e3 * res.wall_s / max(int(fin.step), 1),

@@ -39,7 +39,7 @@ def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: boo
     (prescribed) velocities and move to the right-hand side.  Multiplying row i by
     ``m_i = rho_i V_i`` makes the operator symmetric positive definite, so CG applies;
     both velocity components are solved together (block-diagonal system), warm-started
-    from ``v^n``.  (Its iteration count is not kept; ``cg_iters`` is the pressure's.)"""
+    from ``v^n``; its iteration count goes to ``state.visc_iters``."""
 
     def stage(s: State) -> State:
         p = s.pairs
@@ -63,9 +63,9 @@ def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: boo
             return jnp.where(fluid[:, None], mass[:, None] * av, v)
 
         diag = jnp.where(fluid, mass * (1.0 + dt * k_sum), 1.0)
-        v, _ = solve_spd(matvec, rhs, x0=s.v, tol=tol, maxiter=maxiter,
-                         precond=lambda r: r / diag[:, None])
-        return s.replace(v=jnp.where(fluid[:, None], v, s.v))
+        v, info = solve_spd(matvec, rhs, x0=s.v, tol=tol, maxiter=maxiter,
+                            precond=lambda r: r / diag[:, None])
+        return s.replace(v=jnp.where(fluid[:, None], v, s.v), visc_iters=info.iterations)
 
     return stage
 
