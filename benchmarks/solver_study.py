@@ -139,7 +139,7 @@ def cavity(out_dir, quick):
         m.pop("params")
         rows.append(m)
         print("cavity", m, flush=True)
-    write_json("cavity.json", {"rows": rows}, out_dir)
+        write_json("cavity.json", {"rows": rows}, out_dir)  # after each case: runs are long
 
 
 def two_phase(out_dir, quick):
