@@ -58,8 +58,9 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
     matrix-free CG warm-started from the previous pressure, then
     ``v^{n+1} = v* - dt (1/rho) grad p`` (3.4) with the difference-form gradient (2.6).
 
-    The right-hand side is projected onto zero mean over the fluid (all-Neumann /
-    periodic null space) and the mean pressure is pinned to zero.  Stores ``p``,
+    Fluid rows carry ``div(v*)/dt``, wall rows zero; the right-hand side is projected
+    onto zero mean (all-Neumann / periodic null space) and the mean pressure is pinned
+    to zero.  Stores ``p``,
     ``cg_iters`` and ``cg_residual``."""
 
     def stage(s: State) -> State:
@@ -71,6 +72,9 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
         p, info = solve_spd(matvec, b, x0=s.p, tol=tol, maxiter=maxiter,
                             precond=lambda r: r / diag)
         p = p - jnp.mean(p)
+        # the difference-form gradient (2.6), written out (operators.gradient computes
+        # the same sum in another order; the run's end-time errors move by round-off
+        # chaos, so the benchmark numbers are tied to this form)
         gp = jnp.einsum("nk,nk,nkd->nd", s.volume[s.pairs.j], p[s.pairs.j] - p[:, None], s.pairs.gw)
         v = jnp.where(fluid[:, None], s.v - dt * gp / s.rho[:, None], s.v)
         return s.replace(v=v, p=p, cg_iters=info.iterations, cg_residual=info.residual)
