@@ -65,15 +65,14 @@ def run_scene(name: str, *, out=None, progress: bool = False, figures: bool = Tr
             on_frame=on_frame,
             progress=progress, until=setup.until,
         )
-    except SimulationError as err:
-        if out is not None:
+    except BaseException as err:
+        if writer is not None:
+            writer.close()  # every frame written so far is already flushed
+        if isinstance(err, SimulationError) and out is not None:
             with open(os.path.join(out, "metrics.json"), "w") as f:
                 json.dump({"scene": name, "status": "failed", "error": str(err),
                            "failed_step": err.step, "failed_quantity": err.quantity}, f, indent=1)
         raise
-    finally:
-        if writer is not None and not figures:
-            pass
     metrics = {"status": "ok", **setup.summarize(res), "params": prm}
     if writer is not None:
         writer.write_history(res.history)

@@ -141,7 +141,7 @@ def _build(case: ReversalCase, prm: dict) -> Setup:
         shift=jnp.zeros_like(x),
         rebuilds=jnp.asarray(0, jnp.int32),
     )
-    if state.phi is not None and not bool(jnp.any(state.phi[:n_fluid] < 0)):
+    if not bool(jnp.any(state.phi[:n_fluid] < 0)):
         raise ParameterError(f"radius: the disc holds no particle at nx={nx}; increase radius or nx")
     x0 = np.asarray(x[:n_fluid], np.float64)
     n_phase1 = int(np.sum(np.asarray(state.phi[:n_fluid]) < 0))
