@@ -10,6 +10,7 @@ import dataclasses
 import math
 
 import jax.numpy as jnp
+import numpy as np
 
 __all__ = ["Kernel", "QuinticSpline", "WendlandC2", "make_kernel"]
 
@@ -66,6 +67,14 @@ class Kernel:
         """Radial derivative ``dW/dr`` (<= 0)."""
         q = r / self.h
         return self.norm * self._df(q) / self.h
+
+    def lattice_sum(self, dx: float) -> float:
+        """``sum_j dx^d W(|x_i - x_j|)`` over a square lattice of spacing ``dx`` (self
+        included): the number density of an undisturbed particle, close to 1."""
+        m = int(math.ceil(self.support / dx))
+        g = np.arange(-m, m + 1) * dx
+        r = np.sqrt(sum(c**2 for c in np.meshgrid(*([g] * self.dim), indexing="ij")))
+        return float(np.sum(np.asarray(self.w(jnp.asarray(r))))) * dx**self.dim
 
     def grad_w(self, rij, r):
         """``grad_i W_ij = dW/dr * rij / r`` with ``rij = x_i - x_j``.

@@ -6,6 +6,11 @@ the fluid (0 < x < 1; the corner blocks stay at rest) move with the lid; the wal
 velocity seen by the fluid is extrapolated (Adami et al. 2012, :mod:`isph_jax.walls`).  Steady state: the run stops at ``t_end`` or
 earlier once the kinetic energy changes by less than ``steady_tol`` (relative) over one
 time unit, checked after every saved chunk.
+
+The PPE carries the density-invariance source by default (``density_relaxation =
+0.05``; 0 is the paper's divergence-only PPE): measured at Re = 100, nx = 50, it halves
+the error against Ghia (RMS 0.021 -> 0.010 on both profiles) and reaches the steady
+state at t = 8.5 instead of 18 (``python benchmarks/solver_study.py --only cavity``).
 """
 from __future__ import annotations
 
@@ -33,7 +38,7 @@ PARAMS = [
     Param("t_end", float, 30.0, "end time (upper bound; see steady_tol)", 0.0, 1000.0, low_open=True),
     Param("steady_tol", float, 1e-3, "stop when KE changes less than this over one time unit",
           0.0, 1.0),
-    *solver_params(nx=50, save_every=100),
+    *solver_params(nx=50, save_every=100, density_relaxation=0.05),
 ]
 
 

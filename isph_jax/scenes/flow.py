@@ -15,7 +15,8 @@ from ..walls import BoxWalls, confine, extrapolated_wall_velocity
 __all__ = ["solver_params", "isph_chain", "stable_dt", "cg_metrics"]
 
 
-def solver_params(*, nx: int, dtype: str = "float64", save_every: int = 50) -> list[Param]:
+def solver_params(*, nx: int, dtype: str = "float64", save_every: int = 50,
+                  density_relaxation: float = 0.0) -> list[Param]:
     """Parameters every ISPH flow scene takes."""
     return [
         Param("nx", int, nx, "particles per side of the unit square", 8, 1000),
@@ -26,6 +27,9 @@ def solver_params(*, nx: int, dtype: str = "float64", save_every: int = 50) -> l
         Param("shifting", str, "xu", "particle shifting", choices=("none", "xu")),
         Param("shift_c", float, 0.04, "Xu shifting constant C in (4.1)", 0.0, 1.0, low_open=True),
         Param("velocity_correction", bool, False, "Taylor-correct velocity after shifting (4.3)"),
+        Param("density_relaxation", float, density_relaxation,
+              "alpha of the density-invariance PPE source (0: the paper's divergence-only PPE)",
+              0.0, 1.0),
         Param("cg_tol", float, 1e-6, "CG relative residual tolerance", 0.0, 0.1, low_open=True),
         Param("cg_maxiter", int, 1000, "CG iteration cap", 1, 100000),
         Param("kernel", str, "quintic", "smoothing kernel", choices=("quintic", "wendland_c2")),
@@ -57,7 +61,9 @@ def isph_chain(*, dt: float, domain: Domain, neighbors: Neighbors, kernel: Kerne
         (implicit_viscous_predict if implicit_viscosity else viscous_predict)(
             dt=dt, h=h, gravity=gravity, harmonic=harmonic),
         *wall_bc,
-        pressure_project(dt=dt, h=h, tol=prm["cg_tol"], maxiter=prm["cg_maxiter"]),
+        pressure_project(dt=dt, h=h, tol=prm["cg_tol"], maxiter=prm["cg_maxiter"],
+                         density_relaxation=prm["density_relaxation"],
+                         w0=float(kernel.w(0.0)), n0=kernel.lattice_sum(1.0 / prm["nx"])),
         update_positions(dt=dt, domain=domain),
     ]
     if walls is not None:

@@ -124,7 +124,7 @@ def _build(case: ReversalCase, prm: dict) -> Setup:
             shift_xu(c=prm["shift_c"], dt=dt, domain=domain, walls=walls),
         ]
         if prm["phi_correction"]:
-            stages.append(correct_phi(renormalise=prm["renormalise"]))
+            stages.append(correct_phi(renormalise=prm["renormalise"], limit_radius=1.5 * dx))
     stages.append(advance_clock(dt=dt))
     step = chain(*stages)
 

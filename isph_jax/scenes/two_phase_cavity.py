@@ -10,6 +10,13 @@ and the ratio is the paper's.  With explicit viscosity the upper fluid limits
 the implicit viscous step (a second matrix-free CG), which leaves the advective limit
 ``0.25 h / U`` (0.005, 1,600 steps).  Viscosities are averaged harmonically across
 the interface by default (``viscosity_mean``).
+
+Two additions to the paper's method, both measured (nx = 30, t = 8, README):
+the PPE carries the density-invariance source (``density_relaxation = 0.05``,
+:func:`~isph_jax.stages.projection.pressure_project`): with the divergence-only PPE the
+viscous layer dragged by the lid opens voids under the lid and packs fluid against the
+bottom wall, the neighbour capacity grows 45 -> 95 and the run stalls near t = 2; and
+the Φ correction is limited (:func:`~isph_jax.stages.shifting.correct_phi`).
 """
 from __future__ import annotations
 
@@ -36,7 +43,8 @@ PARAMS = [
     Param("viscous", str, "implicit", "viscous step", choices=("implicit", "explicit")),
     Param("viscosity_mean", str, "harmonic", "mu_ij across the interface",
           choices=("harmonic", "arithmetic")),
-    *[p for p in solver_params(nx=50, save_every=400) if p.name != "save_every"],
+    *[p for p in solver_params(nx=50, save_every=400, density_relaxation=0.05)
+      if p.name != "save_every"],
     Param("save_every", int, None, "steps between saved frames (default: every 2 time units)",
           1, 10**6, optional=True),
 ]
@@ -74,7 +82,7 @@ def _build(prm: dict) -> Setup:
                                              nu_max=None if implicit else mu1)
     n_steps = max(1, int(round(prm["t_end"] / dt)))
     save_every = prm["save_every"] or max(1, int(round(2.0 / dt)))
-    interface = [correct_phi()] if prm["phi_correction"] else []
+    interface = [correct_phi(limit_radius=1.5 * dx)] if prm["phi_correction"] else []
     interface.append(assign_materials(rho=(1.0, 1.0), mu=(mu1, mu2)))
     step = isph_chain(dt=dt, domain=domain, neighbors=neighbors, kernel=kernel, prm=prm,
                       walls=walls, wall_velocity=state.v, implicit_viscosity=implicit,

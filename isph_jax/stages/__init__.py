@@ -7,7 +7,7 @@ A scene picks its chain, e.g. the paper's transport test with interface correcti
         advect_rk4(velocity=field, dt=dt, domain=domain, t_reverse=0.5),
         refresh_neighbors(neighbors=nb, kernel=kernel),
         shift_xu(c=0.04, dt=dt, domain=domain),
-        correct_phi(),
+        correct_phi(limit_radius=1.5 * dx),
         advance_clock(dt=dt),
     )
 

@@ -53,20 +53,33 @@ def pressure_operator(s: State, *, h: float):
     return matvec, diag
 
 
-def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 500):
+def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 500,
+                     density_relaxation: float = 0.0, w0: float | None = None,
+                     n0: float = 1.0):
     """Solve ``div((1/rho) grad p) = div(v*) / dt`` (3.3) by Jacobi-preconditioned,
     matrix-free CG warm-started from the previous pressure, then
     ``v^{n+1} = v* - dt (1/rho) grad p`` (3.4) with the difference-form gradient (2.6).
 
     Fluid rows carry ``div(v*)/dt``, wall rows zero; the right-hand side is projected
     onto zero mean (all-Neumann / periodic null space) and the mean pressure is pinned
-    to zero.  Stores ``p``,
-    ``cg_iters`` and ``cg_residual``."""
+    to zero.  Stores ``p``, ``cg_iters`` and ``cg_residual``.
+
+    ``density_relaxation = alpha > 0`` adds the density-invariance source of stabilised
+    ISPH (Asai et al. 2012): fluid rows read
+    ``div(v*)/dt + alpha (n0 - n_i) / (n0 dt^2)`` with ``n_i = sum_j V_j W_ij``
+    (``j = i`` included, ``w0 = W(0)``) and ``n0`` its value on the initial lattice.
+    The projection alone keeps the velocity divergence-free but lets position errors
+    accumulate (voids, fluid packed against walls); the extra source pushes particles
+    from over- to under-populated regions.  ``alpha = 0`` is the paper's method."""
 
     def stage(s: State) -> State:
         fluid = s.fluid
         div = divergence(s.v, s.pairs, volume=s.volume)
-        b = jnp.where(fluid, -div / dt, 0.0)
+        b = -div / dt
+        if density_relaxation:
+            n_i = jnp.sum(s.pairs.w * s.volume[s.pairs.j], axis=1) + w0 * s.volume
+            b = b + density_relaxation * (n_i / n0 - 1.0) / dt**2
+        b = jnp.where(fluid, b, 0.0)
         b = b - jnp.mean(b)
         matvec, diag = pressure_operator(s, h=h)
         p, info = solve_spd(matvec, b, x0=s.p, tol=tol, maxiter=maxiter,

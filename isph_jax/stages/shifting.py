@@ -2,6 +2,8 @@
 that follow it: (4.3) for carried fields and the paper's own (5.3) for Φ (§5)."""
 from __future__ import annotations
 
+import dataclasses
+
 import jax.numpy as jnp
 
 from ..domain import Domain
@@ -41,26 +43,52 @@ def shift_xu(*, c: float, dt: float, domain: Domain, walls: BoxWalls | None = No
     return stage
 
 
-def taylor_correct(field: str, *, renormalise: bool = True):
+def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float | None = None):
     """First-order Taylor correction of a carried field after a shift (4.3):
     ``f_i' = f_i + dx_i . grad(f)_i``, with the gradient (2.6) at the pre-shift positions
     (``state.pairs``) and ``dx_i = state.shift``.  ``renormalise`` applies the
-    kernel-gradient correction (exact for linear fields, SPEC §1).  Wall values stay.
+    kernel-gradient correction (exact for linear fields, SPEC §1).  Wall values stay,
+    and walls do not enter the gradient: a wall particle's carried value is boundary
+    data (Φ of a wall is its initial value, long stale once the phases have moved), so
+    the sum runs over fluid neighbours only and the renormalisation makes up for the
+    truncated support next to a wall.
+
+    ``limit_radius``: if set, clip the corrected value to the range of the particle's own
+    value and those of its fluid neighbours closer than this (see :func:`correct_phi`).
 
     ``field``: the name of a State field of shape (N,) or (N, m)."""
 
     def stage(state: State) -> State:
         f = getattr(state, field)
-        corr = correction_matrix(state.pairs, volume=state.volume) if renormalise else None
-        g = gradient(f, state.pairs, volume=state.volume, correction=corr)
+        p = state.pairs
+        p = dataclasses.replace(p, gw=jnp.where(state.fluid[p.j][..., None], p.gw, 0.0))
+        corr = correction_matrix(p, volume=state.volume) if renormalise else None
+        g = gradient(f, p, volume=state.volume, correction=corr)
         df = jnp.einsum("n...d,nd->n...", g, state.shift)
+        fc = f + df
+        if limit_radius is not None:
+            near = (p.mask & state.fluid[p.j] & (p.r < limit_radius)).reshape(
+                p.mask.shape + (1,) * (f.ndim - 1))
+            fj = f[p.j]
+            lo = jnp.minimum(f, jnp.min(jnp.where(near, fj, jnp.inf), axis=1))
+            hi = jnp.maximum(f, jnp.max(jnp.where(near, fj, -jnp.inf), axis=1))
+            fc = jnp.clip(fc, lo, hi)
         fluid = state.fluid.reshape((-1,) + (1,) * (f.ndim - 1))
-        return state.replace(**{field: jnp.where(fluid, f + df, f)})
+        return state.replace(**{field: jnp.where(fluid, fc, f)})
 
     return stage
 
 
-def correct_phi(*, renormalise: bool = True):
+def correct_phi(*, limit_radius: float | None, renormalise: bool = True):
     """The paper's interface correction (5.3): ``Phi_i' = Phi_i + dx_i . grad(Phi)_i``
-    after every shift; the phase is then ``sign(Phi')`` (``Phi < 0``: phase 1)."""
-    return taylor_correct("phi", renormalise=renormalise)
+    after every shift; the phase is then ``sign(Phi')`` (``Phi < 0``: phase 1).
+
+    ``limit_radius`` (the scenes use 1.5 dx; ``None``: the bare update) bounds the
+    corrected value by the values of the particle and its fluid neighbours closer than
+    that (a local maximum principle, as a slope limiter does).  Without it, (5.3) is a
+    forward-Euler step of a centred advection scheme, which amplifies particle-scale
+    noise in Φ: in the two-phase cavity (nx = 30, t = 8) ``|grad Phi|`` grew to 5e6 and
+    the phases scattered (23 % interface outliers, 16 % volume error; limited: 6 %, 2 %).
+    In the reversal tests, where shifts are few and Φ stays smooth, the limiter changes
+    nothing (tg-transport nx = 100: identical counts)."""
+    return taylor_correct("phi", renormalise=renormalise, limit_radius=limit_radius)
