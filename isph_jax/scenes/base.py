@@ -21,6 +21,10 @@ class Setup:
     summarize(result) -> metrics dict; figures(frames, result, out_dir) -> list of paths;
     dx: particle spacing; dt: time step; until(history) -> bool: stop early (steady state); save_every: frame interval when
     the scene derives it (else the ``save_every`` parameter).
+    differentiable: the continuous parameters a differentiable run may trace, with
+    their built values; make(theta) -> (state, step): the initial state and chain for
+    traced values ``theta`` (a dict over some of those names), everything else as
+    built (:mod:`isph_jax.differentiable`).
     """
 
     state: State
@@ -34,6 +38,8 @@ class Setup:
     dt: float
     until: Callable[[dict], bool] | None = None
     save_every: int | None = None
+    differentiable: dict = dataclasses.field(default_factory=dict)
+    make: Callable[[dict], tuple] | None = None
 
 
 @dataclasses.dataclass(frozen=True)

@@ -170,8 +170,19 @@ def _build(prm: dict) -> Setup:
                                            title=f"cavity Re={prm['re']:g}, nx={nx}"))
         return paths
 
+    def make(theta):
+        st = state
+        if "lid_speed" in theta:
+            st = st.replace(v=state.v * theta["lid_speed"])  # only the lid rows are non-zero
+        if "nu" in theta:
+            st = st.replace(mu=jnp.full(n, theta["nu"], state.mu.dtype))
+        return st, isph_chain(dt=dt, domain=domain, neighbors=neighbors, kernel=kernel,
+                              prm={**prm, "shift_c": theta.get("shift_c", prm["shift_c"])},
+                              walls=walls, wall_velocity=st.v)
+
     setup = Setup(state=state, step=step, n_steps=n_steps, neighbors=neighbors, observe=observe,
-                  summarize=summarize, figures=figures, dx=dx, dt=dt, until=until)
+                  summarize=summarize, figures=figures, dx=dx, dt=dt, until=until, make=make,
+                  differentiable={"nu": nu, "lid_speed": 1.0, "shift_c": prm["shift_c"]})
     return setup
 
 

@@ -1,6 +1,7 @@
 """What the ISPH flow scenes share: the stage chain, the time-step rule, CG statistics."""
 from __future__ import annotations
 
+import jax
 import numpy as np
 
 from ..domain import Domain
@@ -30,6 +31,9 @@ def solver_params(*, nx: int, dtype: str = "float64", save_every: int = 50,
         Param("density_relaxation", float, density_relaxation,
               "alpha of the density-invariance PPE source (0: the paper's divergence-only PPE)",
               0.0, 1.0),
+        Param("pressure_gradient", str, "difference",
+              "pressure gradient in (3.4): the paper's difference form (2.6) or the "
+              "momentum-conserving symmetric form", choices=("difference", "symmetric")),
         Param("cg_tol", float, 1e-6, "CG relative residual tolerance", 0.0, 0.1, low_open=True),
         Param("cg_maxiter", int, 1000, "CG iteration cap", 1, 100000),
         Param("kernel", str, "quintic", "smoothing kernel", choices=("quintic", "wendland_c2")),
@@ -53,6 +57,8 @@ def isph_chain(*, dt: float, domain: Domain, neighbors: Neighbors, kernel: Kerne
     """The projection step (3.1)-(3.5), then (if asked) shifting, its Taylor corrections
     and any interface stages, then the clock."""
     h = kernel.h
+    with jax.ensure_compile_time_eval():  # constants, also when the chain is built under a trace
+        w0, n0 = float(kernel.w(0.0)), kernel.lattice_sum(1.0 / prm["nx"])
     wall_bc = [] if wall_velocity is None else [extrapolated_wall_velocity(prescribed=wall_velocity)]
     stages = [
         begin_step(dt=dt, domain=domain),
@@ -63,7 +69,7 @@ def isph_chain(*, dt: float, domain: Domain, neighbors: Neighbors, kernel: Kerne
         *wall_bc,
         pressure_project(dt=dt, h=h, tol=prm["cg_tol"], maxiter=prm["cg_maxiter"],
                          density_relaxation=prm["density_relaxation"],
-                         w0=float(kernel.w(0.0)), n0=kernel.lattice_sum(1.0 / prm["nx"])),
+                         w0=w0, n0=n0, gradient_form=prm["pressure_gradient"]),
         update_positions(dt=dt, domain=domain),
     ]
     if walls is not None:

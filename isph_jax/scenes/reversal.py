@@ -117,16 +117,19 @@ def _build(case: ReversalCase, prm: dict) -> Setup:
     neighbors = Neighbors(domain=domain, cutoff=kernel.support, skin=prm["skin"] * dx)
     t_rev = steps * dt
 
-    stages = [advect_rk4(velocity=case.velocity, dt=dt, domain=domain, t_reverse=t_rev)]
-    if shifting:
-        stages += [
-            refresh_neighbors(neighbors=neighbors, kernel=kernel),
-            shift_xu(c=prm["shift_c"], dt=dt, domain=domain, walls=walls),
-        ]
-        if prm["phi_correction"]:
-            stages.append(correct_phi(renormalise=prm["renormalise"], limit_radius=1.5 * dx))
-    stages.append(advance_clock(dt=dt))
-    step = chain(*stages)
+    def make_step(c):
+        stages = [advect_rk4(velocity=case.velocity, dt=dt, domain=domain, t_reverse=t_rev)]
+        if shifting:
+            stages += [
+                refresh_neighbors(neighbors=neighbors, kernel=kernel),
+                shift_xu(c=c, dt=dt, domain=domain, walls=walls),
+            ]
+            if prm["phi_correction"]:
+                stages.append(correct_phi(renormalise=prm["renormalise"], limit_radius=1.5 * dx))
+        stages.append(advance_clock(dt=dt))
+        return chain(*stages)
+
+    step = make_step(prm["shift_c"])
 
     v0 = jnp.where(jnp.asarray(kind == FLUID)[:, None], case.velocity(x, 0.0), 0.0).astype(dtype)
     state = State(
@@ -230,9 +233,13 @@ def _build(case: ReversalCase, prm: dict) -> Setup:
         ]
         return paths
 
+    def make(theta):
+        return state, make_step(theta.get("shift_c", prm["shift_c"]))
+
     return Setup(
         state=state, step=step, n_steps=2 * steps, neighbors=neighbors, observe=observe,
-        summarize=summarize, figures=figures, dx=dx, dt=dt,
+        summarize=summarize, figures=figures, dx=dx, dt=dt, make=make,
+        differentiable={"shift_c": prm["shift_c"]} if shifting else {},
     )
 
 

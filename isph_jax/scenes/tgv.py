@@ -99,8 +99,17 @@ def _build(prm: dict) -> Setup:
                 plots.speed_map(frames[max(frames)], path=f"{out_dir}/speed.png",
                                 title=f"tgv t={float(res.state.t):.3g}")]
 
+    def make(theta):
+        c = theta.get("shift_c", prm["shift_c"])
+        g = theta.get("gravity")
+        st = state.replace(mu=jnp.full(n, theta["nu"], dtype)) if "nu" in theta else state
+        return st, isph_chain(dt=dt, domain=domain, neighbors=neighbors, kernel=kernel,
+                              prm={**prm, "shift_c": c}, gravity=g)
+
     return Setup(state=state, step=step, n_steps=n_steps, neighbors=neighbors, observe=observe,
-                 summarize=summarize, figures=figures, dx=dx, dt=dt)
+                 summarize=summarize, figures=figures, dx=dx, dt=dt, make=make,
+                 differentiable={"nu": nu, "shift_c": prm["shift_c"],
+                                 "gravity": jnp.zeros(2, dtype)})
 
 
 SCENE = Scene(name="tgv", doc="decaying Taylor-Green vortex, periodic (ISPH validation)",

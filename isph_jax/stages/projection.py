@@ -55,7 +55,7 @@ def pressure_operator(s: State, *, h: float):
 
 def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 500,
                      density_relaxation: float = 0.0, w0: float | None = None,
-                     n0: float = 1.0):
+                     n0: float = 1.0, gradient_form: str = "difference"):
     """Solve ``div((1/rho) grad p) = div(v*) / dt`` (3.3) by Jacobi-preconditioned,
     matrix-free CG warm-started from the previous pressure, then
     ``v^{n+1} = v* - dt (1/rho) grad p`` (3.4) with the difference-form gradient (2.6).
@@ -70,7 +70,14 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
     (``j = i`` included, ``w0 = W(0)``) and ``n0`` its value on the initial lattice.
     The projection alone keeps the velocity divergence-free but lets position errors
     accumulate (voids, fluid packed against walls); the extra source pushes particles
-    from over- to under-populated regions.  ``alpha = 0`` is the paper's method."""
+    from over- to under-populated regions.  ``alpha = 0`` is the paper's method.
+
+    ``gradient_form = "symmetric"``: the momentum-conserving
+    ``sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad_i W_ij`` (SPEC §2 option), evaluated
+    with the pressure offset to a zero minimum: the sum is not invariant to the
+    arbitrary constant of the ISPH pressure, and with ``p >= 0`` every pair term is
+    repulsive (no tensile clumping); the offset adds the regularising
+    ``2 p_0 sum_j V_j grad W_ij`` that a background pressure gives."""
 
     def stage(s: State) -> State:
         fluid = s.fluid
@@ -88,8 +95,15 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
         # the difference-form gradient (2.6), written out (operators.gradient computes
         # the same sum in another order; the run's end-time errors move by round-off
         # chaos, so the benchmark numbers are tied to this form)
-        gp = jnp.einsum("nk,nk,nkd->nd", s.volume[s.pairs.j], p[s.pairs.j] - p[:, None], s.pairs.gw)
-        v = jnp.where(fluid[:, None], s.v - dt * gp / s.rho[:, None], s.v)
+        if gradient_form == "symmetric":
+            q = (p - jnp.min(p)) / s.rho**2
+            mj = (s.volume * s.rho)[s.pairs.j]
+            acc = jnp.einsum("nk,nk,nkd->nd", mj, q[:, None] + q[s.pairs.j], s.pairs.gw)
+        else:
+            gp = jnp.einsum("nk,nk,nkd->nd", s.volume[s.pairs.j], p[s.pairs.j] - p[:, None],
+                            s.pairs.gw)
+            acc = gp / s.rho[:, None]
+        v = jnp.where(fluid[:, None], s.v - dt * acc, s.v)
         return s.replace(v=v, p=p, cg_iters=info.iterations, cg_residual=info.residual)
 
     return stage

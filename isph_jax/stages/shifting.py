@@ -22,8 +22,8 @@ def xu_displacement(state: State, *, c: float, dt: float):
     count = jnp.maximum(jnp.sum(m, axis=1), 1.0)
     xbar = jnp.sum(m * p.r, axis=1) / count
     x_vec = xbar[:, None] ** 2 * jnp.einsum("nk,nkd->nd", m / p.r**3, p.xij)
-    speed = jnp.sqrt(jnp.sum(state.v**2, axis=1))
-    v_max = jnp.max(jnp.where(state.fluid, speed, 0.0))
+    # max of the squared speeds, then the root: differentiable where a speed is zero
+    v_max = jnp.sqrt(jnp.max(jnp.where(state.fluid, jnp.sum(state.v**2, axis=1), 0.0)))
     return jnp.where(state.fluid[:, None], c * v_max * dt * x_vec, 0.0)
 
 

@@ -1,0 +1,165 @@
+"""Differentiable runs: a whole simulation as a pure function of its parameters.
+
+``jax.grad`` of any scalar of the final state (or of the per-step observations) with
+respect to the scene's continuous parameters flows through every stage: kernel sums,
+shifting, the Φ correction and the pressure solve, which is differentiated implicitly
+(:func:`isph_jax.linalg.solve_spd` wraps CG in ``lax.custom_linear_solve``, so the
+backward pass is one more CG solve per step, never an unrolled loop).
+
+What is *not* differentiated: the neighbour-list indices (integers; jax-md rebuilds
+them from the positions, and a perturbation that changes which pairs are listed is a
+change of the function's branch) and the integer counters.  Pairs are listed up to
+the kernel support plus the Verlet skin and the kernel vanishes smoothly at its
+support, so the function is continuous across a rebuild.
+
+Memory: reverse mode stores each step's intermediates.  ``checkpoint_every = k`` wraps
+chunks of ``k`` steps in ``jax.checkpoint``: the backward pass keeps only the states at
+chunk boundaries and recomputes one chunk at a time, so memory grows with
+``n_steps / k`` states plus one chunk of intermediates (``benchmarks/gradients.py``
+measures both).
+
+Phase counts (``V_n``, misclassified particles) are piecewise constant in every
+parameter, so their gradient is zero almost everywhere; objectives use the smoothed
+indicator :func:`smoothed_phase_volume` instead.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .api import build_scene
+from .params import ParameterError
+from .state import State
+
+__all__ = ["rollout", "scene_function", "smoothed_heaviside", "smoothed_phase_volume",
+           "neighbor_overflow", "ensemble", "fit"]
+
+
+def rollout(step: Callable[[State], State], state: State, *, n_steps: int,
+            observe: Callable[[State], dict] | None = None,
+            checkpoint_every: int | None = None):
+    """Apply ``step`` ``n_steps`` times in one ``lax.scan``; pure and differentiable.
+
+    ``observe(state) -> dict`` of arrays is recorded after every step (history leaves
+    get a leading axis of ``n_steps``).  ``checkpoint_every``: rematerialise chunks of
+    that many steps in the backward pass (``n_steps`` must be a multiple of it).
+    Returns ``(final_state, history)``."""
+    obs = observe or (lambda s: {})
+
+    def body(s, _):
+        s = step(s)
+        return s, obs(s)
+
+    if checkpoint_every is None:
+        return jax.lax.scan(body, state, None, length=n_steps)
+    if checkpoint_every < 1 or n_steps % checkpoint_every:
+        raise ParameterError(f"checkpoint_every: must divide n_steps={n_steps}, "
+                             f"got {checkpoint_every}")
+
+    @jax.checkpoint
+    def chunk(s, _):
+        return jax.lax.scan(body, s, None, length=checkpoint_every)
+
+    final, hist = jax.lax.scan(chunk, state, None, length=n_steps // checkpoint_every)
+    return final, jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), hist)
+
+
+def scene_function(name: str, *, wrt: tuple[str, ...], n_steps: int | None = None,
+                   observe: Callable[[State], dict] | None = None,
+                   checkpoint_every: int | None = None, **params):
+    """A scene as a function of its continuous parameters.
+
+    ``wrt``: names among the scene's ``Setup.differentiable`` (e.g. ``nu``, ``shift_c``,
+    ``gravity``, ``lid_speed``); every other parameter is fixed by ``params`` and
+    validated now, before anything is traced.  The time step and step count stay those
+    of the concrete build.  Returns ``(fn, theta0)``: ``fn(theta) -> (final_state,
+    history)`` with ``theta`` a dict over ``wrt`` (``theta0``: the built values).
+    Compose with ``jax.grad``, ``jax.jit``, ``jax.vmap`` as usual."""
+    setup, prm = build_scene(name, **params)
+    unknown = [w for w in wrt if w not in setup.differentiable]
+    if setup.make is None or unknown:
+        raise ParameterError(f"wrt: must be among {sorted(setup.differentiable)} for scene "
+                             f"{name!r}, got {list(wrt)}")
+    theta0 = {w: setup.differentiable[w] for w in wrt}
+    n = setup.n_steps if n_steps is None else int(n_steps)
+    if n < 1:
+        raise ParameterError(f"n_steps: must be >= 1, got {n_steps}")
+
+    def fn(theta):
+        state, step = setup.make(theta)
+        return rollout(step, state, n_steps=n, observe=observe,
+                       checkpoint_every=checkpoint_every)
+
+    return fn, theta0
+
+
+def neighbor_overflow(state: State) -> bool:
+    """True if the run's neighbour list overflowed (its gradient would miss pairs):
+    check it on the result of a differentiable run, outside ``jax.grad``."""
+    return state.nbrs is not None and bool(state.nbrs.did_buffer_overflow)
+
+
+def smoothed_heaviside(z, eps):
+    """``H_eps(z) = (1 + tanh(z / eps)) / 2``: a phase indicator with width ``eps``."""
+    return 0.5 * (1.0 + jnp.tanh(z / eps))
+
+
+def smoothed_phase_volume(state: State, *, eps: float):
+    """Smoothed volume of phase 1 (``Phi < 0``): ``sum_i V_i H_eps(-Phi_i)`` over fluid
+    particles.  ``eps`` about one particle spacing makes it differentiable in the
+    parameters while staying within a fraction of a particle of the count ``V``
+    (SPEC §5)."""
+    ind = smoothed_heaviside(-state.phi, eps)
+    return jnp.sum(jnp.where(state.fluid, state.volume * ind, 0.0))
+
+
+def ensemble(fn: Callable, thetas, *, devices=None):
+    """Run ``fn`` over a batch of parameter sets: ``jax.vmap`` over the leading axis of
+    every leaf of ``thetas``, jit-compiled, and, when more than one device is given
+    (default: all of ``jax.devices()``), sharded along that axis with a
+    ``NamedSharding`` over a one-axis mesh ``("batch",)`` so each device runs its share
+    of the members.  The same code runs on one CPU, several GPUs, or (after
+    ``jax.distributed.initialize()``) several hosts.  The batch size must be a multiple
+    of the device count.  Returns ``fn``'s output with a leading batch axis.
+
+    Under ``vmap`` the neighbour-list rebuild decision (a ``lax.cond`` in jax-md)
+    becomes a select: every member rebuilds every step, so a batch costs more per
+    member than a lone run's rebuild rate suggests (``benchmarks/gradients.py``
+    measures it)."""
+    devices = list(jax.devices() if devices is None else devices)
+    batched = jax.jit(jax.vmap(fn))
+    if len(devices) > 1:
+        size = jax.tree_util.tree_leaves(thetas)[0].shape[0]
+        if size % len(devices):
+            raise ParameterError(f"thetas: batch size must be a multiple of the {len(devices)} "
+                                 f"devices, got {size}")
+        mesh = jax.sharding.Mesh(np.asarray(devices), ("batch",))
+        thetas = jax.device_put(thetas, jax.sharding.NamedSharding(
+            mesh, jax.sharding.PartitionSpec("batch")))
+    return batched(thetas)
+
+
+def fit(loss: Callable, theta0, *, optimizer, steps: int, callback=None):
+    """Minimise ``loss(theta)`` with an optax ``optimizer`` for ``steps`` iterations,
+    one jit-compiled ``value_and_grad`` per iteration.
+
+    ``callback(k, theta, value)`` is called after each evaluation (e.g. to log).
+    Returns ``(theta, history)`` with ``history = {"loss": [...], "theta": [...]}``
+    (the loss at each iterate, before its update)."""
+    import optax  # optional at import time of the package
+
+    vg = jax.jit(jax.value_and_grad(loss))
+    theta, opt_state = theta0, optimizer.init(theta0)
+    hist = {"loss": [], "theta": []}
+    for k in range(steps):
+        value, grads = vg(theta)
+        hist["loss"].append(float(value))
+        hist["theta"].append(jax.tree_util.tree_map(np.asarray, theta))
+        if callback is not None:
+            callback(k, theta, value)
+        updates, opt_state = optimizer.update(grads, opt_state, theta)
+        theta = optax.apply_updates(theta, updates)
+    return theta, hist

@@ -1,0 +1,128 @@
+"""Gradients through whole runs against central finite differences (float64), checkpointing,
+and ensembles (vmap; sharding over two host devices in a subprocess)."""
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from isph_jax.differentiable import (ensemble, neighbor_overflow, rollout, scene_function,
+                                     smoothed_phase_volume)
+from isph_jax.params import ParameterError
+
+jax.config.update("jax_enable_x64", True)
+
+
+def kinetic_energy(s):
+    return 0.5 * jnp.sum(jnp.where(s.fluid, s.volume * jnp.sum(s.v**2, axis=1), 0.0))
+
+
+def central_difference(f, x, rel):
+    h = rel * abs(x)
+    return (f(x + h) - f(x - h)) / (2 * h)
+
+
+@pytest.fixture(scope="module")
+def tgv_fn():
+    # cg_tol 1e-12: the finite difference differentiates the *approximate* CG solution;
+    # at the default 1e-6 its solver error over the FD step (1e-4 relative) would swamp
+    # the comparison.  20 steps = 20 pressure solves differentiated implicitly.
+    fn, th0 = scene_function("tgv", wrt=("nu",), nx=20, n_steps=20, cg_tol=1e-12)
+    return fn, th0
+
+
+def test_grad_ke_wrt_viscosity_matches_finite_differences(tgv_fn):
+    fn, th0 = tgv_fn
+    loss = jax.jit(lambda th: kinetic_energy(fn(th)[0]))
+    g = float(jax.jit(jax.grad(loss))(th0)["nu"])
+    fd = float(central_difference(lambda nu: loss({"nu": nu}), th0["nu"], 1e-4))
+    # measured 6.6e-10; the issue's bound is 1e-4
+    assert abs(g - fd) / abs(fd) < 1e-4, (g, fd)
+    assert g < 0  # more viscosity, less kinetic energy
+    assert not neighbor_overflow(fn(th0)[0])
+
+
+def test_checkpointed_gradient_is_the_same(tgv_fn):
+    fn, th0 = tgv_fn
+    fn_ck, _ = scene_function("tgv", wrt=("nu",), nx=20, n_steps=20, cg_tol=1e-12,
+                              checkpoint_every=5)
+    g = jax.jit(jax.grad(lambda th: kinetic_energy(fn(th)[0])))(th0)["nu"]
+    g_ck = jax.jit(jax.grad(lambda th: kinetic_energy(fn_ck(th)[0])))(th0)["nu"]
+    assert abs(float(g - g_ck)) <= 1e-10 * abs(float(g))  # recomputation, same arithmetic
+    with pytest.raises(ParameterError, match="checkpoint_every"):
+        scene_function("tgv", wrt=("nu",), nx=20, n_steps=20, checkpoint_every=7)[0](th0)
+
+
+def test_grad_smoothed_volume_wrt_shift_c_matches_finite_differences():
+    fn, th0 = scene_function("tg-transport", wrt=("shift_c",), nx=30, n_steps=50)
+    loss = jax.jit(lambda th: smoothed_phase_volume(fn(th)[0], eps=1.0 / 30))
+    g = float(jax.jit(jax.grad(loss))(th0)["shift_c"])
+    fd = float(central_difference(lambda c: loss({"shift_c": c}), th0["shift_c"], 1e-4))
+    # measured 2e-9 at a 1e-4 step (limiter and max() are piecewise linear: a much
+    # larger step, 1e-2, straddles a kink and differs by 10 %)
+    assert abs(g - fd) / abs(fd) < 1e-4, (g, fd)
+
+
+def test_grad_wrt_initial_velocity_through_ten_solves():
+    # directional derivative of KE after 10 ISPH steps along a perturbation of v0
+    fn, th0 = scene_function("tgv", wrt=("nu",), nx=16, n_steps=10, cg_tol=1e-12)
+    from isph_jax import build_scene
+    setup, _ = build_scene("tgv", nx=16, cg_tol=1e-12)
+    s0, step = setup.make(th0)
+    rng = np.random.default_rng(0)
+    # the lattice TGV has many particles tied at the maximum speed (Xu's alpha uses
+    # V_max), a kink of max(); a small random base perturbation breaks the ties
+    s0 = s0.replace(v=s0.v + 0.01 * jnp.asarray(rng.standard_normal(s0.v.shape)))
+    dv = jnp.asarray(rng.standard_normal(s0.v.shape)) * 0.01
+
+    def loss(eps):
+        s, _ = rollout(step, s0.replace(v=s0.v + eps * dv), n_steps=10)
+        return kinetic_energy(s)
+
+    g = float(jax.jit(jax.grad(loss))(0.0))
+    f = jax.jit(loss)
+    fd = float((f(1e-4) - f(-1e-4)) / 2e-4)
+    assert abs(g - fd) / abs(fd) < 1e-4, (g, fd)
+
+
+def test_unknown_wrt_is_refused_before_tracing():
+    with pytest.raises(ParameterError, match="wrt"):
+        scene_function("tgv", wrt=("viscosity",), nx=16)
+
+
+def test_vmapped_ensemble_equals_separate_runs(tgv_fn):
+    fn, th0 = scene_function("tgv", wrt=("nu",), nx=16, n_steps=5)
+    nus = jnp.asarray([0.005, 0.01, 0.02, 0.04])
+    batch = ensemble(lambda th: kinetic_energy(fn(th)[0]), {"nu": nus}, devices=jax.devices()[:1])
+    single = [float(jax.jit(lambda th: kinetic_energy(fn(th)[0]))({"nu": nu})) for nu in nus]
+    np.testing.assert_allclose(np.asarray(batch), single, rtol=1e-10)
+    assert np.all(np.diff(np.asarray(batch)) < 0)
+
+
+def test_sharded_ensemble_on_two_host_devices():
+    code = textwrap.dedent("""
+        import jax, jax.numpy as jnp, numpy as np
+        jax.config.update("jax_enable_x64", True)
+        from isph_jax.differentiable import ensemble, scene_function
+        assert len(jax.devices()) == 2, jax.devices()
+        fn, _ = scene_function("tgv", wrt=("nu",), nx=16, n_steps=5)
+        ke = lambda th: 0.5 * jnp.sum(th_state(th))
+        def energy(th):
+            s = fn(th)[0]
+            return 0.5 * jnp.sum(s.volume * jnp.sum(s.v**2, axis=1))
+        nus = jnp.asarray([0.005, 0.01, 0.02, 0.04])
+        out = ensemble(energy, {"nu": nus})
+        assert len(out.sharding.device_set) == 2, out.sharding
+        ref = ensemble(energy, {"nu": nus}, devices=jax.devices()[:1])
+        np.testing.assert_allclose(np.asarray(out), np.asarray(ref), rtol=1e-10)
+        print("OK", out.sharding)
+    """)
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
+               JAX_PLATFORMS="cpu")
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0 and "OK" in r.stdout, r.stderr[-3000:]
