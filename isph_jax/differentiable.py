@@ -69,7 +69,8 @@ def rollout(step: Callable[[State], State], state: State, *, n_steps: int,
 
 def scene_function(name: str, *, wrt: tuple[str, ...], n_steps: int | None = None,
                    observe: Callable[[State], dict] | None = None,
-                   checkpoint_every: int | None = None, **params):
+                   checkpoint_every: int | None = None, capacity_factor: float = 1.0,
+                   **params):
     """A scene as a function of its continuous parameters.
 
     ``wrt``: names among the scene's ``Setup.differentiable`` (e.g. ``nu``, ``shift_c``,
@@ -77,7 +78,11 @@ def scene_function(name: str, *, wrt: tuple[str, ...], n_steps: int | None = Non
     validated now, before anything is traced.  The time step and step count stay those
     of the concrete build.  Returns ``(fn, theta0)``: ``fn(theta) -> (final_state,
     history)`` with ``theta`` a dict over ``wrt`` (``theta0``: the built values).
-    Compose with ``jax.grad``, ``jax.jit``, ``jax.vmap`` as usual."""
+    Compose with ``jax.grad``, ``jax.jit``, ``jax.vmap`` as usual.
+
+    The neighbour list cannot grow inside a traced run: ``capacity_factor`` (>= 1)
+    allocates that many times the initial capacity; check the result with
+    :func:`neighbor_overflow` (outside ``jax.grad``) and raise it if needed."""
     setup, prm = build_scene(name, **params)
     unknown = [w for w in wrt if w not in setup.differentiable]
     if setup.make is None or unknown:
@@ -87,9 +92,17 @@ def scene_function(name: str, *, wrt: tuple[str, ...], n_steps: int | None = Non
     n = setup.n_steps if n_steps is None else int(n_steps)
     if n < 1:
         raise ParameterError(f"n_steps: must be >= 1, got {n_steps}")
+    if not capacity_factor >= 1.0:
+        raise ParameterError(f"capacity_factor: must be >= 1, got {capacity_factor}")
+    nbrs = setup.state.nbrs
+    if nbrs is not None and capacity_factor > 1.0:
+        extra = int((capacity_factor - 1.0) * nbrs.max_occupancy) + 1
+        nbrs = setup.neighbors.allocate(setup.state.x, extra_capacity=extra)
 
     def fn(theta):
         state, step = setup.make(theta)
+        if nbrs is not None:
+            state = state.replace(nbrs=nbrs)
         return rollout(step, state, n_steps=n, observe=observe,
                        checkpoint_every=checkpoint_every)
 
@@ -116,9 +129,10 @@ def smoothed_phase_volume(state: State, *, eps: float):
     return jnp.sum(jnp.where(state.fluid, state.volume * ind, 0.0))
 
 
-def ensemble(fn: Callable, thetas, *, devices=None):
-    """Run ``fn`` over a batch of parameter sets: ``jax.vmap`` over the leading axis of
-    every leaf of ``thetas``, jit-compiled, and, when more than one device is given
+def ensemble(fn: Callable, *, devices=None):
+    """``fn`` over a batch of parameter sets: returns ``run(thetas)``, which applies
+    ``jax.vmap(fn)`` over the leading axis of every leaf of ``thetas``, jit-compiled
+    once, and, when more than one device is given
     (default: all of ``jax.devices()``), sharded along that axis with a
     ``NamedSharding`` over a one-axis mesh ``("batch",)`` so each device runs its share
     of the members.  The same code runs on one CPU, several GPUs, or (after
@@ -131,15 +145,21 @@ def ensemble(fn: Callable, thetas, *, devices=None):
     measures it)."""
     devices = list(jax.devices() if devices is None else devices)
     batched = jax.jit(jax.vmap(fn))
+    sharding = None
     if len(devices) > 1:
-        size = jax.tree_util.tree_leaves(thetas)[0].shape[0]
-        if size % len(devices):
-            raise ParameterError(f"thetas: batch size must be a multiple of the {len(devices)} "
-                                 f"devices, got {size}")
         mesh = jax.sharding.Mesh(np.asarray(devices), ("batch",))
-        thetas = jax.device_put(thetas, jax.sharding.NamedSharding(
-            mesh, jax.sharding.PartitionSpec("batch")))
-    return batched(thetas)
+        sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+
+    def run(thetas):
+        if sharding is not None:
+            size = jax.tree_util.tree_leaves(thetas)[0].shape[0]
+            if size % len(devices):
+                raise ParameterError(f"thetas: batch size must be a multiple of the "
+                                     f"{len(devices)} devices, got {size}")
+            thetas = jax.device_put(thetas, sharding)
+        return batched(thetas)
+
+    return run
 
 
 def fit(loss: Callable, theta0, *, optimizer, steps: int, callback=None):

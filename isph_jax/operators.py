@@ -91,14 +91,19 @@ def solve_small(b, g):
     """Solve ``B_i y = g_i`` for every particle: b (N, d, d), g (N, m, d) -> (N, m, d).
 
     Closed form in 2D (Cramer's rule: batched LU is slow on CPU), ``linalg.solve``
-    otherwise."""
+    otherwise.  In 2D a near-singular ``B_i`` (a particle whose neighbours lie almost on
+    a line, as in a clump or a one-particle filament: ``|det B| < 1e-6 |B|_F^2``)
+    leaves ``g_i`` uncorrected instead of producing inf/NaN (in values or gradients)."""
     if b.shape[-1] != 2:
         return jnp.linalg.solve(b[:, None], g[..., None])[..., 0]
     a, bb, c, d = b[:, 0, 0], b[:, 0, 1], b[:, 1, 0], b[:, 1, 1]
-    inv_det = (1.0 / (a * d - bb * c))[:, None]
+    det = a * d - bb * c
+    ok = jnp.abs(det) > 1e-6 * (a * a + bb * bb + c * c + d * d)
+    inv_det = (1.0 / jnp.where(ok, det, 1.0))[:, None]
     g0, g1 = g[..., 0], g[..., 1]
-    return jnp.stack([(d[:, None] * g0 - bb[:, None] * g1) * inv_det,
-                      (a[:, None] * g1 - c[:, None] * g0) * inv_det], axis=-1)
+    y = jnp.stack([(d[:, None] * g0 - bb[:, None] * g1) * inv_det,
+                   (a[:, None] * g1 - c[:, None] * g0) * inv_det], axis=-1)
+    return jnp.where(ok[:, None, None], y, g)
 
 
 def divergence(u, pairs: Pairs, *, volume, correction=None):

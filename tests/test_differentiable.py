@@ -97,7 +97,7 @@ def test_unknown_wrt_is_refused_before_tracing():
 def test_vmapped_ensemble_equals_separate_runs(tgv_fn):
     fn, th0 = scene_function("tgv", wrt=("nu",), nx=16, n_steps=5)
     nus = jnp.asarray([0.005, 0.01, 0.02, 0.04])
-    batch = ensemble(lambda th: kinetic_energy(fn(th)[0]), {"nu": nus}, devices=jax.devices()[:1])
+    batch = ensemble(lambda th: kinetic_energy(fn(th)[0]), devices=jax.devices()[:1])({"nu": nus})
     single = [float(jax.jit(lambda th: kinetic_energy(fn(th)[0]))({"nu": nu})) for nu in nus]
     np.testing.assert_allclose(np.asarray(batch), single, rtol=1e-10)
     assert np.all(np.diff(np.asarray(batch)) < 0)
@@ -110,14 +110,13 @@ def test_sharded_ensemble_on_two_host_devices():
         from isph_jax.differentiable import ensemble, scene_function
         assert len(jax.devices()) == 2, jax.devices()
         fn, _ = scene_function("tgv", wrt=("nu",), nx=16, n_steps=5)
-        ke = lambda th: 0.5 * jnp.sum(th_state(th))
         def energy(th):
             s = fn(th)[0]
             return 0.5 * jnp.sum(s.volume * jnp.sum(s.v**2, axis=1))
         nus = jnp.asarray([0.005, 0.01, 0.02, 0.04])
-        out = ensemble(energy, {"nu": nus})
+        out = ensemble(energy)({"nu": nus})
         assert len(out.sharding.device_set) == 2, out.sharding
-        ref = ensemble(energy, {"nu": nus}, devices=jax.devices()[:1])
+        ref = ensemble(energy, devices=jax.devices()[:1])({"nu": nus})
         np.testing.assert_allclose(np.asarray(out), np.asarray(ref), rtol=1e-10)
         print("OK", out.sharding)
     """)

@@ -1,0 +1,163 @@
+"""Differentiable runs: gradient checks, memory with and without checkpointing, the cost
+of a gradient, and vmapped ensembles (issue: differentiable runs).
+
+    python benchmarks/gradients.py [--quick] [--only check|memory|speed|ensemble]
+
+Writes benchmarks/results/gradient_check.json (each check's rel_error against central
+finite differences) and benchmarks/results/gradients.json (memory, speed, ensemble).
+Memory: XLA's buffer assignment for the compiled reverse-mode program (argument,
+output and temporary bytes: what the run needs at its peak), for ``n_steps`` steps of
+``tgv``; the checkpointed program is also run and its process peak RSS recorded.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _common import write_json  # noqa: E402
+
+jax.config.update("jax_enable_x64", True)
+from isph_jax import build_scene  # noqa: E402
+from isph_jax.differentiable import (ensemble, rollout, scene_function,  # noqa: E402
+                                     smoothed_phase_volume)
+
+
+def kinetic_energy(s):
+    return 0.5 * jnp.sum(jnp.where(s.fluid, s.volume * jnp.sum(s.v**2, axis=1), 0.0))
+
+
+def _fd(f, x, rel=1e-4):
+    h = rel * abs(x)
+    return float((f(x + h) - f(x - h)) / (2 * h))
+
+
+def gradient_checks(quick: bool) -> list[dict]:
+    rows = []
+    # (i) d KE(step 20) / d nu, tgv nx = 20 (20 CG solves, implicit adjoint)
+    fn, th = scene_function("tgv", wrt=("nu",), nx=20, n_steps=20, cg_tol=1e-12)
+    loss = jax.jit(lambda t: kinetic_energy(fn(t)[0]))
+    g = float(jax.jit(jax.grad(loss))(th)["nu"])
+    fd = _fd(lambda nu: loss({"nu": nu}), th["nu"])
+    rows.append({"check": "dKE(step 20)/dnu, tgv nx=20, 20 CG solves", "grad": g, "fd": fd,
+                 "rel_error": abs(g - fd) / abs(fd)})
+    # (ii) d smoothed phase-1 volume after 50 steps / d shift_c, tg-transport nx = 30, Φ on
+    fn, th = scene_function("tg-transport", wrt=("shift_c",), nx=30, n_steps=50)
+    loss = jax.jit(lambda t: smoothed_phase_volume(fn(t)[0], eps=1.0 / 30))
+    g = float(jax.jit(jax.grad(loss))(th)["shift_c"])
+    fd = _fd(lambda c: loss({"shift_c": c}), th["shift_c"])
+    rows.append({"check": "dV_smooth(step 50)/dC, tg-transport nx=30, phi correction",
+                 "grad": g, "fd": fd, "rel_error": abs(g - fd) / abs(fd)})
+    # (iii) lid speed of the cavity: gradient through wall velocities and 10 CG solves
+    n = 10
+    fn, th = scene_function("cavity", wrt=("lid_speed",), nx=16 if quick else 20, n_steps=n,
+                            cg_tol=1e-12)
+    loss = jax.jit(lambda t: kinetic_energy(fn(t)[0]))
+    g = float(jax.jit(jax.grad(loss))(th)["lid_speed"])
+    fd = _fd(lambda u: loss({"lid_speed": u}), th["lid_speed"])
+    rows.append({"check": f"dKE(step {n})/d lid_speed, cavity, {n} CG solves", "grad": g,
+                 "fd": fd, "rel_error": abs(g - fd) / abs(fd)})
+    return rows
+
+
+def _memory_bytes(compiled) -> dict:
+    m = compiled.memory_analysis()
+    total = m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes
+    return {"temp_bytes": int(m.temp_size_in_bytes), "total_bytes": int(total),
+            "total_gb": total / 1e9}
+
+
+def memory(quick: bool) -> dict:
+    nx, n_steps, every = (20, 100, 10) if quick else (50, 1000, 50)
+    out = {"scene": "tgv", "nx": nx, "n_steps": n_steps}
+    for label, ck in (("plain", None), ("checkpointed", every)):
+        fn, th = scene_function("tgv", wrt=("nu",), nx=nx, n_steps=n_steps, checkpoint_every=ck)
+        grad = jax.jit(jax.grad(lambda t: kinetic_energy(fn(t)[0])))
+        t0 = time.perf_counter()
+        compiled = grad.lower(th).compile()
+        out[label] = {"checkpoint_every": ck, "compile_s": time.perf_counter() - t0,
+                      **_memory_bytes(compiled)}
+    # run the checkpointed one for real
+    t0 = time.perf_counter()
+    g = compiled(th)
+    jax.block_until_ready(g)
+    out["checkpointed"]["run_s"] = time.perf_counter() - t0
+    out["checkpointed"]["peak_rss_gb_process"] = resource.getrusage(
+        resource.RUSAGE_SELF).ru_maxrss / 1e6
+    out["checkpointed"]["grad"] = float(g["nu"])
+    return out
+
+
+def _timed(f, *args, reps=3):
+    jax.block_until_ready(f(*args))  # compile + warm
+    best = np.inf
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        jax.block_until_ready(f(*args))
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def speed(quick: bool) -> dict:
+    nx, n_steps = (20, 20) if quick else (50, 100)
+    fn, th = scene_function("tgv", wrt=("nu",), nx=nx, n_steps=n_steps)
+    fwd = jax.jit(lambda t: kinetic_energy(fn(t)[0]))
+    grad = jax.jit(jax.value_and_grad(lambda t: kinetic_energy(fn(t)[0])))
+    tf, tg = _timed(fwd, th), _timed(grad, th)
+    return {"scene": "tgv", "nx": nx, "n_steps": n_steps, "forward_s": tf, "value_and_grad_s": tg,
+            "ratio": tg / tf}
+
+
+def ensembles(quick: bool) -> dict:
+    nx, n_steps, b = (16, 10, 4) if quick else (30, 50, 8)
+    fn, th = scene_function("tgv", wrt=("nu",), nx=nx, n_steps=n_steps)
+    f1 = jax.jit(lambda t: kinetic_energy(fn(t)[0]))
+    nus = jnp.linspace(0.005, 0.02, b)
+    t_single = sum(_timed(f1, {"nu": nu}, reps=1) for nu in nus)
+    fb = ensemble(lambda s: kinetic_energy(fn(s)[0]), devices=jax.devices()[:1])
+    t_batch = _timed(fb, {"nu": nus}, reps=1)
+    return {"scene": "tgv", "nx": nx, "n_steps": n_steps, "batch": b,
+            "separate_total_s": t_single, "vmapped_total_s": t_batch,
+            "per_member_separate_s": t_single / b, "per_member_vmapped_s": t_batch / b,
+            "vmapped_over_separate": t_batch / t_single}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="reduced sizes (the test suite's run)")
+    ap.add_argument("--only", choices=("check", "memory", "speed", "ensemble"))
+    ap.add_argument("--out", default=None, help="results folder (default benchmarks/results)")
+    a = ap.parse_args(argv)
+    kw = {} if a.out is None else {"out_dir": a.out}
+    paths = []
+    if a.only in (None, "check"):
+        rows = gradient_checks(a.quick)
+        for r in rows:
+            print(f"{r['check']}: grad {r['grad']:.10g} fd {r['fd']:.10g} rel {r['rel_error']:.2e}")
+        paths.append(write_json("gradient_check.json", {"fd_relative_step": 1e-4, "checks": rows},
+                                **kw))
+    res = {}
+    if a.only in (None, "memory"):
+        res["memory"] = memory(a.quick)
+        print("memory", res["memory"])
+    if a.only in (None, "speed"):
+        res["speed"] = speed(a.quick)
+        print("speed", res["speed"])
+    if a.only in (None, "ensemble"):
+        res["ensemble"] = ensembles(a.quick)
+        print("ensemble", res["ensemble"])
+    if res:
+        paths.append(write_json("gradients.json" if a.only is None else f"gradients_{a.only}.json",
+                                res, **kw))
+    return paths
+
+
+if __name__ == "__main__":
+    main()

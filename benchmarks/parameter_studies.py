@@ -1,0 +1,180 @@
+"""Gradient-based parameter studies with optax (issue: differentiable runs).
+
+    python benchmarks/parameter_studies.py [--quick] [--only viscosity|shift_c]
+
+(a) viscosity: recover nu of a ``tgv`` run from its kinetic-energy history.  The target
+    history comes from a run at nu = 0.01 (Re = 100); the fit starts at 2x that and
+    minimises ``mean_t (KE(t; nu) / KE_target(t) - 1)^2`` over log(nu) with Adam.
+(b) shift_c: tune Xu's C on ``tg-transport`` (with Φ correction) at the reversal time
+    (maximum deformation, where shifting matters; at the end of the reversal an
+    unshifted run is back on its lattice).  Objective, both terms dimensionless:
+    ``J(C) = <(V_s(t) / V_s(0) - 1)^2 + mean_i (n_i / n_0 - 1)^2>`` (``<>``: mean over the
+    steps of the second half of the way to the reversal time) with ``V_s`` the smoothed
+    phase-1 volume (``H_eps(-Phi)``, eps = dx) and ``n_i = sum_j V_j W_ij`` the particle
+    number density (uniformity penalty: clumping without enough shifting, disorder with
+    too much).  Adam over log(C) from C = 0.01; a grid scan of J is drawn beside the path.
+
+Writes benchmarks/results/parameter_studies.json and parameter_studies.png.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _common import RESULTS, write_json  # noqa: E402
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+jax.config.update("jax_enable_x64", True)
+from isph_jax import build_scene  # noqa: E402
+from isph_jax.differentiable import (fit, neighbor_overflow, scene_function,  # noqa: E402
+                                     smoothed_phase_volume)
+from isph_jax.kernels import make_kernel  # noqa: E402
+from isph_jax.operators import pair_geometry  # noqa: E402
+
+
+def kinetic_energy(s):
+    return 0.5 * jnp.sum(jnp.where(s.fluid, s.volume * jnp.sum(s.v**2, axis=1), 0.0))
+
+
+def viscosity_study(quick: bool) -> dict:
+    nx, n_steps, iters = (16, 20, 15) if quick else (30, 80, 40)
+    nu_true = 0.01
+    fn, _ = scene_function("tgv", wrt=("nu",), nx=nx, n_steps=n_steps,
+                           observe=lambda s: {"ke": kinetic_energy(s)})
+    target = jax.jit(fn)({"nu": jnp.asarray(nu_true)})[1]["ke"]
+
+    def loss(th):
+        ke = fn({"nu": jnp.exp(th["log_nu"])})[1]["ke"]
+        return jnp.mean((ke / target - 1.0) ** 2)
+
+    t0 = time.perf_counter()
+    th, hist = fit(loss, {"log_nu": jnp.log(2 * nu_true)}, optimizer=optax.adam(optax.cosine_decay_schedule(0.1, iters)), steps=iters)
+    nu_fit = float(np.exp(th["log_nu"]))
+    return {"scene": "tgv", "nx": nx, "n_steps": n_steps, "nu_true": nu_true,
+            "nu_start": 2 * nu_true, "nu_recovered": nu_fit,
+            "nu_rel_error": abs(nu_fit / nu_true - 1), "iterations": iters,
+            "loss": hist["loss"], "nu_path": [float(np.exp(t["log_nu"])) for t in hist["theta"]],
+            "wall_s": time.perf_counter() - t0, "optimizer": "adam(cosine decay from 0.1) on log(nu)"}
+
+
+def shift_study(quick: bool) -> dict:
+    nx, steps, iters = (20, 40, 8) if quick else (30, 100, 30)
+    kw = dict(nx=nx, dt=0.5 / steps, steps=steps)  # reversal time 0.5 as the defaults
+    setup, _ = build_scene("tg-transport", **kw)
+    dx = 1.0 / nx
+    kernel = make_kernel("quintic", h=dx)
+    w0, n0 = float(kernel.w(0.0)), kernel.lattice_sum(dx)
+    v0 = float(smoothed_phase_volume(setup.state, eps=dx))
+
+    def observe(s):
+        p = pair_geometry(s.x, s.nbrs.idx, domain=setup.neighbors.domain, kernel=kernel)
+        n = jnp.sum(p.w * s.volume[p.j], axis=1) + w0 * s.volume
+        return {"vol": (smoothed_phase_volume(s, eps=dx) / v0 - 1.0) ** 2,
+                "unif": jnp.mean((n / n0 - 1.0) ** 2)}
+
+    fn, _ = scene_function("tg-transport", wrt=("shift_c",), n_steps=steps, capacity_factor=2.5,
+                           observe=observe, **kw)
+
+    def terms(c):
+        # averaged over the second half of the way to the reversal: a single instant of
+        # a disordered particle system is a rugged function of C, its time mean is not
+        s, h = fn({"shift_c": c})
+        half = steps // 2
+        return jnp.mean(h["vol"][half:]), jnp.mean(h["unif"][half:]), s
+
+    def loss(th):
+        a, b, _ = terms(jnp.exp(th["log_c"]))
+        return a + b
+
+    grid = np.geomspace(0.005, 0.32, 7 if quick else 13)
+    fterms = jax.jit(terms)
+    scan = []
+    for c in grid:
+        a, b, s = fterms(c)
+        scan.append({"C": float(c), "volume_term": float(a), "uniformity_term": float(b),
+                     "J": float(a + b), "overflow": neighbor_overflow(s)})
+    t0 = time.perf_counter()
+    th, hist = fit(loss, {"log_c": jnp.log(0.01)}, optimizer=optax.adam(optax.cosine_decay_schedule(0.2, iters)), steps=iters)
+    c_fit = float(np.exp(th["log_c"]))
+    a, b, s = fterms(c_fit)
+    return {"scene": "tg-transport", "nx": nx, "steps_to_reversal": steps, "dt": kw["dt"],
+            "objective": "(V_s(t)/V_s(0) - 1)^2 + mean((n_i/n_0 - 1)^2), averaged over the "
+                         "second half of the steps to the reversal time",
+            "C_start": 0.01, "C_optimum": c_fit, "J_optimum": float(a + b),
+            "volume_term": float(a), "uniformity_term": float(b),
+            "overflow_at_optimum": neighbor_overflow(s), "paper_range": [0.01, 0.1],
+            "loss": hist["loss"], "C_path": [float(np.exp(t["log_c"])) for t in hist["theta"]],
+            "grid": scan, "wall_s": time.perf_counter() - t0,
+            "optimizer": "adam(cosine decay from 0.2) on log(C)"}
+
+
+def figure(res: dict, path: str) -> str:
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
+    if "viscosity" in res:
+        r = res["viscosity"]
+        ax[0].semilogy(r["loss"], "o-", ms=3)
+        ax[0].set(xlabel="Adam iteration", ylabel="loss",
+                  title=f"(a) tgv nx={r['nx']}: nu {r['nu_start']:g} -> {r['nu_recovered']:.5g} "
+                        f"(true {r['nu_true']:g})")
+        ax2 = ax[0].twinx()
+        ax2.plot(r["nu_path"], "r-", lw=1)
+        ax2.axhline(r["nu_true"], color="r", ls=":")
+        ax2.set_ylabel("nu", color="r")
+    if "shift_c" in res:
+        r = res["shift_c"]
+        ax[1].semilogy(r["loss"], "o-", ms=3)
+        ax[1].set(xlabel="Adam iteration", ylabel="J",
+                  title=f"(b) tg-transport nx={r['nx']}: C -> {r['C_optimum']:.3g}")
+        g = r["grid"]
+        cs = [p["C"] for p in g]
+        ax[2].loglog(cs, [p["J"] for p in g], "k.-", label="J (grid scan)")
+        ax[2].loglog(cs, [p["volume_term"] for p in g], "b:", label="volume term")
+        ax[2].loglog(cs, [p["uniformity_term"] for p in g], "g:", label="uniformity term")
+        ax[2].plot(r["C_path"], r["loss"], "r.-", ms=4, lw=0.8, label="Adam path")
+        ax[2].axvspan(*r["paper_range"], color="0.9", label="paper's range")
+        ax[2].set(xlabel="C", ylabel="objective", title="(b) objective against C")
+        ax[2].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--only", choices=("viscosity", "shift_c"))
+    ap.add_argument("--out", default=RESULTS)
+    a = ap.parse_args(argv)
+    res = {}
+    if a.only in (None, "viscosity"):
+        res["viscosity"] = viscosity_study(a.quick)
+        r = res["viscosity"]
+        print(f"viscosity: {r['nu_start']} -> {r['nu_recovered']:.6g} (true {r['nu_true']}), "
+              f"loss {r['loss'][0]:.3g} -> {r['loss'][-1]:.3g}, {r['wall_s']:.0f} s")
+    if a.only in (None, "shift_c"):
+        res["shift_c"] = shift_study(a.quick)
+        r = res["shift_c"]
+        print(f"shift_c: 0.01 -> {r['C_optimum']:.4g}, J {r['loss'][0]:.3g} -> {r['J_optimum']:.3g}, "
+              f"{r['wall_s']:.0f} s")
+    os.makedirs(a.out, exist_ok=True)
+    suffix = "" if a.only is None else f"_{a.only}"
+    paths = [write_json(f"parameter_studies{suffix}.json", res, out_dir=a.out),
+             figure(res, os.path.join(a.out, f"parameter_studies{suffix}.png"))]
+    return paths
+
+
+if __name__ == "__main__":
+    main()
