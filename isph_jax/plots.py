@@ -3,13 +3,19 @@ a zoom on the final interface, and the V_n(t) / E_V(t) curves.  Each function wr
 PNG and returns its path; none keeps global figure state."""
 from __future__ import annotations
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from .metrics import accumulated_volume_error
 
-from .metrics import accumulated_volume_error  # noqa: E402
+
+def _subplots(*grid, figsize):
+    """``pyplot.subplots`` without pyplot: a Figure that is not registered with any
+    backend (so library figures never switch a notebook's backend or leak memory)
+    and is saved with the Agg canvas."""
+    fig = Figure(figsize=figsize, layout="constrained")
+    axes = fig.subplots(*grid)
+    return fig, axes
 
 __all__ = ["snapshots", "interface_zoom", "volume_history"]
 
@@ -37,7 +43,7 @@ def snapshots(frames, *, curves, titles, fluid, path, suptitle="", periodic=True
 
     frames: list of dicts with ``x`` (N, 2) and ``phi`` (N,); curves: list of (M, 2)."""
     n = len(frames)
-    fig, axes = plt.subplots(1, n, figsize=(3.3 * n, 3.6), constrained_layout=True)
+    fig, axes = _subplots(1, n, figsize=(3.3 * n, 3.6))
     size = max(0.3, 2.0e4 / max(int(np.sum(fluid)), 1) * 0.25)
     curves = [None] * n if curves is None else curves
     for ax, fr, cu, ti in zip(np.atleast_1d(axes), frames, curves, titles):
@@ -52,7 +58,6 @@ def snapshots(frames, *, curves, titles, fluid, path, suptitle="", periodic=True
         ax.set_yticks([0, 0.5, 1])
     fig.suptitle(suptitle, fontsize=9)
     fig.savefig(path, dpi=150)
-    plt.close(fig)
     return path
 
 
@@ -61,7 +66,7 @@ def interface_zoom(frame, *, curve, fluid, center, radius, dx, path, title="", w
     width = 12 * dx if width is None else width
     cx = center[0] + radius * np.cos(np.pi / 4)
     cy = center[1] + radius * np.sin(np.pi / 4)
-    fig, ax = plt.subplots(figsize=(4.4, 4.4), constrained_layout=True)
+    fig, ax = _subplots(figsize=(4.4, 4.4))
     x = np.asarray(frame["x"])[fluid]
     sel = (np.abs(x[:, 0] - cx) < width) & (np.abs(x[:, 1] - cy) < width)
     sub = {"x": x[sel], "phi": np.asarray(frame["phi"])[fluid][sel]}
@@ -74,7 +79,6 @@ def interface_zoom(frame, *, curve, fluid, center, radius, dx, path, title="", w
     ax.legend(loc="lower left", fontsize=8)
     ax.set_title(title, fontsize=8)
     fig.savefig(path, dpi=150)
-    plt.close(fig)
     return path
 
 
@@ -84,7 +88,7 @@ def volume_history(volume1, *, dt, t_reverse, path, title=""):
     vn = vol / vol[0]
     t = np.arange(vn.size) * dt
     ev = accumulated_volume_error(vn, dt)
-    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.4), constrained_layout=True)
+    fig, (a, b) = _subplots(1, 2, figsize=(9, 3.4))
     a.plot(t, vn, "k-", lw=1)
     a.axhline(1.0, color="gray", ls="--", lw=1)
     if t_reverse is not None:
@@ -96,13 +100,12 @@ def volume_history(volume1, *, dt, t_reverse, path, title=""):
     b.set_ylabel("$E_V(t)$")
     fig.suptitle(title, fontsize=9)
     fig.savefig(path, dpi=150)
-    plt.close(fig)
     return path
 
 
 def error_history(series: dict, *, dt, path, title="", ylabel="relative L1 velocity error"):
     """Error against time, one line per named series (each (T,) over steps 0..T-1)."""
-    fig, ax = plt.subplots(figsize=(5, 3.6), constrained_layout=True)
+    fig, ax = _subplots(figsize=(5, 3.6))
     for name, y in series.items():
         y = np.asarray(y)
         ax.plot(np.arange(y.size) * dt, y, label=name)
@@ -112,7 +115,6 @@ def error_history(series: dict, *, dt, path, title="", ylabel="relative L1 veloc
     ax.legend()
     ax.set_title(title, fontsize=9)
     fig.savefig(path, dpi=150)
-    plt.close(fig)
     return path
 
 
@@ -120,20 +122,19 @@ def speed_map(frame, *, path, title="", fluid=None):
     """Particles coloured by speed |v|."""
     x, v = np.asarray(frame["x"]), np.asarray(frame["v"])
     fluid = np.ones(len(x), bool) if fluid is None else fluid
-    fig, ax = plt.subplots(figsize=(4.6, 4), constrained_layout=True)
+    fig, ax = _subplots(figsize=(4.6, 4))
     sc = ax.scatter(x[fluid, 0], x[fluid, 1], c=np.linalg.norm(v[fluid], axis=1), s=2,
                     cmap="viridis", linewidths=0, rasterized=True)
     fig.colorbar(sc, ax=ax, label="|v|")
     ax.set_aspect("equal")
     ax.set_title(title, fontsize=9)
     fig.savefig(path, dpi=150)
-    plt.close(fig)
     return path
 
 
 def centrelines(s, u_line, v_line, ref, *, path, title=""):
     """u(0.5, y) and v(x, 0.5) from the particles against reference points (Ghia 1982)."""
-    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 4), constrained_layout=True)
+    fig, (a, b) = _subplots(1, 2, figsize=(9, 4))
     a.plot(u_line, s, "b-", label="isph-jax")
     a.plot(ref["u"], ref["y"], "ko", mfc="none", label="Ghia et al. 1982")
     a.set_xlabel("u(0.5, y)")
@@ -145,5 +146,4 @@ def centrelines(s, u_line, v_line, ref, *, path, title=""):
     b.set_ylabel("v(x, 0.5)")
     fig.suptitle(title, fontsize=9)
     fig.savefig(path, dpi=150)
-    plt.close(fig)
     return path
