@@ -9,16 +9,20 @@
     (maximum deformation, where shifting matters; at the end of the reversal an
     unshifted run is back on its lattice).  Objective, both terms dimensionless:
     ``J(C) = <(V_s(t) / V_s(0) - 1)^2 + mean_i (n_i / n_0 - 1)^2>`` (``<>``: mean over the
-    steps of the second half of the way to the reversal time) with ``V_s`` the smoothed
+    last 10 steps before the reversal time, through which alone it is differentiated:
+    ``grad_window``) with ``V_s`` the smoothed
     phase-1 volume (``H_eps(-Phi)``, eps = dx) and ``n_i = sum_j V_j W_ij`` the particle
     number density (uniformity penalty: clumping without enough shifting, disorder with
-    too much).  Adam over log(C) from C = 0.01; a grid scan of J is drawn beside the path.
+    too much).  Adam over log(C) from C = 0.01; a grid scan of J, with the
+    local gradient at each grid point, is drawn beside the path (the JSON records where
+    its sign follows the grid's trend).
 
 Writes benchmarks/results/parameter_studies.json and parameter_studies.png.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -49,9 +53,12 @@ def kinetic_energy(s):
 
 
 def viscosity_study(quick: bool) -> dict:
-    nx, n_steps, iters = (16, 20, 15) if quick else (30, 80, 40)
+    # dt is fixed below the explicit viscous limit 0.125 h^2 / nu for every nu the fit
+    # can visit (up to 0.05); the scene's automatic dt is chosen for the built nu only,
+    # and an unstable run has a meaningless gradient
+    nx, dt, n_steps, iters = (16, 0.01, 20, 15) if quick else (30, 0.0025, 100, 40)
     nu_true = 0.01
-    fn, _ = scene_function("tgv", wrt=("nu",), nx=nx, n_steps=n_steps,
+    fn, _ = scene_function("tgv", wrt=("nu",), nx=nx, n_steps=n_steps, dt=dt,
                            observe=lambda s: {"ke": kinetic_energy(s)})
     target = jax.jit(fn)({"nu": jnp.asarray(nu_true)})[1]["ke"]
 
@@ -60,13 +67,16 @@ def viscosity_study(quick: bool) -> dict:
         return jnp.mean((ke / target - 1.0) ** 2)
 
     t0 = time.perf_counter()
-    th, hist = fit(loss, {"log_nu": jnp.log(2 * nu_true)}, optimizer=optax.adam(optax.cosine_decay_schedule(0.1, iters)), steps=iters)
+    th, hist = fit(loss, {"log_nu": jnp.log(2 * nu_true)}, optimizer=optax.adam(optax.cosine_decay_schedule(0.1, iters), b1=0.5), steps=iters)
     nu_fit = float(np.exp(th["log_nu"]))
-    return {"scene": "tgv", "nx": nx, "n_steps": n_steps, "nu_true": nu_true,
+    return {"scene": "tgv", "nx": nx, "dt": dt, "n_steps": n_steps, "nu_true": nu_true,
             "nu_start": 2 * nu_true, "nu_recovered": nu_fit,
             "nu_rel_error": abs(nu_fit / nu_true - 1), "iterations": iters,
             "loss": hist["loss"], "nu_path": [float(np.exp(t["log_nu"])) for t in hist["theta"]],
-            "wall_s": time.perf_counter() - t0, "optimizer": "adam(cosine decay from 0.1) on log(nu)"}
+            "wall_s": time.perf_counter() - t0, "optimizer": "adam(cosine decay from 0.1, b1=0.5) on log(nu)"}
+
+
+C_START = 0.01  # the paper's lower bound
 
 
 def shift_study(quick: bool) -> dict:
@@ -84,15 +94,17 @@ def shift_study(quick: bool) -> dict:
         return {"vol": (smoothed_phase_volume(s, eps=dx) / v0 - 1.0) ** 2,
                 "unif": jnp.mean((n / n0 - 1.0) ** 2)}
 
+    window = 10
     fn, _ = scene_function("tg-transport", wrt=("shift_c",), n_steps=steps, capacity_factor=2.5,
-                           observe=observe, **kw)
+                           observe=observe, grad_window=window, **kw)
 
     def terms(c):
-        # averaged over the second half of the way to the reversal: a single instant of
-        # a disordered particle system is a rugged function of C, its time mean is not
+        # over the last `window` steps before the reversal, differentiated through those
+        # steps only (grad_window): full-horizon gradients through 100 steps of shifting
+        # in a clumping particle system explode (|dJ/dlogC| 1e7-1e9, up to 1e177 where
+        # the shifting is unstable: measured with an earlier version of this study)
         s, h = fn({"shift_c": c})
-        half = steps // 2
-        return jnp.mean(h["vol"][half:]), jnp.mean(h["unif"][half:]), s
+        return jnp.mean(h["vol"][-window:]), jnp.mean(h["unif"][-window:]), s
 
     def loss(th):
         a, b, _ = terms(jnp.exp(th["log_c"]))
@@ -100,19 +112,27 @@ def shift_study(quick: bool) -> dict:
 
     grid = np.geomspace(0.005, 0.32, 7 if quick else 13)
     fterms = jax.jit(terms)
+    dloss = jax.jit(jax.grad(loss))
     scan = []
     for c in grid:
         a, b, s = fterms(c)
         scan.append({"C": float(c), "volume_term": float(a), "uniformity_term": float(b),
-                     "J": float(a + b), "overflow": neighbor_overflow(s)})
+                     "J": float(a + b), "dJ_dlogC": float(dloss({"log_c": jnp.log(c)})["log_c"]),
+                     "overflow": neighbor_overflow(s)})
+    # does the local gradient follow the trend of the grid?  sign of dJ/dlogC against the
+    # secant slope through the neighbouring grid points
+    js, gs = np.log([p["J"] for p in scan]), [p["dJ_dlogC"] for p in scan]
+    agree = [bool(np.sign(gs[i]) == np.sign(js[i + 1] - js[i - 1])) for i in range(1, len(js) - 1)]
     t0 = time.perf_counter()
-    th, hist = fit(loss, {"log_c": jnp.log(0.01)}, optimizer=optax.adam(optax.cosine_decay_schedule(0.2, iters)), steps=iters)
+    th, hist = fit(loss, {"log_c": jnp.log(C_START)},
+                   optimizer=optax.adam(optax.cosine_decay_schedule(0.2, iters)), steps=iters)
     c_fit = float(np.exp(th["log_c"]))
     a, b, s = fterms(c_fit)
     return {"scene": "tg-transport", "nx": nx, "steps_to_reversal": steps, "dt": kw["dt"],
             "objective": "(V_s(t)/V_s(0) - 1)^2 + mean((n_i/n_0 - 1)^2), averaged over the "
-                         "second half of the steps to the reversal time",
-            "C_start": 0.01, "C_optimum": c_fit, "J_optimum": float(a + b),
+                         f"last {window} steps to the reversal time (grad_window={window})",
+            "C_start": C_START, "C_optimum": c_fit,
+            "gradient_sign_agrees_with_grid_trend": agree, "J_optimum": float(a + b),
             "volume_term": float(a), "uniformity_term": float(b),
             "overflow_at_optimum": neighbor_overflow(s), "paper_range": [0.01, 0.1],
             "loss": hist["loss"], "C_path": [float(np.exp(t["log_c"])) for t in hist["theta"]],
@@ -167,13 +187,16 @@ def main(argv=None):
     if a.only in (None, "shift_c"):
         res["shift_c"] = shift_study(a.quick)
         r = res["shift_c"]
-        print(f"shift_c: 0.01 -> {r['C_optimum']:.4g}, J {r['loss'][0]:.3g} -> {r['J_optimum']:.3g}, "
+        print(f"shift_c: {r['C_start']} -> {r['C_optimum']:.4g}, J {r['loss'][0]:.3g} -> {r['J_optimum']:.3g}, "
               f"{r['wall_s']:.0f} s")
     os.makedirs(a.out, exist_ok=True)
-    suffix = "" if a.only is None else f"_{a.only}"
-    paths = [write_json(f"parameter_studies{suffix}.json", res, out_dir=a.out),
-             figure(res, os.path.join(a.out, f"parameter_studies{suffix}.png"))]
-    return paths
+    path = os.path.join(a.out, "parameter_studies.json")
+    if a.only is not None and os.path.exists(path):  # one study re-run: keep the other
+        with open(path) as f:
+            old = json.load(f)
+        res = {**{k: old[k] for k in ("viscosity", "shift_c") if k in old}, **res}
+    return [write_json("parameter_studies.json", res, out_dir=a.out),
+            figure(res, os.path.join(a.out, "parameter_studies.png"))]
 
 
 if __name__ == "__main__":

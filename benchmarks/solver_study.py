@@ -12,6 +12,7 @@ Writes under benchmarks/results/:
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import sys
@@ -29,7 +30,7 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from isph_jax import build_scene, run_scene, simulate  # noqa: E402
+from isph_jax import SimulationError, build_scene, run_scene, simulate  # noqa: E402
 from isph_jax.stages import chain  # noqa: E402
 
 TGV_KEYS = ("n_particles", "steps_total", "dt", "vel_l1_error", "umax_rel_error", "ke_rel_error",
@@ -124,21 +125,44 @@ def tgv(out_dir, quick):
     write_json("tgv.json", {"rows": rows, "order_xu": order, "split": split}, out_dir)
 
 
-def cavity(out_dir, quick):
-    cases = [(100, 20, 5.0)] if quick else [(100, 50, 30.0), (1000, 50, 40.0)]
+CAVITY_CASES = [  # (re, nx, t_end, overrides of the scene defaults)
+    (100, 50, 30.0, {}),
+    (100, 50, 30.0, {"pressure_gradient": "difference"}),
+    (100, 50, 30.0, {"pressure_gradient": "difference", "density_relaxation": 0.0}),
+    (1000, 50, 40.0, {}),
+    (1000, 100, 40.0, {}),
+]
+
+
+def cavity(out_dir, quick, select=None):
+    """``select``: (re, nx) to run only those cases; rows of other cases already in
+    cavity.json are kept (the nx = 100, Re = 1000 case alone takes most of an hour)."""
+    cases = [(100, 20, 5.0, {})] if quick else [
+        c for c in CAVITY_CASES if select is None or (c[0], c[1]) == select]
+    path = os.path.join(out_dir, "cavity.json")
     rows = []
-    for re, nx, t_end in cases:
+    if select is not None and os.path.exists(path):
+        with open(path) as f:
+            rows = [r for r in json.load(f).get("rows", [])
+                    if (r.get("re"), r.get("n_fluid")) != (select[0], select[1] ** 2)]
+    for re, nx, t_end, over in cases:
+        label = "_".join(f"{k}-{v}" for k, v in over.items())
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            _, m = run_scene("cavity", re=re, nx=nx, t_end=t_end, out=tmp)
+            try:
+                _, m = run_scene("cavity", re=re, nx=nx, t_end=t_end, out=tmp, **over)
+            except SimulationError as e:
+                m = {"status": "failed", "scene": "cavity", "re": re, "n_fluid": nx * nx,
+                     "error": str(e), "figures": [], "params": None}
             m["total_s"] = time.perf_counter() - t0
             d = os.path.join(out_dir, "cavity")
             os.makedirs(d, exist_ok=True)
             for f in m["figures"]:
-                shutil.copy(os.path.join(tmp, f), os.path.join(d, f"re{int(re)}_nx{nx}_{f}"))
+                shutil.copy(os.path.join(tmp, f),
+                            os.path.join(d, f"re{int(re)}_nx{nx}{'_' + label if label else ''}_{f}"))
         m.pop("params")
-        rows.append(m)
-        print("cavity", m, flush=True)
+        rows.append({"overrides": over, **m})
+        print("cavity", rows[-1], flush=True)
         write_json("cavity.json", {"rows": rows}, out_dir)  # after each case: runs are long
 
 
@@ -163,9 +187,13 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=RESULTS)
     ap.add_argument("--only", choices=("tgv", "cavity", "two-phase"), default=None)
+    ap.add_argument("--cavity-case", nargs=2, type=int, metavar=("RE", "NX"),
+                    help="run only this cavity case (keeps the other rows of cavity.json)")
     a = ap.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
-    for name, fn in (("tgv", tgv), ("cavity", cavity), ("two-phase", two_phase)):
+    sel = None if a.cavity_case is None else tuple(a.cavity_case)
+    for name, fn in (("tgv", tgv), ("cavity", lambda o, q: cavity(o, q, sel)),
+                     ("two-phase", two_phase)):
         if a.only in (None, name):
             fn(a.out, a.quick)
 

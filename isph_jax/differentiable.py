@@ -70,7 +70,7 @@ def rollout(step: Callable[[State], State], state: State, *, n_steps: int,
 def scene_function(name: str, *, wrt: tuple[str, ...], n_steps: int | None = None,
                    observe: Callable[[State], dict] | None = None,
                    checkpoint_every: int | None = None, capacity_factor: float = 1.0,
-                   **params):
+                   grad_window: int | None = None, **params):
     """A scene as a function of its continuous parameters.
 
     ``wrt``: names among the scene's ``Setup.differentiable`` (e.g. ``nu``, ``shift_c``,
@@ -79,6 +79,15 @@ def scene_function(name: str, *, wrt: tuple[str, ...], n_steps: int | None = Non
     of the concrete build.  Returns ``(fn, theta0)``: ``fn(theta) -> (final_state,
     history)`` with ``theta`` a dict over ``wrt`` (``theta0``: the built values).
     Compose with ``jax.grad``, ``jax.jit``, ``jax.vmap`` as usual.
+
+    ``grad_window = W``: truncated differentiation: the state entering the last ``W``
+    steps (and the history before them) is a constant of the differentiation, so the
+    gradient is that of the last ``W`` steps only.  Through shifting dynamics in a
+    disordered (clumping) particle system the full-horizon sensitivities grow
+    exponentially with the number of steps (``benchmarks/parameter_studies.py``
+    measured ``|dJ/dlog C|`` of 1e7-1e9 over 100 tg-transport steps, up to 1e177 where
+    the shifting itself goes unstable); a short window keeps them meaningful, at the
+    price of ignoring how earlier steps depend on the parameters.
 
     The neighbour list cannot grow inside a traced run: ``capacity_factor`` (>= 1)
     allocates that many times the initial capacity; check the result with
@@ -99,12 +108,25 @@ def scene_function(name: str, *, wrt: tuple[str, ...], n_steps: int | None = Non
         extra = int((capacity_factor - 1.0) * nbrs.max_occupancy) + 1
         nbrs = setup.neighbors.allocate(setup.state.x, extra_capacity=extra)
 
+    if grad_window is not None and not 1 <= grad_window <= n:
+        raise ParameterError(f"grad_window: must be in [1, n_steps={n}], got {grad_window}")
+    scanned = n if grad_window is None else grad_window
+    if checkpoint_every is not None and (checkpoint_every < 1 or scanned % checkpoint_every):
+        raise ParameterError(f"checkpoint_every: must divide the {scanned} differentiated "
+                             f"steps, got {checkpoint_every}")
+
     def fn(theta):
         state, step = setup.make(theta)
         if nbrs is not None:
             state = state.replace(nbrs=nbrs)
-        return rollout(step, state, n_steps=n, observe=observe,
-                       checkpoint_every=checkpoint_every)
+        if grad_window is None or grad_window == n:
+            return rollout(step, state, n_steps=n, observe=observe,
+                           checkpoint_every=checkpoint_every)
+        head, h1 = jax.lax.stop_gradient(rollout(step, state, n_steps=n - grad_window,
+                                                 observe=observe))
+        final, h2 = rollout(step, head, n_steps=grad_window, observe=observe,
+                            checkpoint_every=checkpoint_every)
+        return final, jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), h1, h2)
 
     return fn, theta0
 

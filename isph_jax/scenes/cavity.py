@@ -7,10 +7,17 @@ velocity seen by the fluid is extrapolated (Adami et al. 2012, :mod:`isph_jax.wa
 earlier once the kinetic energy changes by less than ``steady_tol`` (relative) over one
 time unit, checked after every saved chunk.
 
-The PPE carries the density-invariance source by default (``density_relaxation =
-0.05``; 0 is the paper's divergence-only PPE): measured at Re = 100, nx = 50, it halves
-the error against Ghia (RMS 0.021 -> 0.010 on both profiles) and reaches the steady
-state at t = 8.5 instead of 18 (``python benchmarks/solver_study.py --only cavity``).
+Two departures from the paper's projection, both measured at Re = 100, nx = 50 (RMS
+difference from Ghia, u / v): the PPE carries the density-invariance source
+(``density_relaxation = 0.05``; 0 is the paper's divergence-only PPE): 0.021 / 0.021
+-> 0.010 / 0.010, steady at t = 8.5 instead of 18; and the pressure gradient is the
+momentum-conserving symmetric form (``pressure_gradient = "symmetric"``, with the
+pressure offset to a zero minimum): 0.0051 / 0.0038, and the only form with which
+Re = 1000 runs at all (with the difference form nx = 30 blows up at t ~ 3.3, two
+particles collapsing onto one another near the lid; with the symmetric form nx = 50
+is steady at t = 27).  The Taylor–Green vortex keeps the paper's difference form: the
+symmetric one (whose offset pressure adds a regularising, dissipative force) makes its
+L1 error 10 % instead of 1.7 % at nx = 50.
 """
 from __future__ import annotations
 
@@ -38,7 +45,8 @@ PARAMS = [
     Param("t_end", float, 30.0, "end time (upper bound; see steady_tol)", 0.0, 1000.0, low_open=True),
     Param("steady_tol", float, 1e-3, "stop when KE changes less than this over one time unit",
           0.0, 1.0),
-    *solver_params(nx=50, save_every=100, density_relaxation=0.05),
+    *solver_params(nx=50, save_every=100, density_relaxation=0.05,
+                   pressure_gradient="symmetric"),
 ]
 
 

@@ -17,7 +17,8 @@ __all__ = ["solver_params", "isph_chain", "stable_dt", "cg_metrics"]
 
 
 def solver_params(*, nx: int, dtype: str = "float64", save_every: int = 50,
-                  density_relaxation: float = 0.0) -> list[Param]:
+                  density_relaxation: float = 0.0,
+                  pressure_gradient: str = "difference") -> list[Param]:
     """Parameters every ISPH flow scene takes."""
     return [
         Param("nx", int, nx, "particles per side of the unit square", 8, 1000),
@@ -31,7 +32,7 @@ def solver_params(*, nx: int, dtype: str = "float64", save_every: int = 50,
         Param("density_relaxation", float, density_relaxation,
               "alpha of the density-invariance PPE source (0: the paper's divergence-only PPE)",
               0.0, 1.0),
-        Param("pressure_gradient", str, "difference",
+        Param("pressure_gradient", str, pressure_gradient,
               "pressure gradient in (3.4): the paper's difference form (2.6) or the "
               "momentum-conserving symmetric form", choices=("difference", "symmetric")),
         Param("cg_tol", float, 1e-6, "CG relative residual tolerance", 0.0, 0.1, low_open=True),
