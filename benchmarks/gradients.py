@@ -12,6 +12,7 @@ output and temporary bytes: what the run needs at its peak), for ``n_steps`` ste
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import resource
 import sys
@@ -22,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _common import write_json  # noqa: E402
+from _common import RESULTS, write_json  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 from isph_jax import build_scene  # noqa: E402
@@ -75,7 +76,7 @@ def _memory_bytes(compiled) -> dict:
 
 
 def memory(quick: bool) -> dict:
-    nx, n_steps, every = (20, 100, 10) if quick else (50, 1000, 50)
+    nx, n_steps, every = (20, 100, 10) if quick else (50, 1000, 20)
     out = {"scene": "tgv", "nx": nx, "n_steps": n_steps}
     for label, ck in (("plain", None), ("checkpointed", every)):
         fn, th = scene_function("tgv", wrt=("nu",), nx=nx, n_steps=n_steps, checkpoint_every=ck)
@@ -154,8 +155,12 @@ def main(argv=None):
         res["ensemble"] = ensembles(a.quick)
         print("ensemble", res["ensemble"])
     if res:
-        paths.append(write_json("gradients.json" if a.only is None else f"gradients_{a.only}.json",
-                                res, **kw))
+        path = os.path.join(a.out or RESULTS, "gradients.json")
+        if a.only is not None and os.path.exists(path):  # one block re-run: keep the others
+            with open(path) as f:
+                old = json.load(f)
+            res = {**{k: old[k] for k in ("memory", "speed", "ensemble") if k in old}, **res}
+        paths.append(write_json("gradients.json", res, **kw))
     return paths
 
 

@@ -8,6 +8,7 @@ Writes under benchmarks/results/:
                                  error against time; per-step split (neighbours, CG, rest)
   cavity.json, cavity/*.png      lid-driven cavity against Ghia et al. (1982)
   two_phase.json, two_phase/*    the paper's two-phase cavity, with and without Φ correction
+  two_phase_viscous.json         explicit against implicit viscosity: cost per step, to t = 8
 """
 from __future__ import annotations
 
@@ -182,18 +183,36 @@ def two_phase(out_dir, quick):
     write_json("two_phase.json", {"rows": rows}, out_dir)
 
 
+def viscous_cost(out_dir, quick):
+    """Explicit against implicit viscosity in the two-phase cavity: the explicit step is
+    cheaper but limited to dt <= 0.125 h^2 / nu_max; time both per step over a short run
+    and project the cost of reaching t = 8."""
+    nx = 20 if quick else 50
+    rows = []
+    for visc, t_end in (("explicit", 0.01), ("implicit", 0.5)):
+        _, m = run_scene("two-phase-cavity", nx=nx, viscous=visc, t_end=t_end, figures=False)
+        rows.append({"viscous": visc, "dt": m["dt"], "steps_run": m["steps_total"],
+                     "ms_per_step": m["ms_per_step"], "compile_s": m["compile_s"],
+                     "steps_to_t8": round(8.0 / m["dt"]),
+                     "projected_s_to_t8": 8.0 / m["dt"] * m["ms_per_step"] / 1e3})
+        print("viscous", rows[-1], flush=True)
+    write_json("two_phase_viscous.json", {"nx": nx, "rows": rows,
+               "implicit_speedup_to_t8": rows[0]["projected_s_to_t8"] / rows[1]["projected_s_to_t8"]},
+               out_dir)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=RESULTS)
-    ap.add_argument("--only", choices=("tgv", "cavity", "two-phase"), default=None)
+    ap.add_argument("--only", choices=("tgv", "cavity", "two-phase", "viscous-cost"), default=None)
     ap.add_argument("--cavity-case", nargs=2, type=int, metavar=("RE", "NX"),
                     help="run only this cavity case (keeps the other rows of cavity.json)")
     a = ap.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
     sel = None if a.cavity_case is None else tuple(a.cavity_case)
     for name, fn in (("tgv", tgv), ("cavity", lambda o, q: cavity(o, q, sel)),
-                     ("two-phase", two_phase)):
+                     ("two-phase", two_phase), ("viscous-cost", viscous_cost)):
         if a.only in (None, name):
             fn(a.out, a.quick)
 

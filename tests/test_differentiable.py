@@ -89,6 +89,23 @@ def test_grad_wrt_initial_velocity_through_ten_solves():
     assert abs(g - fd) / abs(fd) < 1e-4, (g, fd)
 
 
+def test_grad_wrt_body_force_matches_finite_differences():
+    # a uniform body force on the periodic vortex: d(mean u_x after 10 steps)/d g_x is
+    # about the elapsed time (10 dt) plus what shifting and viscosity make of it
+    fn, th0 = scene_function("tgv", wrt=("gravity",), nx=16, n_steps=10, cg_tol=1e-12)
+
+    def mean_u(gx):
+        s = fn({"gravity": jnp.asarray([gx, 0.0])})[0]
+        return jnp.mean(s.v[:, 0])
+
+    g = float(jax.jit(jax.grad(mean_u))(0.05))
+    f = jax.jit(mean_u)
+    fd = float((f(0.05 + 1e-5) - f(0.05 - 1e-5)) / 2e-5)
+    assert abs(g - fd) / abs(fd) < 1e-4, (g, fd)
+    dt = 1.0 / 16 * 0.25
+    assert abs(g / (10 * dt) - 1) < 0.05
+
+
 def test_unknown_wrt_is_refused_before_tracing():
     with pytest.raises(ParameterError, match="wrt"):
         scene_function("tgv", wrt=("viscosity",), nx=16)

@@ -28,7 +28,8 @@ def solver_params(*, nx: int, dtype: str = "float64", save_every: int = 50,
               low_open=True),
         Param("shifting", str, "xu", "particle shifting", choices=("none", "xu")),
         Param("shift_c", float, 0.04, "Xu shifting constant C in (4.1)", 0.0, 1.0, low_open=True),
-        Param("velocity_correction", bool, False, "Taylor-correct velocity after shifting (4.3)"),
+        Param("velocity_correction", bool, False,
+              "Taylor-correct velocity and pressure after shifting (4.3)"),
         Param("density_relaxation", float, density_relaxation,
               "alpha of the density-invariance PPE source (0: the paper's divergence-only PPE)",
               0.0, 1.0),
@@ -81,7 +82,9 @@ def isph_chain(*, dt: float, domain: Domain, neighbors: Neighbors, kernel: Kerne
         if walls is not None:
             stages.append(confine(walls=walls))
         if prm["velocity_correction"]:
-            stages.append(taylor_correct("v"))
+            # the pressure is re-solved every step, so its correction only moves the CG
+            # warm start
+            stages += [taylor_correct("v"), taylor_correct("p")]
         stages += list(interface_stages)
     stages.append(advance_clock(dt=dt))
     return chain(*stages)
