@@ -26,8 +26,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _common import RESULTS, write_json  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
-from isph_jax import build_scene  # noqa: E402
-from isph_jax.differentiable import (ensemble, rollout, scene_function,  # noqa: E402
+from isph_jax.differentiable import (ensemble, neighbor_overflow, scene_function,  # noqa: E402
                                      smoothed_phase_volume)
 
 
@@ -85,6 +84,8 @@ def memory(quick: bool) -> dict:
         compiled = grad.lower(th).compile()
         out[label] = {"checkpoint_every": ck, "compile_s": time.perf_counter() - t0,
                       **_memory_bytes(compiled)}
+    # the forward run must not overflow its neighbour list (it would drop pairs)
+    out["neighbor_overflow"] = neighbor_overflow(jax.jit(fn)(th)[0])
     # run the checkpointed one for real
     t0 = time.perf_counter()
     g = compiled(th)
@@ -113,7 +114,7 @@ def speed(quick: bool) -> dict:
     grad = jax.jit(jax.value_and_grad(lambda t: kinetic_energy(fn(t)[0])))
     tf, tg = _timed(fwd, th), _timed(grad, th)
     return {"scene": "tgv", "nx": nx, "n_steps": n_steps, "forward_s": tf, "value_and_grad_s": tg,
-            "ratio": tg / tf}
+            "ratio": tg / tf, "neighbor_overflow": neighbor_overflow(jax.jit(fn)(th)[0])}
 
 
 def ensembles(quick: bool) -> dict:
@@ -124,7 +125,8 @@ def ensembles(quick: bool) -> dict:
     t_single = sum(_timed(f1, {"nu": nu}, reps=1) for nu in nus)
     fb = ensemble(lambda s: kinetic_energy(fn(s)[0]), devices=jax.devices()[:1])
     t_batch = _timed(fb, {"nu": nus}, reps=1)
-    return {"scene": "tgv", "nx": nx, "n_steps": n_steps, "batch": b,
+    overflow = any(neighbor_overflow(jax.jit(fn)({"nu": nu})[0]) for nu in nus)
+    return {"scene": "tgv", "nx": nx, "n_steps": n_steps, "batch": b, "neighbor_overflow": overflow,
             "separate_total_s": t_single, "vmapped_total_s": t_batch,
             "per_member_separate_s": t_single / b, "per_member_vmapped_s": t_batch / b,
             "vmapped_over_separate": t_batch / t_single}

@@ -69,7 +69,7 @@ def rollout(step: Callable[[State], State], state: State, *, n_steps: int,
 
 def scene_function(name: str, *, wrt: tuple[str, ...], n_steps: int | None = None,
                    observe: Callable[[State], dict] | None = None,
-                   checkpoint_every: int | None = None, capacity_factor: float = 1.0,
+                   checkpoint_every: int | None = None, capacity_factor: float = 1.5,
                    grad_window: int | None = None, **params):
     """A scene as a function of its continuous parameters.
 
@@ -90,7 +90,9 @@ def scene_function(name: str, *, wrt: tuple[str, ...], n_steps: int | None = Non
     price of ignoring how earlier steps depend on the parameters.
 
     The neighbour list cannot grow inside a traced run: ``capacity_factor`` (>= 1)
-    allocates that many times the initial capacity; check the result with
+    allocates that many times the initial (lattice) capacity.  The default 1.5 covers
+    the disorder of the ISPH scenes measured here (tgv nx = 50 needs 1.3x within 100
+    steps); check the result with
     :func:`neighbor_overflow` (outside ``jax.grad``) and raise it if needed."""
     setup, prm = build_scene(name, **params)
     unknown = [w for w in wrt if w not in setup.differentiable]
