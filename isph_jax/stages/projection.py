@@ -17,7 +17,7 @@ import jax.numpy as jnp
 
 from ..domain import Domain
 from ..linalg import solve_spd
-from ..operators import divergence, laplacian_coefficients
+from ..operators import divergence, interpolate, laplacian_coefficients
 from ..state import State
 
 
@@ -84,7 +84,7 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
         div = divergence(s.v, s.pairs, volume=s.volume)
         b = -div / dt
         if density_relaxation:
-            n_i = jnp.sum(s.pairs.w * s.volume[s.pairs.j], axis=1) + w0 * s.volume
+            n_i = interpolate(jnp.ones_like(s.volume), s.pairs, volume=s.volume, w0=w0)
             b = b + density_relaxation * (n_i / n0 - 1.0) / dt**2
         b = jnp.where(fluid, b, 0.0)
         b = b - jnp.mean(b)
