@@ -45,7 +45,7 @@ from isph_jax import build_scene  # noqa: E402
 from isph_jax.differentiable import (fit, neighbor_overflow, scene_function,  # noqa: E402
                                      smoothed_phase_volume)
 from isph_jax.kernels import make_kernel  # noqa: E402
-from isph_jax.operators import pair_geometry  # noqa: E402
+from isph_jax.operators import interpolate, pair_geometry  # noqa: E402
 
 
 def kinetic_energy(s):
@@ -90,7 +90,7 @@ def shift_study(quick: bool) -> dict:
 
     def observe(s):
         p = pair_geometry(s.x, s.nbrs.idx, domain=setup.neighbors.domain, kernel=kernel)
-        n = jnp.sum(p.w * s.volume[p.j], axis=1) + w0 * s.volume
+        n = interpolate(jnp.ones_like(s.volume), p, volume=s.volume, w0=w0)
         return {"vol": (smoothed_phase_volume(s, eps=dx) / v0 - 1.0) ** 2,
                 "unif": jnp.mean((n / n0 - 1.0) ** 2)}
 

@@ -127,8 +127,6 @@ def _build(prm: dict) -> Setup:
     n = state.n
     dt = prm["dt"] or prm["cfl"] * stable_dt(h=kernel.h, u_ref=1.0, nu_max=nu)
     n_steps = max(1, int(round(prm["t_end"] / dt)))
-    step = isph_chain(dt=dt, domain=domain, neighbors=neighbors, kernel=kernel, prm=prm, walls=walls,
-                      wall_velocity=state.v)
     ref = ghia_reference(prm["re"])
     per_unit = max(1, int(round(1.0 / dt)))
 
@@ -188,7 +186,7 @@ def _build(prm: dict) -> Setup:
                               prm={**prm, "shift_c": theta.get("shift_c", prm["shift_c"])},
                               walls=walls, wall_velocity=st.v)
 
-    setup = Setup(state=state, step=step, n_steps=n_steps, neighbors=neighbors, observe=observe,
+    setup = Setup(state=state, step=make({})[1], n_steps=n_steps, neighbors=neighbors, observe=observe,
                   summarize=summarize, figures=figures, dx=dx, dt=dt, until=until, make=make,
                   differentiable={"nu": nu, "lid_speed": 1.0, "shift_c": prm["shift_c"]})
     return setup

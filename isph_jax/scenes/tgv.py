@@ -61,7 +61,6 @@ def _build(prm: dict) -> Setup:
         p=exact_pressure(x, 0.0, nu).astype(dtype), rho=jnp.ones(n, dtype),
         mu=jnp.full(n, nu, dtype), cg_iters=jnp.asarray(0), cg_residual=jnp.asarray(0.0, dtype),
     )
-    step = isph_chain(dt=dt, domain=domain, neighbors=neighbors, kernel=kernel, prm=prm)
 
     def observe(s: State) -> dict:
         ue = exact_velocity(s.x, s.t, nu)
@@ -106,7 +105,7 @@ def _build(prm: dict) -> Setup:
         return st, isph_chain(dt=dt, domain=domain, neighbors=neighbors, kernel=kernel,
                               prm={**prm, "shift_c": c}, gravity=g)
 
-    return Setup(state=state, step=step, n_steps=n_steps, neighbors=neighbors, observe=observe,
+    return Setup(state=state, step=make({})[1], n_steps=n_steps, neighbors=neighbors, observe=observe,
                  summarize=summarize, figures=figures, dx=dx, dt=dt, make=make,
                  differentiable={"nu": nu, "shift_c": prm["shift_c"],
                                  "gravity": jnp.zeros(2, dtype)})
