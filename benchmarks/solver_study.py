@@ -1,11 +1,14 @@
 """Validation of the ISPH solver (issue: projection solver).
 
-    python benchmarks/solver_study.py [--quick] [--only tgv|cavity|two-phase]
+    python benchmarks/solver_study.py [--quick] [--only tgv|tgv-spread|cavity|two-phase|viscous-cost]
 
 Writes under benchmarks/results/:
   tgv.json, tgv_error.png        Taylor-Green vortex Re = 100 to t = 1, nx in {25, 50,
                                  100}, with and without Xu shifting; convergence order;
                                  error against time; per-step split (neighbours, CG, rest)
+  tgv_spread.json                the same run from lattices displaced by 1e-6 dx (10
+                                 seeds, float64 and float32): the chaotic spread of the
+                                 end-time errors
   cavity.json, cavity/*.png      lid-driven cavity against Ghia et al. (1982)
   two_phase.json, two_phase/*    the paper's two-phase cavity, with and without Φ correction
   two_phase_viscous.json         explicit against implicit viscosity: cost per step, to t = 8
@@ -126,6 +129,32 @@ def tgv(out_dir, quick):
     write_json("tgv.json", {"rows": rows, "order_xu": order, "split": split}, out_dir)
 
 
+def tgv_spread(out_dir, quick):
+    """How much of the end-time error is chaos: the same tgv run from lattices displaced
+    by 1e-6 dx (seeds 0..9; a change far below any modelling error), float64 and
+    float32.  The spread of the members is the resolution to which two runs (or two
+    codes) can be compared at all."""
+    nx, members = (16, 3) if quick else (50, 10)
+    t_end = 0.25 if quick else 1.0
+    rows, stats = [], {}
+    for dtype in ("float64", "float32"):
+        for seed in [None, *range(members)]:
+            kw = {} if seed is None else {"perturb": 1e-6, "seed": seed}
+            _, m = run_scene("tgv", nx=nx, t_end=t_end, dtype=dtype, figures=False, **kw)
+            row = {"dtype": dtype, "seed": seed, "perturb": kw.get("perturb", 0.0),
+                   **{k: m[k] for k in ("vel_l1_error", "umax_rel_error", "ke_rel_error",
+                                        "cg_iters_mean", "wall_s")}}
+            rows.append(row)
+            print("tgv-spread", row, flush=True)
+        for k in ("vel_l1_error", "umax_rel_error"):
+            v = np.array([r[k] for r in rows if r["dtype"] == dtype and r["seed"] is not None])
+            stats[f"{dtype}:{k}"] = {"mean": float(v.mean()), "std": float(v.std(ddof=1)),
+                                     "min": float(v.min()), "max": float(v.max())}
+    print("tgv-spread", stats, flush=True)
+    write_json("tgv_spread.json", {"nx": nx, "t_end": t_end, "re": 100.0, "rows": rows,
+                                   "stats": stats}, out_dir)
+
+
 CAVITY_CASES = [  # (re, nx, t_end, overrides of the scene defaults)
     (100, 50, 30.0, {}),
     (100, 50, 30.0, {"pressure_gradient": "difference"}),
@@ -205,13 +234,14 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=RESULTS)
-    ap.add_argument("--only", choices=("tgv", "cavity", "two-phase", "viscous-cost"), default=None)
+    ap.add_argument("--only", choices=("tgv", "tgv-spread", "cavity", "two-phase", "viscous-cost"),
+                    default=None)
     ap.add_argument("--cavity-case", nargs=2, type=int, metavar=("RE", "NX"),
                     help="run only this cavity case (keeps the other rows of cavity.json)")
     a = ap.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
     sel = None if a.cavity_case is None else tuple(a.cavity_case)
-    for name, fn in (("tgv", tgv), ("cavity", lambda o, q: cavity(o, q, sel)),
+    for name, fn in (("tgv", tgv), ("tgv-spread", tgv_spread), ("cavity", lambda o, q: cavity(o, q, sel)),
                      ("two-phase", two_phase), ("viscous-cost", viscous_cost)):
         if a.only in (None, name):
             fn(a.out, a.quick)

@@ -36,6 +36,10 @@ def exact_pressure(x, t, nu):
 PARAMS = [
     Param("re", float, 100.0, "Reynolds number U L / nu", 1.0, 1e5),
     Param("t_end", float, 1.0, "end time", 0.0, 100.0, low_open=True),
+    Param("perturb", float, 0.0, "random initial displacement of the lattice, in units of dx "
+          "(uniform in [-perturb, perturb] per coordinate; velocity and pressure are the "
+          "exact fields at the displaced positions)", 0.0, 0.5),
+    Param("seed", int, 0, "seed of the initial displacement", 0, 2**31 - 1),
     *solver_params(nx=50, save_every=50),
 ]
 
@@ -50,8 +54,16 @@ def _build(prm: dict) -> Setup:
     n_steps = max(1, int(round(prm["t_end"] / dt)))
     dt = prm["t_end"] / n_steps  # land exactly on t_end
     domain = Domain((0.0, 0.0), (1.0, 1.0), periodic=True)
-    neighbors = Neighbors(domain=domain, cutoff=kernel.support, skin=prm["skin"] * dx)
-    x = jnp.asarray(lattice((0.0, 0.0), (1.0, 1.0), dx), dtype)
+    # 1.5x head room, not jax-md's 1.25x: with 1.25 the list overflowed within the first
+    # 50 steps at nx = 50 (46 neighbours within cutoff + skin against 45 slots), the
+    # chunk re-ran on a grown list, and the run to t = 1 took 6.5 s instead of 4.7 s
+    neighbors = Neighbors(domain=domain, cutoff=kernel.support, skin=prm["skin"] * dx,
+                          capacity_multiplier=1.5)
+    x0 = lattice((0.0, 0.0), (1.0, 1.0), dx)
+    if prm["perturb"] > 0:
+        rng = np.random.default_rng(prm["seed"])
+        x0 = np.mod(x0 + prm["perturb"] * dx * rng.uniform(-1.0, 1.0, x0.shape), 1.0)
+    x = jnp.asarray(x0, dtype)
     n = x.shape[0]
     state = State(
         x=x, v=exact_velocity(x, 0.0, nu).astype(dtype), phi=None,

@@ -1,0 +1,69 @@
+"""Run PySPH's ``taylor_green`` example and print its metrics as one JSON line.
+
+Runs with the *peer's* interpreter (the virtual environment made by
+``install_pysph.sh``), never the project's:
+
+    PEER/bin/python benchmarks/peers/pysph_tgv.py --scheme isph --nx 50 --tf 1.0
+
+Schemes: ``isph`` (Cummins & Rudman + Xu shifting, ``--shift-freq 1 --shift-kind
+simple``, PySPH's defaults otherwise: quintic spline, h = dx, dt = 0.25 h / U) and
+``edac``.  Output files are written only at the start and the end (``--pfreq`` larger
+than the run), so the timing is the time stepping.  Metrics are PySPH's own
+post-processing (``results.npz``): ``l1`` = mean | |u| - |u_exact| | / mean |u_exact|
+and ``linf`` = | max |u| / exact max - 1 |, the same measures as this engine's
+``vel_l1_error`` and ``umax_rel_error``.  ``wall_s`` is PySPH's "Run took" (time
+stepping after its Cython compilation and setup), ``setup_s`` its "Setup took".
+"""
+import argparse
+import json
+import os
+import re
+import sys
+import tempfile
+
+import mpi4py
+
+mpi4py.rc.initialize = True  # PySPH's serial runs need MPI initialised before import
+from mpi4py import MPI  # noqa: E402,F401
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--scheme", default="isph", choices=("isph", "edac"))
+    ap.add_argument("--nx", type=int, default=50)
+    ap.add_argument("--tf", type=float, default=1.0)
+    ap.add_argument("--re", type=float, default=100.0)
+    a = ap.parse_args()
+    import numpy as np
+    from pysph.tools.cli import main as pysph_main
+
+    with tempfile.TemporaryDirectory() as out:
+        argv = ["pysph", "run", "taylor_green", "--scheme", a.scheme, "--nx", str(a.nx),
+                "--tf", str(a.tf), "--re", str(a.re), "-d", out, "--pfreq", "10000000"]
+        if a.scheme == "isph":
+            argv += ["--shift-freq", "1", "--shift-kind", "simple"]
+        sys.argv = argv
+        stdout = sys.stdout
+        with open(os.path.join(out, "stdout.txt"), "w") as f:
+            sys.stdout = f
+            try:
+                pysph_main()
+            finally:
+                sys.stdout = stdout
+        log = open(os.path.join(out, "stdout.txt")).read()
+        log += open(os.path.join(out, "taylor_green.log")).read()
+        run_s = float(re.findall(r"Run took: ([0-9.]+) secs", log)[-1])
+        setup_s = float(re.findall(r"Setup took: ([0-9.]+) secs", log)[-1])
+        dt = float(re.findall(r"dt = ([0-9.eE+-]+)", log)[0])
+        r = np.load(os.path.join(out, "results.npz"))
+        print(json.dumps({
+            "code": "PySPH 1.0b2", "method": a.scheme, "nx": a.nx, "n_particles": a.nx**2,
+            "t_end": float(r["t"][-1]), "dt": dt, "steps": int(round(float(r["t"][-1]) / dt)),
+            "vel_l1_error": float(r["l1"][-1]), "umax_rel_error": float(r["linf"][-1]),
+            "ke_ratio": float(r["ke"][-1] / r["ke_ex"][-1]),
+            "wall_s": run_s, "setup_s": setup_s,
+        }))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,176 @@
+"""Cost against size: per-step time and memory of ``tgv`` from 2.5k to 160k particles,
+with the split between the neighbour rebuild, CG and the rest, and the log-log slope.
+
+    python benchmarks/scaling.py [--quick] [--dtype float64]
+
+For each nx, the scene (Re = 100, Xu shifting, its own dt = 0.25 h / U) runs ``WARM``
+steps (disordered particles, a warm-started CG, the neighbour capacity it needs), then a
+scanned chunk of ``STEPS`` steps is timed (best of two) and profiled once with
+``jax.profiler``.  The profile is split by how often each compiled operation ran: those
+that ran once per CG iteration (the count equals the chunk's total CG iterations) are
+"CG", those that ran once per neighbour rebuild (the rebuild branch of jax-md's update)
+are "neighbour rebuild", everything else is "rest"; the fractions are scaled to the
+measured wall time per step.  Memory is XLA's own buffer assignment for the compiled
+chunk (arguments + outputs + temporaries).  The slope is a least-squares fit of
+log(time per step) against log(N); it is also given for the time per CG iteration and
+for the non-CG part, because the CG iteration count itself grows with resolution.
+Writes ``scaling.json`` and ``scaling.png`` under ``--out``.
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import glob
+import gzip
+import json
+import os
+import sys
+import tempfile
+import time
+
+import jax
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _common import RESULTS, write_json  # noqa: E402
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from isph_jax import build_scene, simulate  # noqa: E402
+
+WARM, STEPS = 10, 20
+SKIP = ("ThunkExecutor", "$", "SlinkyThreadPool")
+
+
+def _chunk(step, n):
+    def run(s):
+        def body(c, _):
+            c = step(c)
+            return c, c.cg_iters
+        return jax.lax.scan(body, s, None, length=n)
+    return jax.jit(run)
+
+
+def _profile(fn, state, total_iters, rebuilds):
+    with tempfile.TemporaryDirectory() as d:
+        jax.profiler.start_trace(d, create_perfetto_trace=True)
+        jax.block_until_ready(fn(state))
+        jax.profiler.stop_trace()
+        path = sorted(glob.glob(os.path.join(d, "**", "*.trace.json.gz"), recursive=True))[-1]
+        events = json.load(gzip.open(path))["traceEvents"]
+    dur, cnt = collections.Counter(), collections.Counter()
+    for e in events:
+        if e.get("ph") == "X" and not e["name"].startswith(SKIP):
+            dur[e["name"]] += e["dur"]
+            cnt[e["name"]] += 1
+    split = collections.Counter()
+    for name, us in dur.items():
+        c = cnt[name]
+        kind = ("cg" if total_iters > 0 and c == total_iters
+                else "neighbour rebuild" if rebuilds > 0 and c == rebuilds else "rest")
+        split[kind] += us
+    total = sum(split.values())
+    return {k: v / total for k, v in split.items()}
+
+
+def measure(nx, dtype):
+    setup, prm = build_scene("tgv", nx=nx, dtype=dtype, t_end=1.0)
+    warm = simulate(setup.state, setup.step, n_steps=WARM, neighbors=setup.neighbors,
+                    observe=setup.observe, save_every=WARM)
+    state = warm.state
+    fn = _chunk(setup.step, STEPS)
+    for _ in range(4):  # grow the list if this chunk overflows it
+        t0 = time.perf_counter()
+        compiled = fn.lower(state).compile()
+        compile_s = time.perf_counter() - t0
+        out, iters = compiled(state)
+        if not bool(out.nbrs.did_buffer_overflow):
+            break
+        state = state.replace(nbrs=setup.neighbors.grow(state.nbrs, state.x, out.x))
+    best = np.inf
+    for _ in range(2):
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(state))
+        best = min(best, time.perf_counter() - t0)
+    total_iters = int(np.sum(np.asarray(iters)))
+    rebuilds = int(out.rebuilds) - int(state.rebuilds)
+    frac = _profile(compiled, state, total_iters, rebuilds)
+    mem = compiled.memory_analysis()
+    ms = 1e3 * best / STEPS
+    row = {
+        "nx": nx, "n_particles": int(state.n), "dtype": dtype, "steps": STEPS,
+        "ms_per_step": ms, "compile_s": compile_s,
+        "cg_iters_per_step": total_iters / STEPS, "rebuilds_per_step": rebuilds / STEPS,
+        "neighbor_capacity": int(state.nbrs.max_occupancy),
+        "split_ms_per_step": {k: ms * v for k, v in sorted(frac.items())},
+        "memory_mb": {
+            "arguments": mem.argument_size_in_bytes / 2**20,
+            "outputs": mem.output_size_in_bytes / 2**20,
+            "temporaries": mem.temp_size_in_bytes / 2**20,
+        },
+    }
+    cg_ms = row["split_ms_per_step"].get("cg", 0.0)
+    row["cg_ms_per_iteration"] = cg_ms / max(row["cg_iters_per_step"], 1e-9)
+    row["memory_mb"]["total"] = sum(row["memory_mb"].values())
+    print(json.dumps(row), flush=True)
+    return row
+
+
+def slope(rows, key):
+    n = np.array([r["n_particles"] for r in rows], float)
+    y = np.array([key(r) for r in rows], float)
+    return float(np.polyfit(np.log(n), np.log(y), 1)[0])
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", default=RESULTS)
+    ap.add_argument("--dtype", default="float64", choices=("float32", "float64"))
+    a = ap.parse_args(argv)
+    nxs = (16, 24) if a.quick else (50, 71, 100, 141, 200, 283, 400)
+    rows = [measure(nx, a.dtype) for nx in nxs]
+    slopes = {
+        "ms_per_step": slope(rows, lambda r: r["ms_per_step"]),
+        "cg_ms_per_iteration": slope(rows, lambda r: r["cg_ms_per_iteration"]),
+        "non_cg_ms_per_step": slope(rows, lambda r: r["ms_per_step"] - r["split_ms_per_step"].get("cg", 0.0)),
+        "cg_iters_per_step": slope(rows, lambda r: r["cg_iters_per_step"]),
+        "memory_mb": slope(rows, lambda r: r["memory_mb"]["total"]),
+    }
+    print("slopes", slopes, flush=True)
+    os.makedirs(a.out, exist_ok=True)
+    write_json("scaling.json", {"warm_steps": WARM, "timed_steps": STEPS, "rows": rows,
+                                "loglog_slopes": slopes}, out_dir=a.out)
+    n = np.array([r["n_particles"] for r in rows], float)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
+    ax = axes[0]
+    ax.loglog(n, [r["ms_per_step"] for r in rows], "o-", label=f"per step (slope {slopes['ms_per_step']:.2f})")
+    for k, m in (("cg", "s--"), ("neighbour rebuild", "^--"), ("rest", "v--")):
+        ax.loglog(n, [max(r["split_ms_per_step"].get(k, 0.0), 1e-3) for r in rows], m, label=k)
+    ax.loglog(n, [r["cg_ms_per_iteration"] for r in rows], "x:",
+              label=f"one CG iteration (slope {slopes['cg_ms_per_iteration']:.2f})")
+    ax.loglog(n, rows[0]["ms_per_step"] * n / n[0], "k:", lw=0.8, label="linear")
+    ax.set_xlabel("particles")
+    ax.set_ylabel("ms")
+    ax.set_title(f"tgv, {a.dtype}: time per step and its split")
+    ax.legend(fontsize=7)
+    ax.grid(True, which="both", alpha=0.3)
+    ax = axes[1]
+    ax.loglog(n, [r["memory_mb"]["total"] for r in rows], "o-",
+              label=f"XLA buffers of a {STEPS}-step chunk (slope {slopes['memory_mb']:.2f})")
+    ax2 = ax.twinx()
+    ax2.semilogx(n, [r["cg_iters_per_step"] for r in rows], "s--", color="#e53935")
+    ax2.set_ylabel("CG iterations per step", color="#e53935")
+    ax.set_xlabel("particles")
+    ax.set_ylabel("MB")
+    ax.legend(fontsize=7, loc="upper left")
+    ax.grid(True, which="both", alpha=0.3)
+    fig.savefig(os.path.join(a.out, "scaling.png"), dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,186 @@
+"""Speed against accuracy: the Taylor–Green vortex (Re = 100, to t = 1), this engine and
+its peers side by side, in one run on one machine.
+
+    python benchmarks/speed_accuracy.py [--quick]
+        [--pysph-venv DIR] [--jaxsph-venv DIR --jaxsph-checkout DIR] [--peer-nx 25,50,100]
+
+Points (each with its code, method, nx, error and wall time):
+  * this engine, Xu shifting, float64 and float32, and without shifting (float64),
+    nx in {25, 50, 100} (``--nx``); wall time = the scanned run after compilation
+    (``compile_s`` separately);
+  * PySPH 1.0b2: ISPH + Xu shifting (its ``taylor_green`` example with ``--scheme isph
+    --shift-freq 1 --shift-kind simple``) and EDAC (``--scheme edac``), through
+    ``peers/pysph_tgv.py`` in PySPH's own virtual environment
+    (``peers/install_pysph.sh``); wall time = its "Run took" (after its Cython build);
+  * JAX-SPH 0.1.0: transport-velocity WCSPH (``solver.tvf=1.0``) from a relaxed start,
+    through ``peers/jaxsph_tgv.py`` in its own environment (``peers/install_jaxsph.sh``)
+    on a checkout of its repository at tag v0.1.0; wall time = its printed loop time
+    after its warm-up compilation; the relaxation run is reported as ``relax_s``.
+Peers whose environment is not given (or not installed) are skipped and the JSON says
+so.  ``--quick`` runs this engine only, small (nx 16, t = 0.1): it is what the test
+suite runs so the script cannot rot.
+
+Errors: ``vel_l1_error`` = mean | |u| - |u_exact| | / mean |u_exact| (PySPH's measure)
+and ``umax_rel_error`` = | max |u| / exact - 1 |, both at t_end.
+Writes ``speed_accuracy.json`` and ``speed_accuracy.png`` under ``--out``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _common import RESULTS, write_json  # noqa: E402
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from isph_jax import run_scene  # noqa: E402
+
+PEERS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "peers")
+DEFAULT_PYSPH = os.path.expanduser("~/.cache/isph_jax_peers/pysph")
+DEFAULT_JAXSPH = os.path.expanduser("~/.cache/isph_jax_peers/jaxsph")
+
+ENGINE_VARIANTS = (  # (label, params)
+    ("ISPH + Xu, float64", {"shifting": "xu", "dtype": "float64"}),
+    ("ISPH + Xu, float32", {"shifting": "xu", "dtype": "float32"}),
+    ("ISPH, no shifting, float64", {"shifting": "none", "dtype": "float64"}),
+)
+
+
+def engine_points(nxs, t_end):
+    rows = []
+    for nx in nxs:
+        for label, prm in ENGINE_VARIANTS:
+            _, m = run_scene("tgv", nx=nx, t_end=t_end, figures=False, **prm)
+            row = {"code": "isph-jax", "method": label, "nx": nx,
+                   "n_particles": m["n_particles"], "steps": m["steps_total"], "dt": m["dt"],
+                   "t_end": m["t_end"], "vel_l1_error": m["vel_l1_error"],
+                   "umax_rel_error": m["umax_rel_error"], "wall_s": m["wall_s"],
+                   "compile_s": m["compile_s"], "cg_iters_mean": m["cg_iters_mean"]}
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    return rows
+
+
+def _peer(cmd, timeout):
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    if out.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd[:3])}...: exit {out.returncode}: {out.stderr[-2000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def pysph_points(venv, nxs, t_end):
+    py = os.path.join(venv, "bin", "python")
+    rows = []
+    for nx in nxs:
+        for scheme in ("isph", "edac"):
+            row = _peer([py, os.path.join(PEERS, "pysph_tgv.py"), "--scheme", scheme,
+                         "--nx", str(nx), "--tf", str(t_end)], timeout=7200)
+            row["method"] = {"isph": "ISPH + Xu shifting", "edac": "EDAC"}[scheme]
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    return rows
+
+
+def jaxsph_points(venv, checkout, nxs, t_end):
+    py = os.path.join(venv, "bin", "python")
+    script = os.path.join(PEERS, "jaxsph_tgv.py")
+    rows = []
+    for nx in nxs:
+        with tempfile.TemporaryDirectory() as work:
+            base = [py, script, "--checkout", checkout, "--nx", str(nx), "--work", work]
+            relax = _peer(base + ["--stage", "relax"], timeout=7200)
+            row = _peer(base + ["--stage", "run", "--tf", str(t_end)], timeout=7200)
+        row.update(method="transport-velocity WCSPH (relaxed start)", relax_s=relax["relax_s"])
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    return rows
+
+
+def _installed(venv, module):
+    py = os.path.join(venv, "bin", "python")
+    return os.path.exists(py) and subprocess.run([py, "-c", f"import {module}"],
+                                                 capture_output=True).returncode == 0
+
+
+STYLE = {  # (code, method prefix) -> marker, colour
+    ("isph-jax", "ISPH + Xu, float64"): ("o", "#1565c0"),
+    ("isph-jax", "ISPH + Xu, float32"): ("s", "#42a5f5"),
+    ("isph-jax", "ISPH, no shifting"): ("x", "#90a4ae"),
+    ("PySPH 1.0b2", "ISPH"): ("^", "#e53935"),
+    ("PySPH 1.0b2", "EDAC"): ("v", "#fb8c00"),
+    ("JAX-SPH 0.1.0", "transport"): ("D", "#43a047"),
+}
+
+
+def plot(rows, path, t_end):
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["code"], r["method"]), []).append(r)
+    for ax, key, name in zip(axes, ("vel_l1_error", "umax_rel_error"),
+                             ("velocity L1 error", "u_max error")):
+        for (code, method), pts in groups.items():
+            marker, colour = next((v for (c, m), v in STYLE.items()
+                                   if c == code and method.startswith(m)), ("*", "k"))
+            pts = sorted(pts, key=lambda r: r["nx"])
+            xs = [max(r["wall_s"], 1e-3) for r in pts]
+            ys = [max(r[key], 1e-5) for r in pts]
+            ax.plot(xs, ys, marker=marker, color=colour, label=f"{code}: {method}")
+            for r, x, y in zip(pts, xs, ys):
+                ax.annotate(str(r["nx"]), (x, y), textcoords="offset points", xytext=(4, 3),
+                            fontsize=7, color=colour)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall time after compilation [s]")
+        ax.set_ylabel(name)
+        ax.set_title(f"Taylor–Green Re = 100, t = {t_end:g} (labels: nx)")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7, loc="best")
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", default=RESULTS)
+    ap.add_argument("--nx", default="25,50,100")
+    ap.add_argument("--peer-nx", default="25,50,100")
+    ap.add_argument("--pysph-venv", default=DEFAULT_PYSPH)
+    ap.add_argument("--jaxsph-venv", default=DEFAULT_JAXSPH)
+    ap.add_argument("--jaxsph-checkout", default=None)
+    a = ap.parse_args(argv)
+    t_end = 0.1 if a.quick else 1.0
+    nxs = [16] if a.quick else [int(v) for v in a.nx.split(",")]
+    peer_nxs = [int(v) for v in a.peer_nx.split(",")]
+    rows = engine_points(nxs, t_end)
+    skipped = {}
+    if a.quick:
+        skipped["peers"] = "--quick runs this engine only"
+    else:
+        if _installed(a.pysph_venv, "pysph"):
+            rows += pysph_points(a.pysph_venv, peer_nxs, t_end)
+        else:
+            skipped["PySPH"] = f"no PySPH in {a.pysph_venv} (benchmarks/peers/install_pysph.sh)"
+        if a.jaxsph_checkout and _installed(a.jaxsph_venv, "jax_sph"):
+            rows += jaxsph_points(a.jaxsph_venv, os.path.abspath(a.jaxsph_checkout), peer_nxs,
+                                  t_end)
+        else:
+            skipped["JAX-SPH"] = ("needs --jaxsph-checkout (its repository at v0.1.0) and "
+                                  f"JAX-SPH in {a.jaxsph_venv} (benchmarks/peers/install_jaxsph.sh)")
+    os.makedirs(a.out, exist_ok=True)
+    write_json("speed_accuracy.json", {"case": {"scene": "tgv", "re": 100.0, "t_end": t_end},
+                                       "rows": rows, "skipped": skipped}, out_dir=a.out)
+    plot(rows, os.path.join(a.out, "speed_accuracy.png"), t_end)
+
+
+if __name__ == "__main__":
+    main()

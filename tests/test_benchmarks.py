@@ -1,0 +1,73 @@
+"""The benchmark scripts' ``--quick`` modes (this engine's side only: the peers are never
+installed by the tests), so the scripts that produce ``benchmarks/results`` cannot rot.
+Each runs in-process on a small case and writes into a temporary folder."""
+import importlib.util
+import json
+import os
+
+import pytest
+
+BENCH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks")
+
+
+def _script(name):
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", os.path.join(BENCH, f"{name}.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _load(path):
+    with open(path) as f:
+        return json.load(f)
+
+
+def test_speed_accuracy_quick(tmp_path):
+    _script("speed_accuracy").main(["--quick", "--out", str(tmp_path)])
+    d = _load(tmp_path / "speed_accuracy.json")
+    assert (tmp_path / "speed_accuracy.png").stat().st_size > 0
+    assert "peers" in d["skipped"]
+    methods = {r["method"] for r in d["rows"]}
+    assert len(methods) == 3 and all(r["code"] == "isph-jax" for r in d["rows"])
+    for r in d["rows"]:
+        assert r["wall_s"] > 0 and 0 <= r["vel_l1_error"] < 1, r
+    # t = 0.1 at nx = 16: with shifting the vortex is still close to the analytic one
+    # (L1 ~ 2 %), without it the error is larger (the ordering the full chart shows)
+    xu = next(r for r in d["rows"] if r["method"].startswith("ISPH + Xu, float64"))
+    assert xu["vel_l1_error"] < 0.1
+
+
+def test_scaling_quick(tmp_path):
+    _script("scaling").main(["--quick", "--out", str(tmp_path)])
+    d = _load(tmp_path / "scaling.json")
+    assert [r["nx"] for r in d["rows"]] == [16, 24]
+    for r in d["rows"]:
+        assert r["ms_per_step"] > 0 and r["memory_mb"]["total"] > 0
+        assert r["cg_iters_per_step"] > 0
+        # the profile split covers the whole step: its parts sum to the step time
+        assert sum(r["split_ms_per_step"].values()) == pytest.approx(r["ms_per_step"], rel=1e-6)
+        assert r["split_ms_per_step"].get("cg", 0.0) > 0
+    # memory grows with the particle count (2.25x more particles)
+    assert d["rows"][1]["memory_mb"]["total"] > d["rows"][0]["memory_mb"]["total"]
+
+
+def test_roofline_quick(tmp_path):
+    _script("roofline").main(["--quick", "--out", str(tmp_path)])
+    d = _load(tmp_path / "roofline.json")
+    for r in d["rows"]:
+        # the assembled CSR matrix is the same operator as the matrix-free one
+        # float32: ~50 terms of a row sum with cancellation, each rounded at 6e-8
+        tol = 1e-12 if r["dtype"] == "float64" else 1e-4
+        assert r["max_rel_difference"] < tol, r
+        assert r["matrix_free_us"] > 0 and r["csr_us"] > 0
+
+
+def test_stability_map_quick(tmp_path):
+    _script("stability_map").main(["--quick", "--out", str(tmp_path)])
+    d = _load(tmp_path / "stability_map.json")
+    assert (tmp_path / "stability_map.png").stat().st_size > 0
+    statuses = {(r["re"], r["shifting"], r["cfl"]): r["status"] for r in d["rows"]}
+    assert len(statuses) == 8
+    for r in d["rows"]:
+        if r["status"] == "blew up":  # stopped with the step and the quantity named
+            assert r["failed_step"] > 0 and r["failed_quantity"]
