@@ -23,7 +23,6 @@ import sys
 import tempfile
 import time
 
-import jax
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -35,60 +34,18 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from isph_jax import SimulationError, build_scene, run_scene, simulate  # noqa: E402
-from isph_jax.stages import chain  # noqa: E402
 
 TGV_KEYS = ("n_particles", "steps_total", "dt", "vel_l1_error", "umax_rel_error", "ke_rel_error",
             "cg_iters_mean", "cg_iters_max", "cg_not_converged", "neighbor_rebuilds",
             "compile_s", "wall_s", "ms_per_step")
 
 
-def _time(fn, *args, reps=10):
-    fn = jax.jit(fn)
-    jax.block_until_ready(fn(*args))
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        out = fn(*args)
-    jax.block_until_ready(out)
-    return 1e3 * (time.perf_counter() - t0) / reps
-
-
 def tgv_split(nx, quick):
-    """Where a step's time goes.  A run to t = 0.5 gives a realistic (disordered,
-    warm-started) state and the rebuild rate; each stage of the chain is then timed
-    alone on the states of one step.  Neighbour cost per step = two refreshes without a
-    rebuild plus (rebuilds per step) x the extra cost of a rebuild."""
-    setup, prm = build_scene("tgv", nx=nx, t_end=0.1 if quick else 0.5)
-    res = simulate(setup.state, setup.step, n_steps=setup.n_steps, neighbors=setup.neighbors,
-                   observe=setup.observe, save_every=setup.n_steps)
-    names = ["begin", "refresh", "visc", "project", "update", "refresh2", "shift", "clock"]
-    s = res.state
-    stage_ms, iters = {}, None
-    for name, stage in zip(names, setup.step.stages):
-        stage_ms[name] = _time(stage, s)
-        s = jax.jit(stage)(s)
-        if name == "project":
-            iters = int(s.cg_iters)
-    refresh = setup.step.stages[1]
-    skin = prm["skin"] * setup.dx
-    forced = _time(lambda st: refresh(st.replace(x=st.x + 0.6 * skin)), res.state)
-    rebuild_rate = res.rebuilds / setup.n_steps
-    neighbours = stage_ms["refresh"] + stage_ms["refresh2"] + rebuild_rate * max(forced - stage_ms["refresh"], 0.0)
-    step_ms = 1e3 * res.wall_s / setup.n_steps
-    return {
-        "run_ms_per_step": step_ms,
-        "rebuilds_per_step": rebuild_rate,
-        "stage_ms_no_rebuild": stage_ms,
-        "refresh_with_rebuild_ms": forced,
-        "cg_iterations_in_timed_step": iters,
-        "cg_ms_per_iteration": stage_ms["project"] / max(iters, 1),
-        "split_ms": {
-            "neighbour update + pair geometry": neighbours,
-            "pressure solve (CG + divergence + gradient)": stage_ms["project"],
-            "viscous": stage_ms["visc"],
-            "shifting": stage_ms["shift"],
-            "rest (predictor, update, clock)": stage_ms["begin"] + stage_ms["update"] + stage_ms["clock"],
-        },
-    }
+    """Where a step's time goes: the profiled split of :mod:`scaling` (CG / neighbour
+    rebuild / rest inside the scanned chunk, scaled to its wall time)."""
+    import scaling
+
+    return scaling.measure(nx, "float64")
 
 
 def tgv(out_dir, quick):
