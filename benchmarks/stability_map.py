@@ -6,13 +6,20 @@
 A run is ``blew up`` when the runner stops it (SimulationError: the step and the
 quantity are recorded), ``clumped`` when it reaches t_end with two fluid particles
 closer than ``CLUMP = 0.25 dx``, else ``ok``; each row also has the velocity L1 error at
-the end.  Writes benchmarks/results/stability_map.json and stability_map.png (this
-engine only: the peers are issue 5's harness).
+the end.  With PySPH installed (``--pysph-venv``, default as in ``speed_accuracy.py``;
+never in ``--quick``) the same grid runs PySPH 1.0b2's ISPH + Xu shifting at the same
+time steps (its default step is the same rule, 0.25 h / U); a PySPH run "blew up" when
+its final state is not finite, its speed exceeds 10 U, or it crashed.  JAX-SPH is not in
+the map: its weakly compressible step is set by the sound speed (``dt ~ 0.25 h / (c0 +
+U)``, 11x smaller), so multiples of the ISPH step are not its stability question.
+Writes benchmarks/results/stability_map.json and stability_map.png.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
 import sys
 
 import numpy as np
@@ -28,6 +35,31 @@ import matplotlib.pyplot as plt  # noqa: E402
 from isph_jax import SimulationError, run_scene  # noqa: E402
 
 CLUMP = 0.25
+PEERS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "peers")
+DEFAULT_PYSPH = os.path.expanduser("~/.cache/isph_jax_peers/pysph")
+
+
+def pysph_row(venv, *, re, cfl, nx, t_end):
+    dt = cfl * 0.25 / nx  # PySPH's own default for this case, 0.25 h / U with h = dx
+    row = {"re": re, "shifting": "pysph-isph-xu", "cfl": cfl, "nx": nx, "t_end": t_end, "dt": dt}
+    cmd = [os.path.join(venv, "bin", "python"), os.path.join(PEERS, "pysph_tgv.py"), "--scheme",
+           "isph", "--nx", str(nx), "--tf", str(t_end), "--re", str(re), "--dt", repr(dt)]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
+    if out.returncode != 0:
+        return {**row, "status": "blew up", "failed_step": None,
+                "failed_quantity": "PySPH exited with an error", "error": out.stderr[-500:]}
+    m = json.loads(out.stdout.strip().splitlines()[-1])
+    if not m["finite"] or not m["u_max_final"] <= 10.0:
+        status = "blew up"
+    else:
+        status = "clumped" if m["min_distance_dx"] < CLUMP else "ok"
+    row.update(status=status, min_distance_dx=m["min_distance_dx"], wall_s=m["wall_s"])
+    if status == "blew up":
+        row.update(failed_step=None, failed_quantity=("non-finite final state" if not m["finite"]
+                                                       else f"final u_max {m['u_max_final']:.3g}"))
+    else:
+        row["vel_l1_error"] = m["vel_l1_error"]
+    return row
 
 
 def min_distance(x, periodic_l=1.0):
@@ -42,7 +74,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=RESULTS)
+    ap.add_argument("--pysph-venv", default=DEFAULT_PYSPH)
     a = ap.parse_args(argv)
+    with_pysph = not a.quick and os.path.exists(os.path.join(a.pysph_venv, "bin", "python"))
     nx, t_end = (16, 0.5) if a.quick else (32, 2.0)
     cfls = (0.5, 2.0) if a.quick else (0.5, 1.0, 2.0, 3.0, 4.0)
     rows = []
@@ -62,23 +96,30 @@ def main(argv=None):
                                error=str(e))
                 rows.append(row)
                 print(row, flush=True)
+        if with_pysph:
+            for cfl in cfls:
+                rows.append(pysph_row(a.pysph_venv, re=re, cfl=cfl, nx=nx, t_end=t_end))
+                print(rows[-1], flush=True)
+    methods = ("none", "xu") + (("pysph-isph-xu",) if with_pysph else ())
+    labels = {"none": "no shifting", "xu": "Xu", "pysph-isph-xu": "PySPH ISPH+Xu"}
     os.makedirs(a.out, exist_ok=True)
     write_json("stability_map.json", {"clump_threshold_dx": CLUMP, "rows": rows}, out_dir=a.out)
     code = {"ok": 0, "clumped": 1, "blew up": 2}
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.4), constrained_layout=True)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 1.4 + 1.0 * len(methods)), constrained_layout=True)
     for ax, re in zip(axes, (100.0, 1000.0)):
         grid = np.array([[code[next(r["status"] for r in rows if r["re"] == re and r["shifting"] == sh
-                                    and r["cfl"] == c)] for c in cfls] for sh in ("none", "xu")])
+                                    and r["cfl"] == c)] for c in cfls] for sh in methods])
         ax.imshow(grid, cmap=matplotlib.colors.ListedColormap(["#4caf50", "#ffc107", "#e53935"]),
                   vmin=0, vmax=2, aspect="auto")
-        for i, sh in enumerate(("none", "xu")):
+        for i, sh in enumerate(methods):
             for j, c in enumerate(cfls):
                 r = next(r for r in rows if r["re"] == re and r["shifting"] == sh and r["cfl"] == c)
                 txt = (f"{100 * r['vel_l1_error']:.1f}%" if "vel_l1_error" in r
-                       else f"step {r['failed_step']}\n{r['failed_quantity']}")
+                       else f"step {r['failed_step']}\n{r['failed_quantity']}"
+                       if r["failed_step"] else r["failed_quantity"])
                 ax.text(j, i, txt, ha="center", va="center", fontsize=7)
         ax.set_xticks(range(len(cfls)), [f"{c:g}x" for c in cfls])
-        ax.set_yticks([0, 1], ["no shifting", "Xu"])
+        ax.set_yticks(range(len(methods)), [labels[m] for m in methods])
         ax.set_xlabel("time step / default")
         ax.set_title(f"tgv Re = {re:g}, nx = {nx}, to t = {t_end:g}\n"
                      "green ok (L1 error), amber clumped, red blew up")

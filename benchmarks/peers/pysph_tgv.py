@@ -8,7 +8,9 @@ Runs with the *peer's* interpreter (the virtual environment made by
 Schemes: ``isph`` (Cummins & Rudman + Xu shifting, ``--shift-freq 1 --shift-kind
 simple``, PySPH's defaults otherwise: quintic spline, h = dx, dt = 0.25 h / U) and
 ``edac``.  Output files are written only at the start and the end (``--pfreq`` larger
-than the run), so the timing is the time stepping.  Metrics are PySPH's own
+than the run), so the timing is the time stepping.  ``--dt`` overrides PySPH's step
+(``--timestep``); the final state's finiteness, maximum speed and smallest particle
+distance (in dx) are reported for the stability map.  Metrics are PySPH's own
 post-processing (``results.npz``): ``l1`` = mean | |u| - |u_exact| | / mean |u_exact|
 and ``linf`` = | max |u| / exact max - 1 |, the same measures as this engine's
 ``vel_l1_error`` and ``umax_rel_error``.  ``wall_s`` is PySPH's "Run took" (time
@@ -33,6 +35,7 @@ def main():
     ap.add_argument("--nx", type=int, default=50)
     ap.add_argument("--tf", type=float, default=1.0)
     ap.add_argument("--re", type=float, default=100.0)
+    ap.add_argument("--dt", type=float, default=None, help="time step (default: PySPH's)")
     a = ap.parse_args()
     import numpy as np
     from pysph.tools.cli import main as pysph_main
@@ -42,6 +45,8 @@ def main():
                 "--tf", str(a.tf), "--re", str(a.re), "-d", out, "--pfreq", "10000000"]
         if a.scheme == "isph":
             argv += ["--shift-freq", "1", "--shift-kind", "simple"]
+        if a.dt is not None:
+            argv += ["--timestep", repr(a.dt)]
         sys.argv = argv
         stdout = sys.stdout
         with open(os.path.join(out, "stdout.txt"), "w") as f:
@@ -54,14 +59,25 @@ def main():
         log += open(os.path.join(out, "taylor_green.log")).read()
         run_s = float(re.findall(r"Run took: ([0-9.]+) secs", log)[-1])
         setup_s = float(re.findall(r"Setup took: ([0-9.]+) secs", log)[-1])
-        dt = float(re.findall(r"dt = ([0-9.eE+-]+)", log)[0])
+        dt = a.dt if a.dt is not None else float(re.findall(r"dt = ([0-9.eE+-]+)", log)[0])
         r = np.load(os.path.join(out, "results.npz"))
+        from pysph.solver.utils import get_files, load
+
+        last = load(get_files(out, "taylor_green")[-1])["arrays"]["fluid"]
+        xy = np.stack([last.x, last.y], axis=1)
+        d = xy[:, None, :] - xy[None, :, :]
+        d -= np.round(d)  # unit periodic box
+        dist = np.sqrt(np.sum(d * d, axis=-1))
+        np.fill_diagonal(dist, np.inf)
         print(json.dumps({
             "code": "PySPH 1.0b2", "method": a.scheme, "nx": a.nx, "n_particles": a.nx**2,
             "t_end": float(r["t"][-1]), "dt": dt, "steps": int(round(float(r["t"][-1]) / dt)),
             "vel_l1_error": float(r["l1"][-1]), "umax_rel_error": float(r["linf"][-1]),
             "ke_ratio": float(r["ke"][-1] / r["ke_ex"][-1]),
             "wall_s": run_s, "setup_s": setup_s,
+            "finite": bool(np.all(np.isfinite(last.u)) and np.all(np.isfinite(xy))),
+            "u_max_final": float(np.nanmax(np.hypot(last.u, last.v))),
+            "min_distance_dx": float(np.min(dist) * a.nx),
         }))
 
 
