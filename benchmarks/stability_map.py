@@ -100,12 +100,21 @@ def main(argv=None):
             for cfl in cfls:
                 rows.append(pysph_row(a.pysph_venv, re=re, cfl=cfl, nx=nx, t_end=t_end))
                 print(rows[-1], flush=True)
-    methods = ("none", "xu") + (("pysph-isph-xu",) if with_pysph else ())
-    labels = {"none": "no shifting", "xu": "Xu", "pysph-isph-xu": "PySPH ISPH+Xu"}
     os.makedirs(a.out, exist_ok=True)
     write_json("stability_map.json", {"clump_threshold_dx": CLUMP, "rows": rows}, out_dir=a.out)
+    plot(rows, os.path.join(a.out, "stability_map.png"))
+
+
+LABELS = {"none": "no shifting", "xu": "Xu", "pysph-isph-xu": "PySPH ISPH+Xu"}
+
+
+def plot(rows, path):
+    """The heat map of ``rows`` (as in stability_map.json): methods x time steps, per Re."""
+    cfls = sorted({r["cfl"] for r in rows})
+    methods = [m for m in LABELS if any(r["shifting"] == m for r in rows)]
+    nx, t_end = rows[0]["nx"], rows[0]["t_end"]
     code = {"ok": 0, "clumped": 1, "blew up": 2}
-    fig, axes = plt.subplots(1, 2, figsize=(10, 1.4 + 1.0 * len(methods)), constrained_layout=True)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 1.6 + 1.0 * len(methods)), constrained_layout=True)
     for ax, re in zip(axes, (100.0, 1000.0)):
         grid = np.array([[code[next(r["status"] for r in rows if r["re"] == re and r["shifting"] == sh
                                     and r["cfl"] == c)] for c in cfls] for sh in methods])
@@ -119,11 +128,11 @@ def main(argv=None):
                        if r["failed_step"] else r["failed_quantity"])
                 ax.text(j, i, txt, ha="center", va="center", fontsize=7)
         ax.set_xticks(range(len(cfls)), [f"{c:g}x" for c in cfls])
-        ax.set_yticks(range(len(methods)), [labels[m] for m in methods])
+        ax.set_yticks(range(len(methods)), [LABELS[m] for m in methods])
         ax.set_xlabel("time step / default")
-        ax.set_title(f"tgv Re = {re:g}, nx = {nx}, to t = {t_end:g}\n"
-                     "green ok (L1 error), amber clumped, red blew up")
-    fig.savefig(os.path.join(a.out, "stability_map.png"), dpi=120)
+        ax.set_title(f"tgv Re = {re:g}, nx = {nx}, t = {t_end:g}\n"
+                     "green: ok (L1 error); amber: clumped; red: blew up", fontsize=10)
+    fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
