@@ -1,8 +1,18 @@
 """Speed against accuracy: the Taylor–Green vortex (Re = 100, to t = 1), this engine and
-its peers side by side, in one run on one machine.
+its peers side by side, in one run on one machine; ``--case cavity``: the lid-driven
+cavity (Re = 100, to t = 10) against Ghia et al. (1982).
 
     python benchmarks/speed_accuracy.py [--quick]
         [--pysph-venv DIR] [--jaxsph-venv DIR --jaxsph-checkout DIR] [--peer-nx 25,50,100]
+    python benchmarks/speed_accuracy.py --case cavity [--quick] [--pysph-venv DIR]
+
+Cavity: this engine's ``cavity`` at its defaults and PySPH's ``cavity`` example (its
+transport-velocity default ``tvf`` and ``edac``, through ``peers/pysph_cavity.py``), nx
+in {25, 50}, both run to the same t = 10 (PySPH's example end time; this engine's
+steady-state stop is switched off), errors = RMS of u(0.5, y) and v(x, 0.5) at Ghia's 17
+points.  JAX-SPH's cavity recipe (``validation/ldc2d.sh``: a relaxation and 50,000 steps
+to t = 20 at nx = 50) is not run: it would take longer than the rest together.
+Writes ``speed_accuracy_cavity.json/.png``.
 
 Points (each with its code, method, nx, error and wall time):
   * this engine, Xu shifting, float64 and float32, and without shifting (float64),
@@ -67,6 +77,77 @@ def engine_points(nxs, t_end):
             rows.append(row)
             print(json.dumps(row), flush=True)
     return rows
+
+
+def cavity_points(nxs, t_end):
+    rows = []
+    for nx in nxs:
+        _, m = run_scene("cavity", re=100.0, nx=nx, t_end=t_end, steady_tol=0.0, figures=False)
+        row = {"code": "isph-jax", "method": "ISPH + Xu, float64 (defaults)", "nx": nx,
+               "n_particles": m["n_particles"], "steps": m["steps_total"], "t_end": m["t_end"],
+               **{k: m[k] for k in ("ghia_u_rms", "ghia_v_rms", "ghia_u_max", "ghia_v_max",
+                                    "wall_s", "compile_s")}}
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    return rows
+
+
+def pysph_cavity_points(venv, nxs, t_end):
+    ghia = os.path.join(os.path.dirname(os.path.dirname(PEERS)), "isph_jax", "scenes", "ghia1982.json")
+    py = os.path.join(venv, "bin", "python")
+    rows = []
+    for nx in nxs:
+        for scheme in ("tvf", "edac"):
+            row = _peer([py, os.path.join(PEERS, "pysph_cavity.py"), "--scheme", scheme,
+                         "--nx", str(nx), "--tf", str(t_end), "--ghia", ghia], timeout=7200)
+            row["method"] = {"tvf": "transport-velocity WCSPH", "edac": "EDAC"}[scheme]
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    return rows
+
+
+def plot_cavity(rows, path, t_end):
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["code"], r["method"]), []).append(r)
+    style = {"isph-jax": ("o", "#1565c0"), "transport": ("^", "#e53935"), "EDAC": ("v", "#fb8c00")}
+    for ax, key in zip(axes, ("ghia_u_rms", "ghia_v_rms")):
+        for (code, method), pts in groups.items():
+            marker, colour = next((v for k, v in style.items() if code == k or method.startswith(k)),
+                                  ("*", "k"))
+            pts = sorted(pts, key=lambda r: r["nx"])
+            ax.plot([r["wall_s"] for r in pts], [r[key] for r in pts], marker=marker, color=colour,
+                    label=f"{code}: {method}")
+            for r in pts:
+                ax.annotate(str(r["nx"]), (r["wall_s"], r[key]), textcoords="offset points",
+                            xytext=(4, 3), fontsize=7, color=colour)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall time after compilation [s]")
+        ax.set_ylabel(key.replace("ghia_", "RMS error vs Ghia, ").replace("_rms", ""))
+        ax.set_title(f"lid-driven cavity Re = 100, t = {t_end:g} (labels: nx)")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def cavity_main(a):
+    t_end = 0.5 if a.quick else 10.0
+    nxs = [16] if a.quick else [int(v) for v in a.nx.split(",")]
+    rows = cavity_points(nxs, t_end)
+    skipped = {"JAX-SPH": "its cavity recipe (relaxation + 50,000 steps to t = 20) not run"}
+    if a.quick:
+        skipped["peers"] = "--quick runs this engine only"
+    elif _installed(a.pysph_venv, "pysph"):
+        rows += pysph_cavity_points(a.pysph_venv, [int(v) for v in a.peer_nx.split(",")], t_end)
+    else:
+        skipped["PySPH"] = f"no PySPH in {a.pysph_venv} (benchmarks/peers/install_pysph.sh)"
+    os.makedirs(a.out, exist_ok=True)
+    write_json("speed_accuracy_cavity.json", {"case": {"scene": "cavity", "re": 100.0, "t_end": t_end},
+                                              "rows": rows, "skipped": skipped}, out_dir=a.out)
+    plot_cavity(rows, os.path.join(a.out, "speed_accuracy_cavity.png"), t_end)
 
 
 def _peer(cmd, timeout):
@@ -152,12 +233,17 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=RESULTS)
-    ap.add_argument("--nx", default="25,50,100")
-    ap.add_argument("--peer-nx", default="25,50,100")
+    ap.add_argument("--case", default="tgv", choices=("tgv", "cavity"))
+    ap.add_argument("--nx", default=None, help="default 25,50,100 (tgv) / 25,50 (cavity)")
+    ap.add_argument("--peer-nx", default=None, help="as --nx")
     ap.add_argument("--pysph-venv", default=DEFAULT_PYSPH)
     ap.add_argument("--jaxsph-venv", default=DEFAULT_JAXSPH)
     ap.add_argument("--jaxsph-checkout", default=None)
     a = ap.parse_args(argv)
+    default_nx = "25,50,100" if a.case == "tgv" else "25,50"
+    a.nx, a.peer_nx = a.nx or default_nx, a.peer_nx or default_nx
+    if a.case == "cavity":
+        return cavity_main(a)
     t_end = 0.1 if a.quick else 1.0
     nxs = [16] if a.quick else [int(v) for v in a.nx.split(",")]
     peer_nxs = [int(v) for v in a.peer_nx.split(",")]

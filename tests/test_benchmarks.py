@@ -37,6 +37,17 @@ def test_speed_accuracy_quick(tmp_path):
     assert xu["vel_l1_error"] < 0.1
 
 
+def test_speed_accuracy_cavity_quick(tmp_path):
+    _script("speed_accuracy").main(["--case", "cavity", "--quick", "--out", str(tmp_path)])
+    d = _load(tmp_path / "speed_accuracy_cavity.json")
+    assert (tmp_path / "speed_accuracy_cavity.png").stat().st_size > 0
+    (row,) = d["rows"]
+    assert row["code"] == "isph-jax" and row["wall_s"] > 0
+    # t = 0.5 at nx = 16: the vortex is still spinning up, far from Ghia's steady profile,
+    # but the errors are finite and bounded by the lid speed
+    assert 0 < row["ghia_u_rms"] < 1 and 0 < row["ghia_v_rms"] < 1
+
+
 def test_scaling_quick(tmp_path):
     _script("scaling").main(["--quick", "--out", str(tmp_path)])
     d = _load(tmp_path / "scaling.json")
