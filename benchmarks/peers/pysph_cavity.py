@@ -15,14 +15,9 @@ end points on the walls set to the boundary values, as this engine's ``cavity`` 
 import argparse
 import json
 import os
-import re
-import sys
 import tempfile
 
-import mpi4py
-
-mpi4py.rc.initialize = True  # PySPH's serial runs need MPI initialised before import
-from mpi4py import MPI  # noqa: E402,F401
+from _pysph import run_example
 
 
 def main():
@@ -34,21 +29,11 @@ def main():
     ap.add_argument("--ghia", required=True, help="ghia1982.json of isph_jax")
     a = ap.parse_args()
     import numpy as np
-    from pysph.tools.cli import main as pysph_main
 
     with tempfile.TemporaryDirectory() as out:
-        sys.argv = ["pysph", "run", "cavity", "--scheme", a.scheme, "--nx", str(a.nx),
-                    "--re", str(a.re), "--tf", str(a.tf), "-d", out]
-        stdout = sys.stdout
-        with open(os.path.join(out, "stdout.txt"), "w") as f:
-            sys.stdout = f
-            try:
-                pysph_main()
-            finally:
-                sys.stdout = stdout
-        log = open(os.path.join(out, "stdout.txt")).read()
-        run_s = float(re.findall(r"Run took: ([0-9.]+) secs", log)[-1])
-        dt = float(re.findall(r"dt = ([0-9.eE+-]+)", log)[0])
+        run = run_example("cavity", ["--scheme", a.scheme, "--nx", str(a.nx), "--re", str(a.re),
+                                     "--tf", str(a.tf)], out)
+        run_s, dt = run["run_s"], run["dt"]
         r = np.load(os.path.join(out, "results.npz"))
         ref = json.load(open(a.ghia))
         key = f"Re{int(a.re)}"

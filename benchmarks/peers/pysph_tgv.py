@@ -19,14 +19,9 @@ stepping after its Cython compilation and setup), ``setup_s`` its "Setup took".
 import argparse
 import json
 import os
-import re
-import sys
 import tempfile
 
-import mpi4py
-
-mpi4py.rc.initialize = True  # PySPH's serial runs need MPI initialised before import
-from mpi4py import MPI  # noqa: E402,F401
+from _pysph import run_example
 
 
 def main():
@@ -38,28 +33,17 @@ def main():
     ap.add_argument("--dt", type=float, default=None, help="time step (default: PySPH's)")
     a = ap.parse_args()
     import numpy as np
-    from pysph.tools.cli import main as pysph_main
 
     with tempfile.TemporaryDirectory() as out:
-        argv = ["pysph", "run", "taylor_green", "--scheme", a.scheme, "--nx", str(a.nx),
-                "--tf", str(a.tf), "--re", str(a.re), "-d", out, "--pfreq", "10000000"]
+        args = ["--scheme", a.scheme, "--nx", str(a.nx), "--tf", str(a.tf), "--re", str(a.re),
+                "--pfreq", "10000000"]
         if a.scheme == "isph":
-            argv += ["--shift-freq", "1", "--shift-kind", "simple"]
+            args += ["--shift-freq", "1", "--shift-kind", "simple"]
         if a.dt is not None:
-            argv += ["--timestep", repr(a.dt)]
-        sys.argv = argv
-        stdout = sys.stdout
-        with open(os.path.join(out, "stdout.txt"), "w") as f:
-            sys.stdout = f
-            try:
-                pysph_main()
-            finally:
-                sys.stdout = stdout
-        log = open(os.path.join(out, "stdout.txt")).read()
-        log += open(os.path.join(out, "taylor_green.log")).read()
-        run_s = float(re.findall(r"Run took: ([0-9.]+) secs", log)[-1])
-        setup_s = float(re.findall(r"Setup took: ([0-9.]+) secs", log)[-1])
-        dt = a.dt if a.dt is not None else float(re.findall(r"dt = ([0-9.eE+-]+)", log)[0])
+            args += ["--timestep", repr(a.dt)]
+        run = run_example("taylor_green", args, out)
+        run_s, setup_s = run["run_s"], run["setup_s"]
+        dt = a.dt if a.dt is not None else run["dt"]
         r = np.load(os.path.join(out, "results.npz"))
         from pysph.solver.utils import get_files, load
 
