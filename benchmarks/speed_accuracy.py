@@ -92,47 +92,6 @@ def cavity_points(nxs, t_end):
     return rows
 
 
-def pysph_cavity_points(venv, nxs, t_end):
-    ghia = os.path.join(os.path.dirname(os.path.dirname(PEERS)), "isph_jax", "scenes", "ghia1982.json")
-    py = os.path.join(venv, "bin", "python")
-    rows = []
-    for nx in nxs:
-        for scheme in ("tvf", "edac"):
-            row = _peer([py, os.path.join(PEERS, "pysph_cavity.py"), "--scheme", scheme,
-                         "--nx", str(nx), "--tf", str(t_end), "--ghia", ghia], timeout=7200)
-            row["method"] = {"tvf": "transport-velocity WCSPH", "edac": "EDAC"}[scheme]
-            rows.append(row)
-            print(json.dumps(row), flush=True)
-    return rows
-
-
-def plot_cavity(rows, path, t_end):
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
-    groups = {}
-    for r in rows:
-        groups.setdefault((r["code"], r["method"]), []).append(r)
-    style = {"isph-jax": ("o", "#1565c0"), "transport": ("^", "#e53935"), "EDAC": ("v", "#fb8c00")}
-    for ax, key in zip(axes, ("ghia_u_rms", "ghia_v_rms")):
-        for (code, method), pts in groups.items():
-            marker, colour = next((v for k, v in style.items() if code == k or method.startswith(k)),
-                                  ("*", "k"))
-            pts = sorted(pts, key=lambda r: r["nx"])
-            ax.plot([r["wall_s"] for r in pts], [r[key] for r in pts], marker=marker, color=colour,
-                    label=f"{code}: {method}")
-            for r in pts:
-                ax.annotate(str(r["nx"]), (r["wall_s"], r[key]), textcoords="offset points",
-                            xytext=(4, 3), fontsize=7, color=colour)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("wall time after compilation [s]")
-        ax.set_ylabel(key.replace("ghia_", "RMS error vs Ghia, ").replace("_rms", ""))
-        ax.set_title(f"lid-driven cavity Re = 100, t = {t_end:g} (labels: nx)")
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=7)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 def cavity_main(a):
     t_end = 0.5 if a.quick else 10.0
     nxs = [16] if a.quick else [int(v) for v in a.nx.split(",")]
@@ -141,13 +100,21 @@ def cavity_main(a):
     if a.quick:
         skipped["peers"] = "--quick runs this engine only"
     elif _installed(a.pysph_venv, "pysph"):
-        rows += pysph_cavity_points(a.pysph_venv, [int(v) for v in a.peer_nx.split(",")], t_end)
+        ghia = os.path.join(os.path.dirname(os.path.dirname(PEERS)), "isph_jax", "scenes",
+                            "ghia1982.json")
+        rows += pysph_points(a.pysph_venv, "pysph_cavity.py",
+                             {"tvf": "transport-velocity WCSPH", "edac": "EDAC"},
+                             [int(v) for v in a.peer_nx.split(",")],
+                             ("--tf", str(t_end), "--ghia", ghia))
     else:
         skipped["PySPH"] = f"no PySPH in {a.pysph_venv} (benchmarks/peers/install_pysph.sh)"
     os.makedirs(a.out, exist_ok=True)
     write_json("speed_accuracy_cavity.json", {"case": {"scene": "cavity", "re": 100.0, "t_end": t_end},
                                               "rows": rows, "skipped": skipped}, out_dir=a.out)
-    plot_cavity(rows, os.path.join(a.out, "speed_accuracy_cavity.png"), t_end)
+    plot(rows, os.path.join(a.out, "speed_accuracy_cavity.png"),
+         panels=(("ghia_u_rms", "RMS error vs Ghia, u(0.5, y)"),
+                 ("ghia_v_rms", "RMS error vs Ghia, v(x, 0.5)")),
+         title=f"lid-driven cavity Re = 100, t = {t_end:g}")
 
 
 def _peer(cmd, timeout):
@@ -157,14 +124,16 @@ def _peer(cmd, timeout):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def pysph_points(venv, nxs, t_end):
+def pysph_points(venv, script, methods, nxs, args=()):
+    """Run ``peers/SCRIPT`` in PySPH's environment for every nx and scheme;
+    ``methods``: {scheme: label}; ``args``: more arguments of the script."""
     py = os.path.join(venv, "bin", "python")
     rows = []
     for nx in nxs:
-        for scheme in ("isph", "edac"):
-            row = _peer([py, os.path.join(PEERS, "pysph_tgv.py"), "--scheme", scheme,
-                         "--nx", str(nx), "--tf", str(t_end)], timeout=7200)
-            row["method"] = {"isph": "ISPH + Xu shifting", "edac": "EDAC"}[scheme]
+        for scheme, label in methods.items():
+            row = _peer([py, os.path.join(PEERS, script), "--scheme", scheme, "--nx", str(nx),
+                         *args], timeout=7200)
+            row["method"] = label
             rows.append(row)
             print(json.dumps(row), flush=True)
     return rows
@@ -197,17 +166,19 @@ STYLE = {  # (code, method prefix) -> marker, colour
     ("isph-jax", "ISPH, no shifting"): ("x", "#90a4ae"),
     ("PySPH 1.0b2", "ISPH"): ("^", "#e53935"),
     ("PySPH 1.0b2", "EDAC"): ("v", "#fb8c00"),
+    ("PySPH 1.0b2", "transport"): ("P", "#8e24aa"),
     ("JAX-SPH 0.1.0", "transport"): ("D", "#43a047"),
 }
 
 
-def plot(rows, path, t_end):
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
+def plot(rows, path, *, panels, title):
+    """Error against wall time, log-log, one line per (code, method) labelled by nx;
+    ``panels``: ((row key, axis label), ...), one subplot each."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(11, 4.2), constrained_layout=True)
     groups = {}
     for r in rows:
         groups.setdefault((r["code"], r["method"]), []).append(r)
-    for ax, key, name in zip(axes, ("vel_l1_error", "umax_rel_error"),
-                             ("velocity L1 error", "u_max error")):
+    for ax, (key, name) in zip(axes, panels):
         for (code, method), pts in groups.items():
             marker, colour = next((v for (c, m), v in STYLE.items()
                                    if c == code and method.startswith(m)), ("*", "k"))
@@ -222,7 +193,7 @@ def plot(rows, path, t_end):
         ax.set_yscale("log")
         ax.set_xlabel("wall time after compilation [s]")
         ax.set_ylabel(name)
-        ax.set_title(f"Taylor–Green Re = 100, t = {t_end:g} (labels: nx)")
+        ax.set_title(f"{title} (labels: nx)")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=7, loc="best")
     fig.savefig(path, dpi=120)
@@ -253,7 +224,9 @@ def main(argv=None):
         skipped["peers"] = "--quick runs this engine only"
     else:
         if _installed(a.pysph_venv, "pysph"):
-            rows += pysph_points(a.pysph_venv, peer_nxs, t_end)
+            rows += pysph_points(a.pysph_venv, "pysph_tgv.py",
+                                 {"isph": "ISPH + Xu shifting", "edac": "EDAC"}, peer_nxs,
+                                 ("--tf", str(t_end)))
         else:
             skipped["PySPH"] = f"no PySPH in {a.pysph_venv} (benchmarks/peers/install_pysph.sh)"
         if a.jaxsph_checkout and _installed(a.jaxsph_venv, "jax_sph"):
@@ -265,7 +238,9 @@ def main(argv=None):
     os.makedirs(a.out, exist_ok=True)
     write_json("speed_accuracy.json", {"case": {"scene": "tgv", "re": 100.0, "t_end": t_end},
                                        "rows": rows, "skipped": skipped}, out_dir=a.out)
-    plot(rows, os.path.join(a.out, "speed_accuracy.png"), t_end)
+    plot(rows, os.path.join(a.out, "speed_accuracy.png"),
+         panels=(("vel_l1_error", "velocity L1 error"), ("umax_rel_error", "u_max error")),
+         title=f"Taylor–Green Re = 100, t = {t_end:g}")
 
 
 if __name__ == "__main__":
