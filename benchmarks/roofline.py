@@ -49,7 +49,7 @@ def measure(nx, dtype):
     kernel = make_kernel(prm["kernel"], h=prm["h_factor"] * setup.dx, dim=2)
     pairs = pair_geometry(s.x, s.nbrs.idx, domain=setup.neighbors.domain, kernel=kernel)
     s = s.replace(pairs=pairs)
-    matvec, _ = pressure_operator(s, h=kernel.h)
+    matvec = pressure_operator(s, h=kernel.h).matvec
     n = s.n
     p0 = jnp.asarray(np.random.default_rng(0).normal(size=n), s.x.dtype)
 

@@ -8,6 +8,9 @@ import pytest
 from isph_jax import build_scene, run_scene
 from isph_jax.linalg import cg
 from isph_jax.operators import pair_geometry
+from isph_jax.kernels import QuinticSpline
+from isph_jax.preconditioners import jacobi, two_level
+from isph_jax.scenes.flow import coarse_correction
 from isph_jax.run import SimulationError
 from isph_jax.stages.projection import pressure_operator
 
@@ -28,7 +31,8 @@ def walled_state():
 
 def test_operator_symmetric_positive_semidefinite_with_walls(walled_state):
     s, dx = walled_state
-    matvec, diag = pressure_operator(s, h=dx)
+    op = pressure_operator(s, h=dx)
+    matvec, diag = op.matvec, op.diag
     rng = np.random.default_rng(1)
     for _ in range(3):
         a = jnp.asarray(rng.normal(size=s.n))
@@ -44,7 +48,7 @@ def test_operator_symmetric_positive_semidefinite_with_walls(walled_state):
 
 def test_cg_recovers_manufactured_pressure(walled_state):
     s, dx = walled_state
-    matvec, diag = pressure_operator(s, h=dx)
+    matvec, diag = pressure_operator(s, h=dx)[:2]
     x = np.asarray(s.x)
     p_true = np.cos(np.pi * x[:, 0]) * np.cos(2 * np.pi * x[:, 1])
     p_true = p_true - p_true.mean()
@@ -54,6 +58,37 @@ def test_cg_recovers_manufactured_pressure(walled_state):
     err = np.linalg.norm(np.asarray(p) - p_true) / np.linalg.norm(p_true)
     # condition number of the nx = 20 Neumann Laplacian is ~1e3: 1e-10 residual -> ~1e-7
     assert err < 1e-6, err
+
+
+def test_two_level_preconditioner_spd_and_cuts_iterations(walled_state):
+    # as in the scenes: the coarse operator of the initial lattice, applied to the
+    # perturbed configuration the CG actually solves on
+    s, dx = walled_state
+    setup, prm = build_scene("cavity", nx=20)
+    coarse = coarse_correction(setup.state, prm=prm, domain=setup.neighbors.domain,
+                               kernel=QuinticSpline(h=dx))
+    assert coarse.grid.counts == (7, 7)  # 4 dx blocks over the 20 dx cavity + wall layers
+    op = pressure_operator(s, h=dx)
+    m = two_level(op.diag, coarse, s.x)
+    rng = np.random.default_rng(2)
+    for _ in range(3):  # CG needs M symmetric positive definite
+        a = jnp.asarray(rng.normal(size=s.n))
+        b = jnp.asarray(rng.normal(size=s.n))
+        assert abs(float(a @ m(b)) - float(m(a) @ b)) <= 1e-12 * abs(float(a @ m(b)))
+        assert float(a @ m(a)) > 0
+    x = np.asarray(s.x)
+    p_true = np.cos(np.pi * x[:, 0]) * np.cos(2 * np.pi * x[:, 1])
+    b = op.matvec(jnp.asarray(p_true - p_true.mean()))
+    solve = jax.jit(lambda b, pc: cg(op.matvec, b, tol=1e-10, maxiter=2000, precond=pc),
+                    static_argnums=1)
+    _, info_j = solve(b, jacobi(op.diag))
+    p, info_2 = solve(b, m)
+    assert float(info_2.residual) <= 1e-10
+    err = np.linalg.norm(np.asarray(p) - (p_true - p_true.mean())) / np.linalg.norm(p_true)
+    assert err < 1e-6, err
+    # the coarse grid removes the smooth modes: measured 121 -> 48 iterations (nx = 20
+    # with walls, 4 dx blocks, lattice coarse operator); at least 2x, or the coarse correction is not working
+    assert 2 * int(info_2.iterations) <= int(info_j.iterations), (info_2, info_j)
 
 
 def test_cavity_fluid_stays_inside_walls():

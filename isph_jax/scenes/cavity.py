@@ -184,7 +184,7 @@ def _build(prm: dict) -> Setup:
             st = st.replace(mu=jnp.full(n, theta["nu"], state.mu.dtype))
         return st, isph_chain(dt=dt, domain=domain, neighbors=neighbors, kernel=kernel,
                               prm={**prm, "shift_c": theta.get("shift_c", prm["shift_c"])},
-                              walls=walls, wall_velocity=st.v)
+                              walls=walls, wall_velocity=st.v, state=st)
 
     setup = Setup(state=state, step=make({})[1], n_steps=n_steps, neighbors=neighbors, observe=observe,
                   summarize=summarize, figures=figures, dx=dx, dt=dt, until=until, make=make,

@@ -8,8 +8,11 @@ from ..domain import Domain
 from ..kernels import Kernel
 from ..neighbors import Neighbors
 from ..params import Param
+from ..operators import pair_geometry
+from ..preconditioners import MAX_BLOCKS, CoarseCorrection, CoarseGrid
 from ..stages import advance_clock, chain, refresh_neighbors, shift_xu, taylor_correct
-from ..stages.projection import begin_step, pressure_project, update_positions
+from ..stages.projection import begin_step, pressure_operator, pressure_project, update_positions
+from ..state import State
 from ..stages.viscosity import implicit_viscous_predict, viscous_predict
 from ..walls import BoxWalls, confine, extrapolated_wall_velocity
 
@@ -38,6 +41,12 @@ def solver_params(*, nx: int, dtype: str = "float64", save_every: int = 50,
               "momentum-conserving symmetric form", choices=("difference", "symmetric")),
         Param("cg_tol", float, 1e-6, "CG relative residual tolerance", 0.0, 0.1, low_open=True),
         Param("cg_maxiter", int, 1000, "CG iteration cap", 1, 100000),
+        Param("preconditioner", str, "two-level",
+              "CG preconditioner: Jacobi + coarse-grid correction, or Jacobi alone",
+              choices=("two-level", "jacobi")),
+        Param("coarse_block", float, 4.0,
+              "edge of the two-level preconditioner's coarse blocks, in units of dx "
+              f"(grown so that there are at most {MAX_BLOCKS} blocks)", 1.0, 1000.0),
         Param("kernel", str, "quintic", "smoothing kernel", choices=("quintic", "wendland_c2")),
         Param("h_factor", float, 1.0, "smoothing length h in units of dx", 0.5, 3.0),
         Param("skin", float, 0.5, "Verlet skin in units of dx", 0.0, 3.0),
@@ -53,14 +62,30 @@ def stable_dt(*, h: float, u_ref: float, nu_max: float | None) -> float:
     return adv if nu_max is None else min(adv, 0.125 * h * h / nu_max)
 
 
+def coarse_correction(state: State, *, prm: dict, domain: Domain, kernel: Kernel):
+    """The two-level preconditioner's coarse blocks (``coarse_block`` dx) and the
+    inverse of the Galerkin coarse operator of ``state`` (the initial configuration), or
+    None for Jacobi.  ``state.nbrs`` must be allocated."""
+    if prm["preconditioner"] != "two-level":
+        return None
+    grid = CoarseGrid.over(lo=domain.lo, hi=domain.hi, block=prm["coarse_block"] / prm["nx"])
+    with jax.ensure_compile_time_eval():
+        s = state.replace(pairs=pair_geometry(state.x, state.nbrs.idx, domain=domain, kernel=kernel))
+        op = pressure_operator(s, h=kernel.h)
+    return CoarseCorrection.of(grid, x=state.x, diag=op.diag_pairs, offdiag=op.offdiag,
+                               cols=op.cols, rank_one=op.rank_one)
+
+
 def isph_chain(*, dt: float, domain: Domain, neighbors: Neighbors, kernel: Kernel,
-               prm: dict, walls: BoxWalls | None = None, gravity=None, harmonic=False,
+               prm: dict, state: State, walls: BoxWalls | None = None, gravity=None, harmonic=False,
                interface_stages=(), wall_velocity=None, implicit_viscosity=False):
     """The projection step (3.1)-(3.5), then (if asked) shifting, its Taylor corrections
-    and any interface stages, then the clock."""
+    and any interface stages, then the clock.  ``state``: the initial state (its
+    configuration gives the two-level preconditioner's coarse operator)."""
     h = kernel.h
     with jax.ensure_compile_time_eval():  # constants, also when the chain is built under a trace
         w0, n0 = float(kernel.w(0.0)), kernel.lattice_sum(1.0 / prm["nx"])
+    coarse = coarse_correction(state, prm=prm, domain=domain, kernel=kernel)
     wall_bc = [] if wall_velocity is None else [extrapolated_wall_velocity(prescribed=wall_velocity)]
     stages = [
         begin_step(dt=dt, domain=domain),
@@ -71,7 +96,8 @@ def isph_chain(*, dt: float, domain: Domain, neighbors: Neighbors, kernel: Kerne
         *wall_bc,
         pressure_project(dt=dt, h=h, tol=prm["cg_tol"], maxiter=prm["cg_maxiter"],
                          density_relaxation=prm["density_relaxation"],
-                         w0=w0, n0=n0, gradient_form=prm["pressure_gradient"]),
+                         w0=w0, n0=n0, gradient_form=prm["pressure_gradient"],
+                         coarse=coarse),
         update_positions(dt=dt, domain=domain),
     ]
     if walls is not None:

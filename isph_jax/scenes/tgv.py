@@ -115,7 +115,7 @@ def _build(prm: dict) -> Setup:
         g = theta.get("gravity")
         st = state.replace(mu=jnp.full(n, theta["nu"], dtype)) if "nu" in theta else state
         return st, isph_chain(dt=dt, domain=domain, neighbors=neighbors, kernel=kernel,
-                              prm={**prm, "shift_c": c}, gravity=g)
+                              prm={**prm, "shift_c": c}, gravity=g, state=st)
 
     return Setup(state=state, step=make({})[1], n_steps=n_steps, neighbors=neighbors, observe=observe,
                  summarize=summarize, figures=figures, dx=dx, dt=dt, make=make,

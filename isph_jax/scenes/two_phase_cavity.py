@@ -85,7 +85,7 @@ def _build(prm: dict) -> Setup:
     interface = [correct_phi(limit_radius=1.5 * dx)] if prm["phi_correction"] else []
     interface.append(assign_materials(rho=(1.0, 1.0), mu=(mu1, mu2)))
     step = isph_chain(dt=dt, domain=domain, neighbors=neighbors, kernel=kernel, prm=prm,
-                      walls=walls, wall_velocity=state.v, implicit_viscosity=implicit,
+                      walls=walls, wall_velocity=state.v, implicit_viscosity=implicit, state=state,
                       harmonic=prm["viscosity_mean"] == "harmonic", interface_stages=interface)
 
     def observe(s: State) -> dict:

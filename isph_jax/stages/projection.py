@@ -13,11 +13,15 @@ pressure gradient near a wall is a full two-sided sum that keeps fluid out.
 """
 from __future__ import annotations
 
+from typing import Callable, NamedTuple
+
+import jax
 import jax.numpy as jnp
 
 from ..domain import Domain
 from ..linalg import solve_spd
 from ..operators import divergence, interpolate, laplacian_coefficients
+from ..preconditioners import CoarseCorrection, jacobi, two_level
 from ..state import State
 
 
@@ -31,15 +35,30 @@ def begin_step(*, dt: float, domain: Domain):
     return stage
 
 
-def pressure_operator(s: State, *, h: float):
-    """The SPD form of the PPE operator and its Jacobi diagonal, over all particles.
+class PressureOperator(NamedTuple):
+    """The PPE operator ``A p = d p + sum_k a_ik p_{j_ik} + rank_one * sum(p)``.
+
+    matvec: p (N,) -> (N,); diag: (N,) its diagonal (the Jacobi preconditioner);
+    offdiag: (N, K) ``a_ik``; cols: (N, K) ``j_ik``; diag_pairs: (N,) ``d_i``;
+    rank_one: () the mean-pressure pin."""
+
+    matvec: Callable
+    diag: jax.Array
+    offdiag: jax.Array
+    cols: jax.Array
+    diag_pairs: jax.Array
+    rank_one: jax.Array
+
+
+def pressure_operator(s: State, *, h: float) -> PressureOperator:
+    """The SPD form of the PPE operator, over all particles.
 
     ``A p = -sum_j c_ij (p_i - p_j) + (sigma / N) mean(p)`` with ``c_ij <= 0`` the
     Cleary–Monaghan weights (2.8): ``-L`` is symmetric positive semi-definite for equal
     volumes, its null space the constants (all-Neumann or periodic).  The rank-one term
     pins the mean pressure: for a zero-mean right-hand side the solution is the
     zero-mean solution of ``-L p = b``, and ``A`` is definite, so CG and its adjoint are
-    well posed.  Returns ``(matvec, diag)``."""
+    well posed."""
     coef = jnp.where(s.pairs.mask, -laplacian_coefficients(s.pairs, volume=s.volume, rho=s.rho, h=h), 0.0)
     diag_l = jnp.sum(coef, axis=1)
     n = s.n
@@ -49,20 +68,24 @@ def pressure_operator(s: State, *, h: float):
         lp = diag_l * p - jnp.sum(coef * p[s.pairs.j], axis=1)
         return lp + sigma * jnp.mean(p) / n
 
-    diag = diag_l + sigma / n**2
-    return matvec, diag
+    rank_one = sigma / n**2
+    return PressureOperator(matvec=matvec, diag=diag_l + rank_one, offdiag=-coef,
+                            cols=s.pairs.j, diag_pairs=diag_l, rank_one=rank_one)
 
 
 def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 500,
                      density_relaxation: float = 0.0, w0: float | None = None,
-                     n0: float = 1.0, gradient_form: str = "difference"):
-    """Solve ``div((1/rho) grad p) = div(v*) / dt`` (3.3) by Jacobi-preconditioned,
+                     n0: float = 1.0, gradient_form: str = "difference",
+                     coarse: CoarseCorrection | None = None):
+    """Solve ``div((1/rho) grad p) = div(v*) / dt`` (3.3) by preconditioned,
     matrix-free CG warm-started from the previous pressure, then
     ``v^{n+1} = v* - dt (1/rho) grad p`` (3.4) with the difference-form gradient (2.6).
 
     Fluid rows carry ``div(v*)/dt``, wall rows zero; the right-hand side is projected
     onto zero mean (all-Neumann / periodic null space) and the mean pressure is pinned
-    to zero.  Stores ``p``, ``cg_iters`` and ``cg_residual``.
+    to zero.  Stores ``p``, ``cg_iters`` and ``cg_residual``.  The preconditioner is
+    Jacobi, or with ``coarse`` the two-level Jacobi + coarse-grid correction of
+    :func:`isph_jax.preconditioners.two_level`.
 
     ``density_relaxation = alpha > 0`` adds the density-invariance source of stabilised
     ISPH (Asai et al. 2012): fluid rows read
@@ -88,9 +111,9 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
             b = b + density_relaxation * (n_i / n0 - 1.0) / dt**2
         b = jnp.where(fluid, b, 0.0)
         b = b - jnp.mean(b)
-        matvec, diag = pressure_operator(s, h=h)
-        p, info = solve_spd(matvec, b, x0=s.p, tol=tol, maxiter=maxiter,
-                            precond=lambda r: r / diag)
+        op = pressure_operator(s, h=h)
+        precond = jacobi(op.diag) if coarse is None else two_level(op.diag, coarse, s.x)
+        p, info = solve_spd(op.matvec, b, x0=s.p, tol=tol, maxiter=maxiter, precond=precond)
         p = p - jnp.mean(p)
         # the difference-form gradient (2.6), written out (operators.gradient computes
         # the same sum in another order; the run's end-time errors move by round-off
