@@ -15,8 +15,9 @@ to t = 20 at nx = 50) is not run: it would take longer than the rest together.
 Writes ``speed_accuracy_cavity.json/.png``.
 
 Points (each with its code, method, nx, error and wall time):
-  * this engine, Xu shifting, float64 and float32, and without shifting (float64),
-    nx in {25, 50, 100} (``--nx``); wall time = the scanned run after compilation
+  * this engine, Xu shifting, float64 and float32, without shifting (float64), and
+    with Xu shifting but the Jacobi-only CG preconditioner (float64: what the
+    two-level preconditioner saves), nx in {25, 50, 100} (``--nx``); wall time = the scanned run after compilation
     (``compile_s`` separately);
   * PySPH 1.0b2: ISPH + Xu shifting (its ``taylor_green`` example with ``--scheme isph
     --shift-freq 1 --shift-kind simple``) and EDAC (``--scheme edac``), through
@@ -61,6 +62,8 @@ ENGINE_VARIANTS = (  # (label, params)
     ("ISPH + Xu, float64", {"shifting": "xu", "dtype": "float64"}),
     ("ISPH + Xu, float32", {"shifting": "xu", "dtype": "float32"}),
     ("ISPH, no shifting, float64", {"shifting": "none", "dtype": "float64"}),
+    ("ISPH + Xu, Jacobi-only CG, float64",
+     {"shifting": "xu", "dtype": "float64", "preconditioner": "jacobi"}),
 )
 
 
@@ -164,6 +167,7 @@ STYLE = {  # (code, method prefix) -> marker, colour
     ("isph-jax", "ISPH + Xu, float64"): ("o", "#1565c0"),
     ("isph-jax", "ISPH + Xu, float32"): ("s", "#42a5f5"),
     ("isph-jax", "ISPH, no shifting"): ("x", "#90a4ae"),
+    ("isph-jax", "ISPH + Xu, Jacobi"): ("o", "#9fa8da"),
     ("PySPH 1.0b2", "ISPH"): ("^", "#e53935"),
     ("PySPH 1.0b2", "EDAC"): ("v", "#fb8c00"),
     ("PySPH 1.0b2", "transport"): ("P", "#8e24aa"),
