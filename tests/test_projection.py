@@ -9,7 +9,7 @@ from isph_jax import build_scene, run_scene
 from isph_jax.linalg import cg
 from isph_jax.operators import pair_geometry
 from isph_jax.kernels import QuinticSpline
-from isph_jax.preconditioners import jacobi, two_level
+from isph_jax.preconditioners import CoarseGrid, jacobi, two_level
 from isph_jax.scenes.flow import coarse_correction
 from isph_jax.run import SimulationError
 from isph_jax.stages.projection import pressure_operator
@@ -89,6 +89,18 @@ def test_two_level_preconditioner_spd_and_cuts_iterations(walled_state):
     # the coarse grid removes the smooth modes: measured 121 -> 48 iterations (nx = 20
     # with walls, 4 dx blocks, lattice coarse operator); at least 2x, or the coarse correction is not working
     assert 2 * int(info_2.iterations) <= int(info_j.iterations), (info_2, info_j)
+
+
+def test_coarse_grid_covers_box_and_caps_blocks():
+    g = CoarseGrid.over(lo=(0.0, 0.0), hi=(1.0, 1.0), block=4 / 50)
+    assert g.counts == (13, 13) and g.size == 169  # 50 / 4 -> 13 blocks of 3.85 dx
+    big = CoarseGrid.over(lo=(0.0, 0.0), hi=(1.0, 1.0), block=4 / 400, max_blocks=1024)
+    assert big.size <= 1024 and big.counts == (32, 32)  # edge grown to 12.5 dx
+    x = jnp.asarray([[0.0, 0.0], [0.999, 0.5], [1.0, 1.0], [-0.1, 2.0]])
+    idx = np.asarray(g.index(x))
+    assert idx.tolist() == [0, 12 * 13 + 6, 168, 12]  # row-major, outside points clamped
+    with pytest.raises(ValueError, match="block"):
+        CoarseGrid.over(lo=(0.0,), hi=(1.0,), block=0.0)
 
 
 def test_cavity_fluid_stays_inside_walls():
