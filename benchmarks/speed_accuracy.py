@@ -5,13 +5,15 @@ cavity (Re = 100, to t = 10) against Ghia et al. (1982).
     python benchmarks/speed_accuracy.py [--quick]
         [--pysph-venv DIR] [--jaxsph-venv DIR --jaxsph-checkout DIR] [--peer-nx 25,50,100]
     python benchmarks/speed_accuracy.py --case cavity [--quick] [--pysph-venv DIR]
+        [--jaxsph-venv DIR --jaxsph-checkout DIR]
 
 Cavity: this engine's ``cavity`` at its defaults and PySPH's ``cavity`` example (its
 transport-velocity default ``tvf`` and ``edac``, through ``peers/pysph_cavity.py``), nx
 in {25, 50}, both run to the same t = 10 (PySPH's example end time; this engine's
 steady-state stop is switched off), errors = RMS of u(0.5, y) and v(x, 0.5) at Ghia's 17
-points.  JAX-SPH's cavity recipe (``validation/ldc2d.sh``: a relaxation and 50,000 steps
-to t = 20 at nx = 50) is not run: it would take longer than the rest together.
+points; and JAX-SPH's cavity recipe (``validation/ldc2d.sh``: a relaxation, then
+transport-velocity WCSPH from the relaxed state, through ``peers/jaxsph_cavity.py``),
+run to the same t = 10 instead of its t = 20.
 Writes ``speed_accuracy_cavity.json/.png``.
 
 Points (each with its code, method, nx, error and wall time):
@@ -99,18 +101,21 @@ def cavity_main(a):
     t_end = 0.5 if a.quick else 10.0
     nxs = [16] if a.quick else [int(v) for v in a.nx.split(",")]
     rows = cavity_points(nxs, t_end)
-    skipped = {"JAX-SPH": "its cavity recipe (relaxation + 50,000 steps to t = 20) not run"}
+    skipped = {}
+    ghia = os.path.join(os.path.dirname(os.path.dirname(PEERS)), "isph_jax", "scenes",
+                        "ghia1982.json")
+    peer_nxs = [int(v) for v in a.peer_nx.split(",")]
     if a.quick:
         skipped["peers"] = "--quick runs this engine only"
-    elif _installed(a.pysph_venv, "pysph"):
-        ghia = os.path.join(os.path.dirname(os.path.dirname(PEERS)), "isph_jax", "scenes",
-                            "ghia1982.json")
-        rows += pysph_points(a.pysph_venv, "pysph_cavity.py",
-                             {"tvf": "transport-velocity WCSPH", "edac": "EDAC"},
-                             [int(v) for v in a.peer_nx.split(",")],
-                             ("--tf", str(t_end), "--ghia", ghia))
     else:
-        skipped["PySPH"] = f"no PySPH in {a.pysph_venv} (benchmarks/peers/install_pysph.sh)"
+        if _installed(a.pysph_venv, "pysph"):
+            rows += pysph_points(a.pysph_venv, "pysph_cavity.py",
+                                 {"tvf": "transport-velocity WCSPH", "edac": "EDAC"},
+                                 peer_nxs, ("--tf", str(t_end), "--ghia", ghia))
+        else:
+            skipped["PySPH"] = f"no PySPH in {a.pysph_venv} (benchmarks/peers/install_pysph.sh)"
+        rows += jaxsph_points(a, "jaxsph_cavity.py", peer_nxs,
+                              ("--tf", str(t_end), "--ghia", ghia), skipped)
     os.makedirs(a.out, exist_ok=True)
     write_json("speed_accuracy_cavity.json", {"case": {"scene": "cavity", "re": 100.0, "t_end": t_end},
                                               "rows": rows, "skipped": skipped}, out_dir=a.out)
@@ -142,15 +147,21 @@ def pysph_points(venv, script, methods, nxs, args=()):
     return rows
 
 
-def jaxsph_points(venv, checkout, nxs, t_end):
-    py = os.path.join(venv, "bin", "python")
-    script = os.path.join(PEERS, "jaxsph_tgv.py")
+def jaxsph_points(a, script, nxs, args, skipped):
+    """Run ``peers/SCRIPT`` (a relaxation, then the run with ``args``) in JAX-SPH's
+    environment for every nx, or say in ``skipped`` why not."""
+    if not (a.jaxsph_checkout and _installed(a.jaxsph_venv, "jax_sph")):
+        skipped["JAX-SPH"] = ("needs --jaxsph-checkout (its repository at v0.1.0) and "
+                              f"JAX-SPH in {a.jaxsph_venv} (benchmarks/peers/install_jaxsph.sh)")
+        return []
+    py = os.path.join(a.jaxsph_venv, "bin", "python")
     rows = []
     for nx in nxs:
         with tempfile.TemporaryDirectory() as work:
-            base = [py, script, "--checkout", checkout, "--nx", str(nx), "--work", work]
+            base = [py, os.path.join(PEERS, script), "--checkout",
+                    os.path.abspath(a.jaxsph_checkout), "--nx", str(nx), "--work", work]
             relax = _peer(base + ["--stage", "relax"], timeout=7200)
-            row = _peer(base + ["--stage", "run", "--tf", str(t_end)], timeout=7200)
+            row = _peer(base + ["--stage", "run", *args], timeout=7200)
         row.update(method="transport-velocity WCSPH (relaxed start)", relax_s=relax["relax_s"])
         rows.append(row)
         print(json.dumps(row), flush=True)
@@ -233,12 +244,7 @@ def main(argv=None):
                                  ("--tf", str(t_end)))
         else:
             skipped["PySPH"] = f"no PySPH in {a.pysph_venv} (benchmarks/peers/install_pysph.sh)"
-        if a.jaxsph_checkout and _installed(a.jaxsph_venv, "jax_sph"):
-            rows += jaxsph_points(a.jaxsph_venv, os.path.abspath(a.jaxsph_checkout), peer_nxs,
-                                  t_end)
-        else:
-            skipped["JAX-SPH"] = ("needs --jaxsph-checkout (its repository at v0.1.0) and "
-                                  f"JAX-SPH in {a.jaxsph_venv} (benchmarks/peers/install_jaxsph.sh)")
+        rows += jaxsph_points(a, "jaxsph_tgv.py", peer_nxs, ("--tf", str(t_end)), skipped)
     os.makedirs(a.out, exist_ok=True)
     write_json("speed_accuracy.json", {"case": {"scene": "tgv", "re": 100.0, "t_end": t_end},
                                        "rows": rows, "skipped": skipped}, out_dir=a.out)

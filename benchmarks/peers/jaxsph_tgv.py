@@ -51,13 +51,16 @@ def _patched_case_setup():
         cs.SimulationSetup.initialize = ns["initialize"]
 
 
-def _run_main(checkout, args):
-    """Run the checkout's main.py with OmegaConf CLI args; return its stdout."""
+def _run_main(checkout, args, *, fix_state0=True):
+    """Run the checkout's main.py with OmegaConf CLI args; return its stdout.
+    ``fix_state0``: apply upstream's relaxed-state fix (needed where the case's initial
+    positions are a JAX array, as in the tgv)."""
     import io
     from contextlib import redirect_stdout
 
     sys.path.insert(0, checkout)
-    _patched_case_setup()
+    if fix_state0:
+        _patched_case_setup()
     buf = io.StringIO()
     sys.argv = ["main.py", *args]
     cwd = os.getcwd()
