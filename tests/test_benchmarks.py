@@ -23,18 +23,26 @@ def _load(path):
 
 
 def test_speed_accuracy_quick(tmp_path):
-    _script("speed_accuracy").main(["--quick", "--out", str(tmp_path)])
+    mod = _script("speed_accuracy")
+    mod.main(["--quick", "--out", str(tmp_path)])
     d = _load(tmp_path / "speed_accuracy.json")
     assert (tmp_path / "speed_accuracy.png").stat().st_size > 0
     assert "peers" in d["skipped"]
     methods = {r["method"] for r in d["rows"]}
-    assert len(methods) == 3 and all(r["code"] == "isph-jax" for r in d["rows"])
+    assert methods == {label for label, _ in mod.ENGINE_VARIANTS}
+    assert all(r["code"] == "isph-jax" for r in d["rows"])
     for r in d["rows"]:
         assert r["wall_s"] > 0 and 0 <= r["vel_l1_error"] < 1, r
     # t = 0.1 at nx = 16: with shifting the vortex is still close to the analytic one
     # (L1 ~ 2 %), without it the error is larger (the ordering the full chart shows)
     xu = next(r for r in d["rows"] if r["method"].startswith("ISPH + Xu, float64"))
     assert xu["vel_l1_error"] < 0.1
+    # the same solve to the same tolerance (1e-6), fewer iterations with the coarse grid;
+    # 6 steps are too few for the round-off chaos that separates long runs (measured
+    # difference 1e-6 relative)
+    jac = next(r for r in d["rows"] if "Jacobi" in r["method"])
+    assert abs(jac["vel_l1_error"] - xu["vel_l1_error"]) < 1e-3 * xu["vel_l1_error"]
+    assert jac["cg_iters_mean"] > xu["cg_iters_mean"]
 
 
 def test_speed_accuracy_cavity_quick(tmp_path):
