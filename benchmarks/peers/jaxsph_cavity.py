@@ -24,7 +24,6 @@ points on the walls set to the boundary values, as this engine's ``cavity`` and
 ``pysph_cavity.py`` do.  ``wall_s``: JAX-SPH's printed loop time (after its warm-up
 compilation); the relaxation time is ``relax_s``.
 """
-import argparse
 import glob
 import json
 import os
@@ -33,7 +32,7 @@ import tempfile
 
 import numpy as np
 
-from jaxsph_tgv import _run_main
+from jaxsph_tgv import _run_main, stage_parser
 
 
 def quintic(q):
@@ -49,12 +48,7 @@ def shepard(points, r, values, h):
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--checkout", required=True, help="JAX-SPH repository at tag v0.1.0")
-    ap.add_argument("--nx", type=int, default=50)
-    ap.add_argument("--tf", type=float, default=10.0)
-    ap.add_argument("--stage", choices=("relax", "run"), required=True)
-    ap.add_argument("--work", required=True, help="folder for the relaxed state and output")
+    ap = stage_parser(tf=10.0)
     ap.add_argument("--ghia", help="ghia1982.json of isph_jax (stage run)")
     a = ap.parse_args()
     checkout = os.path.abspath(a.checkout)

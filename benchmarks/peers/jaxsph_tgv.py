@@ -73,14 +73,19 @@ def _run_main(checkout, args, *, fix_state0=True):
     return buf.getvalue()
 
 
-def main():
+def stage_parser(*, tf: float) -> argparse.ArgumentParser:
+    """The command line the JAX-SPH runners share (``--tf`` defaults to ``tf``)."""
     ap = argparse.ArgumentParser()
     ap.add_argument("--checkout", required=True, help="JAX-SPH repository at tag v0.1.0")
     ap.add_argument("--nx", type=int, default=50)
-    ap.add_argument("--tf", type=float, default=1.0)
+    ap.add_argument("--tf", type=float, default=tf)
     ap.add_argument("--stage", choices=("relax", "run"), required=True)
     ap.add_argument("--work", required=True, help="folder for the relaxed state and output")
-    a = ap.parse_args()
+    return ap
+
+
+def main():
+    a = stage_parser(tf=1.0).parse_args()
     checkout = os.path.abspath(a.checkout)
     dx = 1.0 / a.nx
     relaxed = os.path.join(a.work, "relaxed")
