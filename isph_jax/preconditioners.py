@@ -1,7 +1,8 @@
 """Preconditioners for the matrix-free CG of :mod:`isph_jax.linalg` (SPEC §2 step 3).
 
 A preconditioner is a function ``z = M^{-1} r`` (N,) -> (N,), symmetric positive
-definite, built once per step and applied at every CG iteration.  The operator is given in the dense-slot form of the neighbour list::
+definite, built once per step and applied at every CG iteration.  The operator is given
+in the dense-slot form of the neighbour list::
 
     (A p)_i = d_i p_i + sum_k a_ik p_{j_ik} + rho1 * sum_l p_l
 
@@ -16,8 +17,9 @@ definite, built once per step and applied at every CG iteration.  The operator i
   ``E = Z^T A Z`` the Galerkin coarse operator (:func:`galerkin`), assembled from the
   pair weights and inverted once (:class:`CoarseCorrection`).  The coarse space
   removes the smooth error modes that make Jacobi-CG slow, so the iteration count
-  depends on the block size more than on the resolution.  Measured on the tgv at nx = 50 (a mid-run configuration, tolerance
-  1e-6, warm start): Jacobi 99 iterations; blocks of 2 / 4 / 8 dx: 16 / 23 / 35.
+  depends on the block size more than on the resolution.  Measured on the tgv at
+  nx = 50 (a mid-run configuration, tolerance 1e-6, warm start, ``E`` of that
+  configuration): Jacobi 99 iterations; blocks of 2 / 4 / 8 dx: 16 / 23 / 35.
 """
 from __future__ import annotations
 
@@ -29,8 +31,9 @@ import numpy as np
 
 __all__ = ["jacobi", "two_level", "galerkin", "CoarseGrid", "CoarseCorrection", "MAX_BLOCKS"]
 
-# Cap on coarse blocks: the per-step dense inverse costs n_c^3 (0.4 GFLOP at 1024), small
-# against a step at the resolutions where the cap binds (> 16k particles at 4 dx blocks).
+# Cap on coarse blocks: the coarse product costs n_c^2 per CG iteration (1e6 multiply-adds
+# at 1024, small against the matrix-free product at the resolutions where the cap binds,
+# > 16k particles at 4 dx blocks) and the one-off host inverse n_c^3.
 MAX_BLOCKS = 1024
 
 
