@@ -48,7 +48,8 @@ def test_operator_symmetric_positive_semidefinite_with_walls(walled_state):
 
 def test_cg_recovers_manufactured_pressure(walled_state):
     s, dx = walled_state
-    matvec, diag = pressure_operator(s, h=dx)[:2]
+    op = pressure_operator(s, h=dx)
+    matvec, diag = op.matvec, op.diag
     x = np.asarray(s.x)
     p_true = np.cos(np.pi * x[:, 0]) * np.cos(2 * np.pi * x[:, 1])
     p_true = p_true - p_true.mean()

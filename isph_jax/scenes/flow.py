@@ -7,13 +7,13 @@ import numpy as np
 from ..domain import Domain
 from ..kernels import Kernel
 from ..neighbors import Neighbors
-from ..params import Param
 from ..operators import pair_geometry
+from ..params import Param
 from ..preconditioners import MAX_BLOCKS, CoarseCorrection, CoarseGrid
 from ..stages import advance_clock, chain, refresh_neighbors, shift_xu, taylor_correct
 from ..stages.projection import begin_step, pressure_operator, pressure_project, update_positions
-from ..state import State
 from ..stages.viscosity import implicit_viscous_predict, viscous_predict
+from ..state import State
 from ..walls import BoxWalls, confine, extrapolated_wall_velocity
 
 __all__ = ["solver_params", "isph_chain", "stable_dt", "cg_metrics"]

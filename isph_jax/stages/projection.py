@@ -38,16 +38,19 @@ def begin_step(*, dt: float, domain: Domain):
 class PressureOperator(NamedTuple):
     """The PPE operator ``A p = d p + sum_k a_ik p_{j_ik} + rank_one * sum(p)``.
 
-    matvec: p (N,) -> (N,); diag: (N,) its diagonal (the Jacobi preconditioner);
-    offdiag: (N, K) ``a_ik``; cols: (N, K) ``j_ik``; diag_pairs: (N,) ``d_i``;
-    rank_one: () the mean-pressure pin."""
+    matvec: p (N,) -> (N,); offdiag: (N, K) ``a_ik``; cols: (N, K) ``j_ik``;
+    diag_pairs: (N,) ``d_i``; rank_one: () the mean-pressure pin."""
 
     matvec: Callable
-    diag: jax.Array
     offdiag: jax.Array
     cols: jax.Array
     diag_pairs: jax.Array
     rank_one: jax.Array
+
+    @property
+    def diag(self) -> jax.Array:
+        """(N,) the diagonal of ``A`` (the Jacobi preconditioner)."""
+        return self.diag_pairs + self.rank_one
 
 
 def pressure_operator(s: State, *, h: float) -> PressureOperator:
@@ -69,8 +72,8 @@ def pressure_operator(s: State, *, h: float) -> PressureOperator:
         return lp + sigma * jnp.mean(p) / n
 
     rank_one = sigma / n**2
-    return PressureOperator(matvec=matvec, diag=diag_l + rank_one, offdiag=-coef,
-                            cols=s.pairs.j, diag_pairs=diag_l, rank_one=rank_one)
+    return PressureOperator(matvec=matvec, offdiag=-coef, cols=s.pairs.j, diag_pairs=diag_l,
+                            rank_one=rank_one)
 
 
 def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 500,
