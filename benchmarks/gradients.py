@@ -26,6 +26,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _common import RESULTS, write_json  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+from isph_jax import compilation  # noqa: E402
 from isph_jax.differentiable import (ensemble, neighbor_overflow, scene_function,  # noqa: E402
                                      smoothed_phase_volume)
 
@@ -43,15 +44,15 @@ def gradient_checks(quick: bool) -> list[dict]:
     rows = []
     # (i) d KE(step 20) / d nu, tgv nx = 20 (20 CG solves, implicit adjoint)
     fn, th = scene_function("tgv", wrt=("nu",), nx=20, n_steps=20, cg_tol=1e-12)
-    loss = jax.jit(lambda t: kinetic_energy(fn(t)[0]))
-    g = float(jax.jit(jax.grad(loss))(th)["nu"])
+    loss = compilation.jit(lambda t: kinetic_energy(fn(t)[0]))
+    g = float(compilation.jit(jax.grad(loss))(th)["nu"])
     fd = _fd(lambda nu: loss({"nu": nu}), th["nu"])
     rows.append({"check": "dKE(step 20)/dnu, tgv nx=20, 20 CG solves", "grad": g, "fd": fd,
                  "rel_error": abs(g - fd) / abs(fd)})
     # (ii) d smoothed phase-1 volume after 50 steps / d shift_c, tg-transport nx = 30, Φ on
     fn, th = scene_function("tg-transport", wrt=("shift_c",), nx=30, n_steps=50)
-    loss = jax.jit(lambda t: smoothed_phase_volume(fn(t)[0], eps=1.0 / 30))
-    g = float(jax.jit(jax.grad(loss))(th)["shift_c"])
+    loss = compilation.jit(lambda t: smoothed_phase_volume(fn(t)[0], eps=1.0 / 30))
+    g = float(compilation.jit(jax.grad(loss))(th)["shift_c"])
     fd = _fd(lambda c: loss({"shift_c": c}), th["shift_c"])
     rows.append({"check": "dV_smooth(step 50)/dC, tg-transport nx=30, phi correction",
                  "grad": g, "fd": fd, "rel_error": abs(g - fd) / abs(fd)})
@@ -59,8 +60,8 @@ def gradient_checks(quick: bool) -> list[dict]:
     n = 10
     fn, th = scene_function("cavity", wrt=("lid_speed",), nx=16 if quick else 20, n_steps=n,
                             cg_tol=1e-12)
-    loss = jax.jit(lambda t: kinetic_energy(fn(t)[0]))
-    g = float(jax.jit(jax.grad(loss))(th)["lid_speed"])
+    loss = compilation.jit(lambda t: kinetic_energy(fn(t)[0]))
+    g = float(compilation.jit(jax.grad(loss))(th)["lid_speed"])
     fd = _fd(lambda u: loss({"lid_speed": u}), th["lid_speed"])
     rows.append({"check": f"dKE(step {n})/d lid_speed, cavity, {n} CG solves", "grad": g,
                  "fd": fd, "rel_error": abs(g - fd) / abs(fd)})
@@ -79,13 +80,13 @@ def memory(quick: bool) -> dict:
     out = {"scene": "tgv", "nx": nx, "n_steps": n_steps}
     for label, ck in (("plain", None), ("checkpointed", every)):
         fn, th = scene_function("tgv", wrt=("nu",), nx=nx, n_steps=n_steps, checkpoint_every=ck)
-        grad = jax.jit(jax.grad(lambda t: kinetic_energy(fn(t)[0])))
+        grad = compilation.jit(jax.grad(lambda t: kinetic_energy(fn(t)[0])))
         t0 = time.perf_counter()
         compiled = grad.lower(th).compile()
         out[label] = {"checkpoint_every": ck, "compile_s": time.perf_counter() - t0,
                       **_memory_bytes(compiled)}
     # the forward run must not overflow its neighbour list (it would drop pairs)
-    out["neighbor_overflow"] = neighbor_overflow(jax.jit(fn)(th)[0])
+    out["neighbor_overflow"] = neighbor_overflow(compilation.jit(fn)(th)[0])
     # run the checkpointed one for real
     t0 = time.perf_counter()
     g = compiled(th)
@@ -110,22 +111,22 @@ def _timed(f, *args, reps=3):
 def speed(quick: bool) -> dict:
     nx, n_steps = (20, 20) if quick else (50, 100)
     fn, th = scene_function("tgv", wrt=("nu",), nx=nx, n_steps=n_steps)
-    fwd = jax.jit(lambda t: kinetic_energy(fn(t)[0]))
-    grad = jax.jit(jax.value_and_grad(lambda t: kinetic_energy(fn(t)[0])))
+    fwd = compilation.jit(lambda t: kinetic_energy(fn(t)[0]))
+    grad = compilation.jit(jax.value_and_grad(lambda t: kinetic_energy(fn(t)[0])))
     tf, tg = _timed(fwd, th), _timed(grad, th)
     return {"scene": "tgv", "nx": nx, "n_steps": n_steps, "forward_s": tf, "value_and_grad_s": tg,
-            "ratio": tg / tf, "neighbor_overflow": neighbor_overflow(jax.jit(fn)(th)[0])}
+            "ratio": tg / tf, "neighbor_overflow": neighbor_overflow(compilation.jit(fn)(th)[0])}
 
 
 def ensembles(quick: bool) -> dict:
     nx, n_steps, b = (16, 10, 4) if quick else (30, 50, 8)
     fn, th = scene_function("tgv", wrt=("nu",), nx=nx, n_steps=n_steps)
-    f1 = jax.jit(lambda t: kinetic_energy(fn(t)[0]))
+    f1 = compilation.jit(lambda t: kinetic_energy(fn(t)[0]))
     nus = jnp.linspace(0.005, 0.02, b)
     t_single = sum(_timed(f1, {"nu": nu}, reps=1) for nu in nus)
     fb = ensemble(lambda s: kinetic_energy(fn(s)[0]), devices=jax.devices()[:1])
     t_batch = _timed(fb, {"nu": nus}, reps=1)
-    overflow = any(neighbor_overflow(jax.jit(fn)({"nu": nu})[0]) for nu in nus)
+    overflow = any(neighbor_overflow(compilation.jit(fn)({"nu": nu})[0]) for nu in nus)
     return {"scene": "tgv", "nx": nx, "n_steps": n_steps, "batch": b, "neighbor_overflow": overflow,
             "separate_total_s": t_single, "vmapped_total_s": t_batch,
             "per_member_separate_s": t_single / b, "per_member_vmapped_s": t_batch / b,

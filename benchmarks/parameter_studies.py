@@ -41,7 +41,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
-from isph_jax import build_scene  # noqa: E402
+from isph_jax import build_scene, compilation  # noqa: E402
 from isph_jax.differentiable import (fit, neighbor_overflow, scene_function,  # noqa: E402
                                      smoothed_phase_volume)
 from isph_jax.kernels import make_kernel  # noqa: E402
@@ -60,7 +60,7 @@ def viscosity_study(quick: bool) -> dict:
     nu_true = 0.01
     fn, _ = scene_function("tgv", wrt=("nu",), nx=nx, n_steps=n_steps, dt=dt,
                            observe=lambda s: {"ke": kinetic_energy(s)})
-    target = jax.jit(fn)({"nu": jnp.asarray(nu_true)})[1]["ke"]
+    target = compilation.jit(fn)({"nu": jnp.asarray(nu_true)})[1]["ke"]
 
     def loss(th):
         ke = fn({"nu": jnp.exp(th["log_nu"])})[1]["ke"]
@@ -111,8 +111,8 @@ def shift_study(quick: bool) -> dict:
         return a + b
 
     grid = np.geomspace(0.005, 0.32, 7 if quick else 13)
-    fterms = jax.jit(terms)
-    dloss = jax.jit(jax.grad(loss))
+    fterms = compilation.jit(terms)
+    dloss = compilation.jit(jax.grad(loss))
     scan = []
     for c in grid:
         a, b, s = fterms(c)

@@ -33,7 +33,7 @@ import scipy.sparse as sp
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _common import RESULTS, write_json  # noqa: E402
 
-from isph_jax import build_scene, simulate  # noqa: E402
+from isph_jax import build_scene, compilation, simulate  # noqa: E402
 from isph_jax.kernels import make_kernel  # noqa: E402
 from isph_jax.operators import laplacian_coefficients, pair_geometry  # noqa: E402
 from isph_jax.stages.projection import pressure_operator  # noqa: E402
@@ -71,14 +71,14 @@ def measure(nx, dtype):
 
     err = np.max(np.abs(np.asarray(matvec(p0)) - csr_apply(pn))) / np.max(np.abs(csr_apply(pn)))
 
-    loop = jax.jit(lambda v: jax.lax.fori_loop(0, REPS, lambda i, u: matvec(u) * 1e-3 + v, v))
+    loop = compilation.jit(lambda v: jax.lax.fori_loop(0, REPS, lambda i, u: matvec(u) * 1e-3 + v, v))
     jax.block_until_ready(loop(p0))
     best = np.inf
     for _ in range(3):
         t0 = time.perf_counter()
         jax.block_until_ready(loop(p0))
         best = min(best, (time.perf_counter() - t0) / REPS)
-    one = jax.jit(matvec)
+    one = compilation.jit(matvec)
     jax.block_until_ready(one(p0))
     t0 = time.perf_counter()
     for _ in range(REPS):

@@ -39,7 +39,7 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from isph_jax import build_scene, simulate  # noqa: E402
+from isph_jax import build_scene, compilation, simulate  # noqa: E402
 
 WARM, STEPS = 10, 20
 SKIP = ("ThunkExecutor", "$", "SlinkyThreadPool")
@@ -51,7 +51,7 @@ def _chunk(step, n):
             c = step(c)
             return c, c.cg_iters
         return jax.lax.scan(body, s, None, length=n)
-    return jax.jit(run)
+    return compilation.jit(run)
 
 
 def _profile(fn, state, total_iters, rebuilds):

@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import compilation
 from .api import build_scene
 from .params import ParameterError
 from .state import State
@@ -168,7 +169,7 @@ def ensemble(fn: Callable, *, devices=None):
     member than a lone run's rebuild rate suggests (``benchmarks/gradients.py``
     measures it)."""
     devices = list(jax.devices() if devices is None else devices)
-    batched = jax.jit(jax.vmap(fn))
+    batched = compilation.jit(jax.vmap(fn))
     sharding = None
     if len(devices) > 1:
         mesh = jax.sharding.Mesh(np.asarray(devices), ("batch",))
@@ -195,7 +196,7 @@ def fit(loss: Callable, theta0, *, optimizer, steps: int, callback=None):
     (the loss at each iterate, before its update)."""
     import optax  # optional at import time of the package
 
-    vg = jax.jit(jax.value_and_grad(loss))
+    vg = compilation.jit(jax.value_and_grad(loss))
     theta, opt_state = theta0, optimizer.init(theta0)
     hist = {"loss": [], "theta": []}
     for k in range(steps):

@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
+from . import compilation
 from .neighbors import Neighbors
 from .state import State
 
@@ -118,11 +119,11 @@ def simulate(
         key = (length, None if nb is None else (nb.max_occupancy, nb.cell_list_capacity))
         if key not in compiled:
             t0 = time.perf_counter()
-            compiled[key] = jax.jit(chunk, static_argnums=1).lower(s, length).compile()
+            compiled[key] = compilation.jit(chunk, static_argnums=1).lower(s, length).compile()
             compile_s += time.perf_counter() - t0
         return compiled[key]
 
-    first = jax.device_get(jax.jit(lambda s: _observe_all(observe, s))(state))
+    first = jax.device_get(compilation.jit(lambda s: _observe_all(observe, s))(state))
     hist = {k: [np.asarray(v)[None]] for k, v in first.items()}
     if on_frame is not None:
         on_frame(state)

@@ -50,3 +50,19 @@ def test_history_and_phase_round_trip(tmp_path):
     tr = read_trajectory(path)
     np.testing.assert_array_equal(tr["phase"][0], (np.asarray(s.phi) < 0).astype(np.int8))
     np.testing.assert_allclose(tr["history"]["tt"], res.history["tt"])
+
+
+def test_compiler_options_turn_off_ynn_fusions_on_cpu():
+    """The engine compiles without YNNPACK fusions on CPU (isph_jax.compilation: they made
+    jax-md's rebuild and the pair sums slower); the numbers are unchanged."""
+    import jax
+
+    from isph_jax import compilation
+
+    x = jnp.asarray(np.random.default_rng(0).random((3000, 2)))
+    f = lambda a: jnp.sum(a * a, axis=-1)  # noqa: E731  (the reduce YNN took over)
+    ours = compilation.jit(f).lower(x).compile()
+    if jax.default_backend() == "cpu":  # a jaxlib without the option fails here: re-measure
+        assert compilation.options() == {"xla_cpu_experimental_ynn_fusion_type": ""}
+        assert "__ynn_fusion" not in ours.as_text()
+    np.testing.assert_allclose(np.asarray(ours(x)), np.asarray(jax.jit(f)(x)), rtol=1e-14)

@@ -1,6 +1,5 @@
 """The Taylor corrections after shifting (4.3)/(5.3) and the limiter on Φ's, and the
 density-invariance source of the PPE."""
-import jax
 import jax.numpy as jnp
 import numpy as np
 

@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import plots
+from .. import compilation, plots
 from ..domain import Domain
 from ..kernels import make_kernel
 from ..metrics import accumulated_volume_error, misclassification, phase_volume
@@ -200,7 +200,7 @@ def _build(case: ReversalCase, prm: dict) -> Setup:
         out = {0: m}
         targets = sorted(set(int(k) for k in frame_steps if k > 0))
         done = 0
-        run = jax.jit(lambda s, n: jax.lax.fori_loop(0, n, lambda i, c: mstep(c), s))
+        run = compilation.jit(lambda s, n: jax.lax.fori_loop(0, n, lambda i, c: mstep(c), s))
         for k in targets:
             ms = run(ms, k - done)
             done = k
