@@ -107,9 +107,16 @@ def solve_small(b, g):
 
 
 def divergence(u, pairs: Pairs, *, volume, correction=None):
-    """Difference-form divergence: ``sum_j V_j (u_j - u_i) . grad_i W_ij``. (N, d) -> (N,)."""
-    g = gradient(u, pairs, volume=volume, correction=correction)  # (N, d, d)
-    return jnp.trace(g, axis1=-2, axis2=-1)
+    """Difference-form divergence: ``sum_j V_j (u_j - u_i) . grad_i W_ij``. (N, d) -> (N,).
+
+    Without ``correction`` the dot product is contracted pair by pair (half the work of
+    the trace of the full gradient, and no batched ``dot``, which XLA's CPU backend runs
+    slowly for these shapes)."""
+    if correction is not None:
+        g = gradient(u, pairs, volume=volume, correction=correction)  # (N, d, d)
+        return jnp.trace(g, axis1=-2, axis2=-1)
+    du_dw = jnp.sum((u[pairs.j] - u[:, None, :]) * pairs.gw, axis=-1)
+    return jnp.sum(volume[pairs.j] * du_dw, axis=1)
 
 
 def _inv_r2(pairs: Pairs, h):
