@@ -29,6 +29,9 @@ Points (each with its code, method, nx, error and wall time):
     through ``peers/jaxsph_tgv.py`` in its own environment (``peers/install_jaxsph.sh``)
     on a checkout of its repository at tag v0.1.0; wall time = its printed loop time
     after its warm-up compilation; the relaxation run is reported as ``relax_s``.
+  * head to head (``head_to_head`` in the JSON): the speed goal's ratio at nx = 50,
+    ``--repeats`` interleaved rounds of this engine (float64, float32) and PySPH's ISPH,
+    each round's PySPH / this-engine wall-time ratio and their median.
 Peers whose environment is not given (or not installed) are skipped and the JSON says
 so.  ``--quick`` runs this engine only, small (nx 16, t = 0.1): it is what the test
 suite runs so the script cannot rot.
@@ -168,6 +171,31 @@ def jaxsph_points(a, script, nxs, args, skipped):
     return rows
 
 
+def head_to_head(pysph_venv, *, nx, t_end, repeats):
+    """The speed goal's ratio, measured interleaved: ``repeats`` rounds of (this engine
+    float64, float32, PySPH ISPH + Xu) at the same nx, so that the machine's drift
+    during the long chart run (a shared machine) affects both codes alike.  Reports every
+    wall time, and the median of the per-round ratios PySPH / this engine."""
+    py = os.path.join(pysph_venv, "bin", "python")
+    rounds = []
+    for k in range(repeats):
+        r = {}
+        for label, prm in ENGINE_VARIANTS[:2]:
+            _, m = run_scene("tgv", nx=nx, t_end=t_end, figures=False, **prm)
+            r[label] = m["wall_s"]
+        peer = _peer([py, os.path.join(PEERS, "pysph_tgv.py"), "--scheme", "isph", "--nx",
+                      str(nx), "--tf", str(t_end)], timeout=7200)
+        r["PySPH ISPH + Xu shifting"] = peer["wall_s"]
+        rounds.append(r)
+        print("head-to-head", k, json.dumps(r), flush=True)
+    out = {"nx": nx, "t_end": t_end, "rounds": rounds}
+    for label, _ in ENGINE_VARIANTS[:2]:
+        ratios = sorted(r["PySPH ISPH + Xu shifting"] / r[label] for r in rounds)
+        out[f"pysph_over_ours {label}"] = {"per_round": ratios,
+                                           "median": ratios[len(ratios) // 2]}
+    return out
+
+
 def _installed(venv, module):
     py = os.path.join(venv, "bin", "python")
     return os.path.exists(py) and subprocess.run([py, "-c", f"import {module}"],
@@ -225,6 +253,8 @@ def main(argv=None):
     ap.add_argument("--pysph-venv", default=DEFAULT_PYSPH)
     ap.add_argument("--jaxsph-venv", default=DEFAULT_JAXSPH)
     ap.add_argument("--jaxsph-checkout", default=None)
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="rounds of the interleaved nx = 50 head-to-head with PySPH (tgv)")
     a = ap.parse_args(argv)
     default_nx = "25,50,100" if a.case == "tgv" else "25,50"
     a.nx, a.peer_nx = a.nx or default_nx, a.peer_nx or default_nx
@@ -234,7 +264,7 @@ def main(argv=None):
     nxs = [16] if a.quick else [int(v) for v in a.nx.split(",")]
     peer_nxs = [int(v) for v in a.peer_nx.split(",")]
     rows = engine_points(nxs, t_end)
-    skipped = {}
+    skipped, ratio = {}, None
     if a.quick:
         skipped["peers"] = "--quick runs this engine only"
     else:
@@ -242,12 +272,14 @@ def main(argv=None):
             rows += pysph_points(a.pysph_venv, "pysph_tgv.py",
                                  {"isph": "ISPH + Xu shifting", "edac": "EDAC"}, peer_nxs,
                                  ("--tf", str(t_end)))
+            ratio = head_to_head(a.pysph_venv, nx=50, t_end=t_end, repeats=a.repeats)
         else:
             skipped["PySPH"] = f"no PySPH in {a.pysph_venv} (benchmarks/peers/install_pysph.sh)"
         rows += jaxsph_points(a, "jaxsph_tgv.py", peer_nxs, ("--tf", str(t_end)), skipped)
     os.makedirs(a.out, exist_ok=True)
     write_json("speed_accuracy.json", {"case": {"scene": "tgv", "re": 100.0, "t_end": t_end},
-                                       "rows": rows, "skipped": skipped}, out_dir=a.out)
+                                       "rows": rows, "head_to_head": ratio,
+                                       "skipped": skipped}, out_dir=a.out)
     plot(rows, os.path.join(a.out, "speed_accuracy.png"),
          panels=(("vel_l1_error", "velocity L1 error"), ("umax_rel_error", "u_max error")),
          title=f"Taylor–Green Re = 100, t = {t_end:g}")

@@ -1,13 +1,15 @@
 """Reduced-size versions of the paper's reversal tests (benchmarks/reversal_study.py runs
-the full ones).  nx = 50 with dt doubled keeps the defaults' reversal times (t = 0.5 and
-t = 1) at a quarter of the particles and half the steps."""
+the full ones).  tg-transport: nx = 70 at the default's dt nx = 0.125, to t = 0.5 (half
+the particles, a third of the steps); single-vortex: nx = 50 with dt doubled keeps the
+default's reversal times (t = 0.5 and t = 1) at a quarter of the particles and half the
+steps."""
 import numpy as np
 import pytest
 
 from isph_jax import run_scene
 from isph_jax.io import read_trajectory
 
-TG = dict(nx=50, dt=0.0025, steps=200)
+TG = dict(nx=70, dt=0.125 / 70, steps=280)
 SV = dict(nx=50, dt=0.002, steps=500)
 
 
@@ -27,15 +29,17 @@ def test_without_shifting_the_reversal_returns_the_initial_state(tg_runs):
 
 def test_xu_shifting_misplaces_and_phi_correction_repairs(tg_runs):
     xu, phi = tg_runs["xu"], tg_runs["phi"]
-    # measured at this size: 73 (26 deep) without, 14 (6 deep) with the correction.
-    # At half the default resolution the t = 0.5 filaments are relatively twice as
-    # thin, so the gain is smaller than the benchmark's (>= 5x at nx = 100): 3x here.
+    # measured at this size: 87 (20 deep) without, 16 (5 deep) with the correction; with
+    # the other round-off of XLA's YNN fusions 84 / 12, in float32 74 / 5.  The counts
+    # move with round-off (at nx = 50 the ratio ranged 2.9x-9x over the same three
+    # variants, so the test moved here); the filaments at t = 0.5 are thinner relative
+    # to the spacing than in the benchmark (>= 5x at nx = 100), so 3x is asked here.
     assert xu["misclassified"] >= 20
     assert xu["misclassified"] >= 3 * phi["misclassified"]
     assert phi["misclassified_deep"] < xu["misclassified_deep"]
     # colours are carried without the correction, so the phase volume cannot change
     assert xu["volume_error_max"] == 0.0
-    # with it, 1.5 % measured; the paper's Fig. 7 case reports about 2 % at nx = 100
+    # with it, 0.77 % measured (nx = 70); the paper's Fig. 7 case reports about 2 % at nx = 100
     assert phi["volume_error_max"] < 0.03
 
 
