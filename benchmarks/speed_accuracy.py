@@ -24,7 +24,9 @@ Points (each with its code, method, nx, error and wall time):
   * PySPH 1.0b2: ISPH + Xu shifting (its ``taylor_green`` example with ``--scheme isph
     --shift-freq 1 --shift-kind simple``) and EDAC (``--scheme edac``), through
     ``peers/pysph_tgv.py`` in PySPH's own virtual environment
-    (``peers/install_pysph.sh``); wall time = its "Run took" (after its Cython build);
+    (``peers/install_pysph.sh``); wall time = its "Run took" (after its Cython build,
+    and after one short warm-up run per scheme: a fresh install builds code inside the
+    first run's timed loop);
   * JAX-SPH 0.1.0: transport-velocity WCSPH (``solver.tvf=1.0``) from a relaxed start,
     through ``peers/jaxsph_tgv.py`` in its own environment (``peers/install_jaxsph.sh``)
     on a checkout of its repository at tag v0.1.0; wall time = its printed loop time
@@ -139,6 +141,15 @@ def pysph_points(venv, script, methods, nxs, args=()):
     """Run ``peers/SCRIPT`` in PySPH's environment for every nx and scheme;
     ``methods``: {scheme: label}; ``args``: more arguments of the script."""
     py = os.path.join(venv, "bin", "python")
+    # one short warm-up run per scheme first: a fresh PySPH environment builds part of
+    # its generated code inside the first run's timed loop (measured: ISPH nx = 25 took
+    # 8.5 s on the first run, 1.4 s on the next), as this engine's compilation is not
+    # timed either
+    short = list(args)
+    short[short.index("--tf") + 1] = "0.05"
+    for scheme in methods:
+        _peer([py, os.path.join(PEERS, script), "--scheme", scheme, "--nx", str(min(nxs)),
+               *short], timeout=7200)
     rows = []
     for nx in nxs:
         for scheme, label in methods.items():
