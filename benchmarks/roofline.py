@@ -13,7 +13,9 @@ Timed, on one process, side by side:
     non-scanned loop would pay);
   * ``csr``: ``scipy.sparse.csr_matrix @ p`` with the same non-zeros (assembled once,
     assembly not timed), per product (scipy's single-threaded CSR kernel).
-``ratio`` = matrix_free / csr (target <= 2).  ``csr_gb_per_s`` = the bytes a CSR product
+Both sides are timed back to back in ``ROUNDS`` interleaved rounds (the machine is
+shared); ``matrix_free_us`` / ``csr_us`` are the best rounds, ``ratio`` = the median
+over rounds of matrix_free / csr (target <= 2), ``ratio_per_round`` all of them.  ``csr_gb_per_s`` = the bytes a CSR product
 must read (values, column indices, row pointers, the vector gathered once per non-zero,
 the output) over its time, as the bandwidth the reference reaches.
 Writes ``roofline.json`` under ``--out``.
@@ -39,6 +41,7 @@ from isph_jax.operators import laplacian_coefficients, pair_geometry  # noqa: E4
 from isph_jax.stages.projection import pressure_operator  # noqa: E402
 
 REPS = 200
+ROUNDS = 7
 
 
 def measure(nx, dtype):
@@ -73,11 +76,6 @@ def measure(nx, dtype):
 
     loop = compilation.jit(lambda v: jax.lax.fori_loop(0, REPS, lambda i, u: matvec(u) * 1e-3 + v, v))
     jax.block_until_ready(loop(p0))
-    best = np.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        jax.block_until_ready(loop(p0))
-        best = min(best, (time.perf_counter() - t0) / REPS)
     one = compilation.jit(matvec)
     jax.block_until_ready(one(p0))
     t0 = time.perf_counter()
@@ -85,18 +83,26 @@ def measure(nx, dtype):
         out = one(p0)
     jax.block_until_ready(out)
     dispatch = (time.perf_counter() - t0) / REPS
-    csr_best = np.inf
-    for _ in range(3):
+    # interleaved rounds: the machine is shared and drifts, so each round times both
+    # sides back to back and the ratio is taken per round
+    mf, csr = [], []
+    for _ in range(ROUNDS):
+        t0 = time.perf_counter()
+        jax.block_until_ready(loop(p0))
+        mf.append((time.perf_counter() - t0) / REPS)
         t0 = time.perf_counter()
         for _ in range(REPS):
             csr_apply(pn)
-        csr_best = min(csr_best, (time.perf_counter() - t0) / REPS)
+        csr.append((time.perf_counter() - t0) / REPS)
+    ratios = sorted(m / c for m, c in zip(mf, csr))
+    best, csr_best = min(mf), min(csr)
     item = pn.itemsize
     nbytes = a.nnz * (item + a.indices.itemsize + item) + (n + 1) * a.indptr.itemsize + 2 * n * item
     row = {"nx": nx, "n_particles": n, "dtype": dtype, "nnz": int(a.nnz),
            "slots": int(j.shape[1]), "max_rel_difference": float(err),
            "matrix_free_us": 1e6 * best, "matrix_free_dispatch_us": 1e6 * dispatch,
-           "csr_us": 1e6 * csr_best, "ratio": best / csr_best,
+           "csr_us": 1e6 * csr_best, "ratio_of_bests": best / csr_best,
+           "ratio_per_round": ratios, "ratio": ratios[len(ratios) // 2],
            "csr_gb_per_s": nbytes / csr_best / 1e9}
     print(row, flush=True)
     return row
@@ -110,7 +116,7 @@ def main(argv=None):
     nxs = (16,) if a.quick else (50, 100, 200)
     rows = [measure(nx, dt) for nx in nxs for dt in ("float64", "float32")]
     os.makedirs(a.out, exist_ok=True)
-    write_json("roofline.json", {"reps": REPS, "rows": rows}, out_dir=a.out)
+    write_json("roofline.json", {"reps": REPS, "rounds": ROUNDS, "rows": rows}, out_dir=a.out)
 
 
 if __name__ == "__main__":
