@@ -15,9 +15,9 @@ Timed, on one process, side by side:
     assembly not timed), per product (scipy's single-threaded CSR kernel).
 Both sides are timed back to back in ``ROUNDS`` interleaved rounds (the machine is
 shared); ``matrix_free_us`` / ``csr_us`` are the best rounds, ``ratio`` = the median
-over rounds of matrix_free / csr (target <= 2), ``ratio_per_round`` all of them.  ``csr_gb_per_s`` = the bytes a CSR product
-must read (values, column indices, row pointers, the vector gathered once per non-zero,
-the output) over its time, as the bandwidth the reference reaches.
+over rounds of matrix_free / csr (target <= 2), ``ratio_per_round`` all of them.
+``csr_gb_per_s`` = the bytes a CSR product must read (values, column indices, row
+pointers, the vector gathered once per non-zero, the output) over its time, as the bandwidth the reference reaches.
 Writes ``roofline.json`` under ``--out``.
 """
 from __future__ import annotations
@@ -74,7 +74,8 @@ def measure(nx, dtype):
 
     err = np.max(np.abs(np.asarray(matvec(p0)) - csr_apply(pn))) / np.max(np.abs(csr_apply(pn)))
 
-    loop = compilation.jit(lambda v: jax.lax.fori_loop(0, REPS, lambda i, u: matvec(u) * 1e-3 + v, v))
+    loop = compilation.jit(
+        lambda v: jax.lax.fori_loop(0, REPS, lambda i, u: matvec(u) * 1e-3 + v, v))
     jax.block_until_ready(loop(p0))
     one = compilation.jit(matvec)
     jax.block_until_ready(one(p0))
