@@ -36,7 +36,8 @@ from ..run import RunResult
 from ..state import FLUID, WALL, State
 from ..walls import BoxWalls, lattice
 from .base import Scene, Setup
-from .flow import cg_metrics, isph_chain, solver_params, stability_guards, stable_dt
+from .flow import (cg_metrics, isph_chain, solver_counters, solver_params, stability_guards,
+                   stable_dt, viscous_nu)
 
 GHIA = os.environ.get("ISPH_JAX_GHIA", os.path.join(os.path.dirname(__file__), "ghia1982.json"))
 
@@ -115,6 +116,7 @@ def cavity_particles(prm: dict, *, mu, phi=None):
         step=jnp.asarray(0, jnp.int32), nbrs=neighbors.allocate(x), shift=jnp.zeros_like(x),
         rebuilds=jnp.asarray(0, jnp.int32), p=jnp.zeros(n, dtype), rho=jnp.ones(n, dtype),
         mu=mu_arr.astype(dtype), cg_iters=jnp.asarray(0), cg_residual=jnp.asarray(0.0, dtype),
+        visc_iters=None if prm["viscous"] == "explicit" else jnp.asarray(0),
     )
     return state, walls, domain, neighbors, kernel, nf
 
@@ -125,7 +127,7 @@ def _build(prm: dict) -> Setup:
     nu = 1.0 / prm["re"]
     state, walls, domain, neighbors, kernel, nf = cavity_particles(prm, mu=nu)
     n = state.n
-    dt = prm["dt"] or prm["cfl"] * stable_dt(h=kernel.h, u_ref=1.0, nu_max=nu)
+    dt = prm["dt"] or prm["cfl"] * stable_dt(h=kernel.h, u_ref=1.0, nu_max=viscous_nu(prm, nu))
     n_steps = max(1, int(round(prm["t_end"] / dt)))
     ref = ghia_reference(prm["re"])
     per_unit = max(1, int(round(1.0 / dt)))
@@ -134,7 +136,7 @@ def _build(prm: dict) -> Setup:
         sp2 = jnp.sum(s.v**2, axis=1)
         umax = jnp.sqrt(jnp.max(jnp.where(s.fluid, sp2, 0.0)))
         return {"ke": 0.5 * jnp.sum(jnp.where(s.fluid, s.volume * sp2, 0.0)), "umax": umax,
-                "cg_iters": s.cg_iters, "cg_residual": s.cg_residual,
+                **solver_counters(s),
                 **stability_guards(s, umax=umax, u_ref=1.0, cg_tol=prm["cg_tol"])}
 
     def ke_change(ke):

@@ -16,12 +16,22 @@ from ..stages.viscosity import implicit_viscous_predict, viscous_predict
 from ..state import State
 from ..walls import BoxWalls, confine, extrapolated_wall_velocity
 
-__all__ = ["solver_params", "isph_chain", "stable_dt", "cg_metrics"]
+__all__ = ["solver_params", "isph_chain", "stable_dt", "cg_metrics", "solver_counters",
+           "viscous_nu"]
+
+VISCOUS = ("explicit", "implicit", "crank-nicolson")
+_THETA = {"implicit": 1.0, "crank-nicolson": 0.5}
+
+
+def viscous_nu(prm: dict, nu_max: float) -> float | None:
+    """The ``nu_max`` :func:`stable_dt` takes: ``nu_max`` for the explicit viscous step,
+    None (no viscous limit) for the implicit ones."""
+    return nu_max if prm["viscous"] == "explicit" else None
 
 
 def solver_params(*, nx: int, dtype: str = "float64", save_every: int = 50,
                   density_relaxation: float = 0.0,
-                  pressure_gradient: str = "difference") -> list[Param]:
+                  pressure_gradient: str = "difference", viscous: str = "explicit") -> list[Param]:
     """Parameters every ISPH flow scene takes."""
     return [
         Param("nx", int, nx, "particles per side of the unit square", 8, 1000),
@@ -29,6 +39,10 @@ def solver_params(*, nx: int, dtype: str = "float64", save_every: int = 50,
               low_open=True, optional=True),
         Param("cfl", float, 1.0, "fraction of the stable time step used when dt is not set", 0.0, 4.0,
               low_open=True),
+        Param("viscous", str, viscous,
+              "viscous predictor (3.2): explicit Euler (time step <= 0.125 h^2 / nu), or a "
+              "second CG per step: backward Euler ('implicit') or Crank-Nicolson, which lift "
+              "the viscous time-step limit", choices=VISCOUS),
         Param("shifting", str, "xu", "particle shifting", choices=("none", "xu")),
         Param("shift_c", float, 0.04, "Xu shifting constant C in (4.1)", 0.0, 1.0, low_open=True),
         Param("velocity_correction", bool, False,
@@ -78,10 +92,11 @@ def coarse_correction(state: State, *, prm: dict, domain: Domain, kernel: Kernel
 
 def isph_chain(*, dt: float, domain: Domain, neighbors: Neighbors, kernel: Kernel,
                prm: dict, state: State, walls: BoxWalls | None = None, gravity=None, harmonic=False,
-               interface_stages=(), wall_velocity=None, implicit_viscosity=False):
-    """The projection step (3.1)-(3.5), then (if asked) shifting, its Taylor corrections
-    and any interface stages, then the clock.  ``state``: the initial state (its
-    configuration gives the two-level preconditioner's coarse operator)."""
+               interface_stages=(), wall_velocity=None):
+    """The projection step (3.1)-(3.5) (viscous predictor as ``prm["viscous"]``), then
+    (if asked) shifting, its Taylor corrections and any interface stages, then the clock.
+    ``state``: the initial state (its configuration gives the two-level preconditioner's
+    coarse operator; it must carry ``visc_iters`` for an implicit viscous step)."""
     h = kernel.h
     with jax.ensure_compile_time_eval():  # constants, also when the chain is built under a trace
         w0, n0 = float(kernel.w(0.0)), kernel.lattice_sum(1.0 / prm["nx"])
@@ -91,8 +106,10 @@ def isph_chain(*, dt: float, domain: Domain, neighbors: Neighbors, kernel: Kerne
         begin_step(dt=dt, domain=domain),
         refresh_neighbors(neighbors=neighbors, kernel=kernel),
         *wall_bc,
-        (implicit_viscous_predict if implicit_viscosity else viscous_predict)(
-            dt=dt, h=h, gravity=gravity, harmonic=harmonic),
+        viscous_predict(dt=dt, h=h, gravity=gravity, harmonic=harmonic)
+        if prm["viscous"] == "explicit" else
+        implicit_viscous_predict(dt=dt, h=h, gravity=gravity, harmonic=harmonic,
+                                 theta=_THETA[prm["viscous"]]),
         *wall_bc,
         pressure_project(dt=dt, h=h, tol=prm["cg_tol"], maxiter=prm["cg_maxiter"],
                          density_relaxation=prm["density_relaxation"],
@@ -129,14 +146,25 @@ def stability_guards(s, *, umax, u_ref: float, cg_tol: float) -> dict:
             "ok_umax": umax <= BLOWUP_FACTOR * u_ref}
 
 
+def solver_counters(s: State) -> dict:
+    """Per-step observations of the linear solves: the pressure CG's iterations and
+    relative residual, and the implicit viscous CG's iterations where there is one."""
+    extra = {} if s.visc_iters is None else {"visc_iters": s.visc_iters}
+    return {"cg_iters": s.cg_iters, "cg_residual": s.cg_residual, **extra}
+
+
 def cg_metrics(history: dict, tol: float) -> dict:
     it = np.asarray(history["cg_iters"][1:])
     res = np.asarray(history["cg_residual"][1:])
-    return {
+    out = {
         "cg_iters_mean": float(it.mean()) if it.size else 0.0,
         "cg_iters_max": int(it.max()) if it.size else 0,
         "cg_residual_max": float(res.max()) if res.size else 0.0,
         "cg_not_converged": int(np.sum(res > tol)),
     }
+    if "visc_iters" in history and it.size:
+        vit = np.asarray(history["visc_iters"][1:])
+        out.update(visc_cg_iters_mean=float(vit.mean()), visc_cg_iters_max=int(vit.max()))
+    return out
 
 

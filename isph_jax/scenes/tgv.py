@@ -18,7 +18,8 @@ from ..run import RunResult
 from ..state import FLUID, State
 from ..walls import lattice
 from .base import Scene, Setup
-from .flow import cg_metrics, isph_chain, solver_params, stability_guards, stable_dt
+from .flow import (cg_metrics, isph_chain, solver_counters, solver_params, stability_guards,
+                   stable_dt, viscous_nu)
 
 
 def exact_velocity(x, t, nu):
@@ -50,7 +51,7 @@ def _build(prm: dict) -> Setup:
     dx = 1.0 / nx
     nu = 1.0 / prm["re"]
     kernel = make_kernel(prm["kernel"], h=prm["h_factor"] * dx, dim=2)
-    dt = prm["dt"] or prm["cfl"] * stable_dt(h=kernel.h, u_ref=1.0, nu_max=nu)
+    dt = prm["dt"] or prm["cfl"] * stable_dt(h=kernel.h, u_ref=1.0, nu_max=viscous_nu(prm, nu))
     n_steps = max(1, int(round(prm["t_end"] / dt)))
     dt = prm["t_end"] / n_steps  # land exactly on t_end
     domain = Domain((0.0, 0.0), (1.0, 1.0), periodic=True)
@@ -72,6 +73,7 @@ def _build(prm: dict) -> Setup:
         shift=jnp.zeros_like(x), rebuilds=jnp.asarray(0, jnp.int32),
         p=exact_pressure(x, 0.0, nu).astype(dtype), rho=jnp.ones(n, dtype),
         mu=jnp.full(n, nu, dtype), cg_iters=jnp.asarray(0), cg_residual=jnp.asarray(0.0, dtype),
+        visc_iters=None if prm["viscous"] == "explicit" else jnp.asarray(0),
     )
 
     def observe(s: State) -> dict:
@@ -81,7 +83,7 @@ def _build(prm: dict) -> Setup:
             "ke": 0.5 * jnp.sum(s.volume * sp**2),
             "umax": jnp.max(sp),
             "vel_l1": jnp.mean(jnp.abs(sp - se)) / jnp.mean(se),
-            "cg_iters": s.cg_iters, "cg_residual": s.cg_residual,
+            **solver_counters(s),
             **stability_guards(s, umax=jnp.max(sp), u_ref=1.0, cg_tol=prm["cg_tol"]),
         }
 

@@ -33,17 +33,18 @@ from ..stages.interface import assign_materials
 from ..state import State
 from .base import Scene, Setup
 from .cavity import cavity_particles
-from .flow import cg_metrics, isph_chain, solver_params, stability_guards, stable_dt
+from .flow import (cg_metrics, isph_chain, solver_counters, solver_params, stability_guards,
+                   stable_dt, viscous_nu)
 
 PARAMS = [
     Param("re", float, 200.0, "Reynolds number U L / nu_2 of the lower, less viscous fluid", 1.0, 1e4),
     Param("viscosity_ratio", float, 200.0, "mu_1 / mu_2 (upper / lower)", 1.0, 1e4),
     Param("t_end", float, 8.0, "end time", 0.0, 1000.0, low_open=True),
     Param("phi_correction", bool, True, "Taylor correction of Phi after each shift (5.3)"),
-    Param("viscous", str, "implicit", "viscous step", choices=("implicit", "explicit")),
     Param("viscosity_mean", str, "harmonic", "mu_ij across the interface",
           choices=("harmonic", "arithmetic")),
-    *[p for p in solver_params(nx=50, save_every=400, density_relaxation=0.05)
+    *[p for p in solver_params(nx=50, save_every=400, density_relaxation=0.05,
+                                   viscous="implicit")
       if p.name != "save_every"],
     Param("save_every", int, None, "steps between saved frames (default: every 2 time units)",
           1, 10**6, optional=True),
@@ -75,26 +76,20 @@ def _build(prm: dict) -> Setup:
 
     state, walls, domain, neighbors, kernel, nf = cavity_particles(
         prm, mu=lambda x: jnp.where(phi0(x) < 0, mu1, mu2), phi=phi0)
-    implicit = prm["viscous"] == "implicit"
-    if implicit:
-        state = state.replace(visc_iters=jnp.asarray(0))
-    dt = prm["dt"] or prm["cfl"] * stable_dt(h=kernel.h, u_ref=1.0,
-                                             nu_max=None if implicit else mu1)
+    dt = prm["dt"] or prm["cfl"] * stable_dt(h=kernel.h, u_ref=1.0, nu_max=viscous_nu(prm, mu1))
     n_steps = max(1, int(round(prm["t_end"] / dt)))
     save_every = prm["save_every"] or max(1, int(round(2.0 / dt)))
     interface = [correct_phi(limit_radius=1.5 * dx)] if prm["phi_correction"] else []
     interface.append(assign_materials(rho=(1.0, 1.0), mu=(mu1, mu2)))
     step = isph_chain(dt=dt, domain=domain, neighbors=neighbors, kernel=kernel, prm=prm,
-                      walls=walls, wall_velocity=state.v, implicit_viscosity=implicit, state=state,
+                      walls=walls, wall_velocity=state.v, state=state,
                       harmonic=prm["viscosity_mean"] == "harmonic", interface_stages=interface)
 
     def observe(s: State) -> dict:
         sp2 = jnp.sum(s.v**2, axis=1)
         umax = jnp.sqrt(jnp.max(jnp.where(s.fluid, sp2, 0.0)))
         lower = jnp.sum(jnp.where(s.fluid & (s.phi >= 0), s.volume, 0.0))
-        extra = {} if s.visc_iters is None else {"visc_iters": s.visc_iters}
-        return {"volume_lower": lower, "umax": umax, "cg_iters": s.cg_iters, **extra,
-                "cg_residual": s.cg_residual,
+        return {"volume_lower": lower, "umax": umax, **solver_counters(s),
                 **stability_guards(s, umax=umax, u_ref=1.0, cg_tol=prm["cg_tol"])}
 
     def summarize(res: RunResult) -> dict:
@@ -110,8 +105,6 @@ def _build(prm: dict) -> Setup:
             "volume_error_final": float(abs(1 - vn[-1])), "E_V_final": float(ev[-1]),
             "interface_outliers": interface_sharpness(fin.x, fin.phi, fin.fluid, neighbors, kernel),
             **cg_metrics(h, prm["cg_tol"]),
-            **({"visc_cg_iters_mean": float(np.mean(h["visc_iters"][1:])),
-                "visc_cg_iters_max": int(np.max(h["visc_iters"][1:]))} if "visc_iters" in h else {}),
             "neighbor_rebuilds": res.rebuilds, "neighbor_reallocations": res.reallocations,
             "compile_s": res.compile_s, "wall_s": res.wall_s,
             "ms_per_step": 1e3 * res.wall_s / max(int(fin.step), 1),

@@ -1,10 +1,13 @@
 """The viscous predictor (3.2), explicit or implicit (SPEC §1 Morris term (2.7)).
 
 Explicit: ``v* = v^n + dt (visc(v^n) + g)``; stable for ``dt <= 0.125 h^2 / nu_max``.
-Implicit (backward Euler): ``v* - dt visc(v*) = v^n + dt g``, a symmetric positive
-definite system once each row is scaled by the particle mass, solved by a second
-matrix-free CG; it lifts the viscous limit, which at a viscosity ratio of 200 is what
-makes the two-phase cavity affordable.
+Implicit, the theta method: ``v* - theta dt visc(v*) = v^n + (1 - theta) dt visc(v^n)
++ dt g`` (``theta = 1``: backward Euler, first order; ``theta = 1/2``: Crank–Nicolson,
+second order in dt), a symmetric positive definite system once each row is scaled by
+the particle mass, solved by a second matrix-free CG.  It lifts the viscous limit,
+which at a viscosity ratio of 200 is what makes the two-phase cavity affordable, and
+at high resolution (where ``0.125 h^2 / nu`` falls below ``0.25 h / U``) cuts the
+step count of every viscous flow.
 """
 from __future__ import annotations
 
@@ -30,16 +33,22 @@ def viscous_predict(*, dt: float, h: float, gravity=None, harmonic: bool = False
 
 
 def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: bool = False,
-                             tol: float = 1e-8, maxiter: int = 1000):
-    """Backward-Euler viscous step ``(I - dt visc) v* = v^n + dt g`` on fluid particles.
+                             theta: float = 1.0, tol: float = 1e-8, maxiter: int = 1000):
+    """Theta-method viscous step ``(I - theta dt visc) v* = v^n + (1 - theta) dt visc(v^n)
+    + dt g`` on fluid particles (``theta`` in (0, 1]: 1 backward Euler, 1/2 Crank–Nicolson).
 
     With ``k_ij = -V_j mu_ij (x_ij . grad W_ij) / (rho_i (r^2 + eta^2)) >= 0`` (the Morris
     weights, ``mu_ij`` arithmetic or harmonic), fluid row ``i`` reads
     ``v_i + dt sum_j k_ij (v_i - v_j) = v_i^n + dt g``; wall neighbours have known
     (prescribed) velocities and move to the right-hand side.  Multiplying row i by
-    ``m_i = rho_i V_i`` makes the operator symmetric positive definite, so CG applies;
+    ``m_i = rho_i V_i`` makes the operator symmetric positive definite, so CG applies
+    (``dt`` above stands for ``theta dt``; the explicit part ``(1 - theta) dt visc(v^n)``
+    uses the same weights, wall neighbours included);
     both velocity components are solved together (block-diagonal system), warm-started
     from ``v^n``; its iteration count goes to ``state.visc_iters``."""
+    if not 0.0 < theta <= 1.0:
+        raise ValueError(f"theta must be in (0, 1], got {theta}")
+    a = theta * dt  # the implicit share of the step
 
     def stage(s: State) -> State:
         p = s.pairs
@@ -54,15 +63,17 @@ def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: boo
         k_sum = jnp.sum(k, axis=1)
         mass = s.rho * s.volume
         rhs = s.v if gravity is None else s.v + dt * jnp.asarray(gravity, dtype=s.v.dtype)
+        if theta < 1.0:  # explicit share: (1 - theta) dt sum_j k_ij (v_j - v_i)
+            rhs = rhs + (dt - a) * jnp.einsum("nk,nkd->nd", k, s.v[p.j] - s.v[:, None, :])
         wall_v = jnp.where(fluid_j[..., None], 0.0, s.v[p.j])
-        rhs = rhs + dt * jnp.einsum("nk,nkd->nd", k, wall_v)
+        rhs = rhs + a * jnp.einsum("nk,nkd->nd", k, wall_v)
         rhs = jnp.where(fluid[:, None], mass[:, None] * rhs, s.v)
 
         def matvec(v):
-            av = v * (1.0 + dt * k_sum)[:, None] - dt * jnp.einsum("nk,nkd->nd", k_ff, v[p.j])
+            av = v * (1.0 + a * k_sum)[:, None] - a * jnp.einsum("nk,nkd->nd", k_ff, v[p.j])
             return jnp.where(fluid[:, None], mass[:, None] * av, v)
 
-        diag = jnp.where(fluid, mass * (1.0 + dt * k_sum), 1.0)
+        diag = jnp.where(fluid, mass * (1.0 + a * k_sum), 1.0)
         v, info = solve_spd(matvec, rhs, x0=s.v, tol=tol, maxiter=maxiter,
                             precond=lambda r: r / diag[:, None])
         return s.replace(v=jnp.where(fluid[:, None], v, s.v), visc_iters=info.iterations)

@@ -1,0 +1,89 @@
+"""The viscous predictor's time schemes (stages/viscosity.py) on a periodic shear wave.
+
+On a perfect periodic lattice the Morris operator is translation invariant and
+reflection symmetric, so ``u = (sin 2 pi y, 0)`` is one of its eigenvectors:
+``visc(u) = -lam u`` with ``lam`` close to ``nu (2 pi)^2``.  One step of each scheme must
+then multiply ``u`` by its amplification factor exactly (to the viscous CG tolerance):
+explicit ``1 - lam dt``, backward Euler ``1 / (1 + lam dt)``, Crank–Nicolson
+``(1 - lam dt / 2) / (1 + lam dt / 2)``.
+"""
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from isph_jax import operators as op
+from isph_jax import run_scene
+from isph_jax.domain import Domain
+from isph_jax.kernels import QuinticSpline
+from isph_jax.neighbors import Neighbors
+from isph_jax.stages.viscosity import implicit_viscous_predict, viscous_predict
+from isph_jax.state import FLUID, State
+from isph_jax.walls import lattice
+
+NU = 0.05
+
+
+def _shear_wave(nx=32):
+    dx = 1.0 / nx
+    dom = Domain((0.0, 0.0), (1.0, 1.0), periodic=True)
+    x = jnp.asarray(lattice((0.0, 0.0), (1.0, 1.0), dx))
+    k = QuinticSpline(h=dx)
+    nbrs = Neighbors(domain=dom, cutoff=k.support).allocate(x)
+    n = x.shape[0]
+    v = jnp.stack([jnp.sin(2 * jnp.pi * x[:, 1]), jnp.zeros(n)], axis=1)
+    s = State(x=x, v=v, phi=None, kind=jnp.full(n, FLUID, jnp.int8),
+              volume=jnp.full(n, dx * dx), t=jnp.asarray(0.0), step=jnp.asarray(0), nbrs=nbrs,
+              pairs=op.pair_geometry(x, nbrs.idx, domain=dom, kernel=k),
+              rho=jnp.ones(n), mu=jnp.full(n, NU))
+    visc = op.viscous_morris(s.v, s.pairs, volume=s.volume, rho=s.rho, mu=s.mu, h=dx)
+    lam = -float(jnp.sum(visc * v) / jnp.sum(v * v))
+    # the eigenvector property the factors below rely on (round-off: 1e-12 of the term)
+    np.testing.assert_allclose(np.asarray(visc), -lam * np.asarray(v), atol=1e-10 * lam)
+    return s, dx, lam
+
+
+@pytest.mark.parametrize("lam_dt", [0.5, 3.0])  # 3.0: beyond the explicit limit
+def test_theta_schemes_apply_their_amplification_factor(lam_dt):
+    s, dx, lam = _shear_wave()
+    assert abs(lam / (NU * (2 * np.pi) ** 2) - 1) < 0.02  # smoothing error at h = dx
+    dt = lam_dt / lam
+    factors = {
+        "explicit": (viscous_predict(dt=dt, h=dx), 1 - lam_dt),
+        "backward Euler": (implicit_viscous_predict(dt=dt, h=dx, tol=1e-12), 1 / (1 + lam_dt)),
+        "Crank-Nicolson": (implicit_viscous_predict(dt=dt, h=dx, theta=0.5, tol=1e-12),
+                           (1 - lam_dt / 2) / (1 + lam_dt / 2)),
+    }
+    for name, (stage, g) in factors.items():
+        out = stage(s)
+        np.testing.assert_allclose(np.asarray(out.v), g * np.asarray(s.v), atol=1e-9,
+                                   err_msg=name)
+
+
+def test_theta_out_of_range_is_refused():
+    with pytest.raises(ValueError, match="theta"):
+        implicit_viscous_predict(dt=0.1, h=0.1, theta=0.0)
+
+
+@pytest.fixture(scope="module")
+def tgv_re10():
+    # Re = 10, nx = 24: the viscous limit 0.125 h^2 / nu = 0.0022 is 4.8x below the
+    # advective 0.25 h / U = 0.0104
+    kw = dict(nx=24, re=10.0, t_end=0.2, figures=False)
+    return {v: run_scene("tgv", viscous=v, **kw)[1]
+            for v in ("explicit", "implicit", "crank-nicolson")}
+
+
+def test_implicit_viscosity_lifts_the_viscous_limit_in_tgv(tgv_re10):
+    ex = tgv_re10["explicit"]
+    for name in ("implicit", "crank-nicolson"):
+        m = tgv_re10[name]
+        assert m["steps_total"] * 4 <= ex["steps_total"], (name, m["steps_total"])
+        assert m["cg_not_converged"] == 0 and m["visc_cg_iters_max"] < 100
+    # u decays 5x by t = 0.2.  Measured L1 errors (nx = 24, spatial error dominated):
+    # explicit 8.9 %, Crank-Nicolson at 4.8x the step 9.1 %, backward Euler 14.6 %.  The
+    # bounds: CN within 1.25x of explicit (it is second order, its time error is small),
+    # backward Euler's first-order error visible (> 1.3x CN); either fails if the
+    # explicit share of the theta scheme were dropped or applied twice
+    cn, be = tgv_re10["crank-nicolson"], tgv_re10["implicit"]
+    assert cn["vel_l1_error"] < 1.25 * ex["vel_l1_error"], (cn, ex)
+    assert be["vel_l1_error"] > 1.3 * cn["vel_l1_error"], (be, cn)
