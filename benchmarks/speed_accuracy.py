@@ -19,7 +19,9 @@ Writes ``speed_accuracy_cavity.json/.png``.
 Points (each with its code, method, nx, error and wall time):
   * this engine, Xu shifting, float64 and float32, without shifting (float64), and
     with Xu shifting but the Jacobi-only CG preconditioner (float64: what the
-    two-level preconditioner saves), nx in {25, 50, 100} (``--nx``); wall time = the scanned run after compilation
+    two-level preconditioner saves), nx in {25, 50, 100} (``--nx``), and the two Xu
+    variants also at nx = 141 (twice the particles of nx = 100, four times the cost: the
+    viscous step limit falls as h^2); wall time = the scanned run after compilation
     (``compile_s`` separately);
   * PySPH 1.0b2: ISPH + Xu shifting (its ``taylor_green`` example with ``--scheme isph
     --shift-freq 1 --shift-kind simple``) and EDAC (``--scheme edac``), through
@@ -39,7 +41,10 @@ so.  ``--quick`` runs this engine only, small (nx 16, t = 0.1): it is what the t
 suite runs so the script cannot rot.
 
 Errors: ``vel_l1_error`` = mean | |u| - |u_exact| | / mean |u_exact| (PySPH's measure)
-and ``umax_rel_error`` = | max |u| / exact - 1 |, both at t_end.
+and ``umax_rel_error`` = | max |u| / exact - 1 |, both at t_end; ``umax_rms_error`` = the
+RMS of the signed u_max error at t = 0.1, 0.2, ..., 1 (every code: the u_max error at
+t_end alone swings by tenths of a percent with the moment it is read, in PySPH's
+ISPH as in this engine).
 Writes ``speed_accuracy.json`` and ``speed_accuracy.png`` under ``--out``.
 """
 from __future__ import annotations
@@ -72,17 +77,19 @@ ENGINE_VARIANTS = (  # (label, params)
     ("ISPH + Xu, Jacobi-only CG, float64",
      {"shifting": "xu", "dtype": "float64", "preconditioner": "jacobi"}),
 )
+REFERENCE_MAX_NX = 100  # the last two variants (references) only up to this nx
 
 
 def engine_points(nxs, t_end):
     rows = []
     for nx in nxs:
-        for label, prm in ENGINE_VARIANTS:
+        for label, prm in ENGINE_VARIANTS[:2] if nx > REFERENCE_MAX_NX else ENGINE_VARIANTS:
             _, m = run_scene("tgv", nx=nx, t_end=t_end, figures=False, **prm)
             row = {"code": "isph-jax", "method": label, "nx": nx,
                    "n_particles": m["n_particles"], "steps": m["steps_total"], "dt": m["dt"],
                    "t_end": m["t_end"], "vel_l1_error": m["vel_l1_error"],
-                   "umax_rel_error": m["umax_rel_error"], "wall_s": m["wall_s"],
+                   "umax_rel_error": m["umax_rel_error"],
+                   "umax_rms_error": m["umax_rms_error"], "wall_s": m["wall_s"],
                    "compile_s": m["compile_s"], "cg_iters_mean": m["cg_iters_mean"]}
             rows.append(row)
             print(json.dumps(row), flush=True)
@@ -228,7 +235,8 @@ STYLE = {  # (code, method prefix) -> marker, colour
 def plot(rows, path, *, panels, title):
     """Error against wall time, log-log, one line per (code, method) labelled by nx;
     ``panels``: ((row key, axis label), ...), one subplot each."""
-    fig, axes = plt.subplots(1, len(panels), figsize=(11, 4.2), constrained_layout=True)
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4.2),
+                             constrained_layout=True)
     groups = {}
     for r in rows:
         groups.setdefault((r["code"], r["method"]), []).append(r)
@@ -236,7 +244,7 @@ def plot(rows, path, *, panels, title):
         for (code, method), pts in groups.items():
             marker, colour = next((v for (c, m), v in STYLE.items()
                                    if c == code and method.startswith(m)), ("*", "k"))
-            pts = sorted(pts, key=lambda r: r["nx"])
+            pts = sorted((r for r in pts if r.get(key) is not None), key=lambda r: r["nx"])
             xs = [max(r["wall_s"], 1e-3) for r in pts]
             ys = [max(r[key], 1e-5) for r in pts]
             ax.plot(xs, ys, marker=marker, color=colour, label=f"{code}: {method}")
@@ -259,16 +267,17 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=RESULTS)
     ap.add_argument("--case", default="tgv", choices=("tgv", "cavity"))
-    ap.add_argument("--nx", default=None, help="default 25,50,100 (tgv) / 25,50 (cavity)")
-    ap.add_argument("--peer-nx", default=None, help="as --nx")
+    ap.add_argument("--nx", default=None, help="default 25,50,100,141 (tgv) / 25,50 (cavity)")
+    ap.add_argument("--peer-nx", default=None, help="default 25,50,100 (tgv) / 25,50 (cavity)")
     ap.add_argument("--pysph-venv", default=DEFAULT_PYSPH)
     ap.add_argument("--jaxsph-venv", default=DEFAULT_JAXSPH)
     ap.add_argument("--jaxsph-checkout", default=None)
     ap.add_argument("--repeats", type=int, default=3,
                     help="rounds of the interleaved nx = 50 head-to-head with PySPH (tgv)")
     a = ap.parse_args(argv)
-    default_nx = "25,50,100" if a.case == "tgv" else "25,50"
-    a.nx, a.peer_nx = a.nx or default_nx, a.peer_nx or default_nx
+    peer_nx = "25,50,100" if a.case == "tgv" else "25,50"
+    a.nx = a.nx or ("25,50,100,141" if a.case == "tgv" else peer_nx)
+    a.peer_nx = a.peer_nx or peer_nx
     if a.case == "cavity":
         return cavity_main(a)
     t_end = 0.1 if a.quick else 1.0
@@ -292,7 +301,8 @@ def main(argv=None):
                                        "rows": rows, "head_to_head": ratio,
                                        "skipped": skipped}, out_dir=a.out)
     plot(rows, os.path.join(a.out, "speed_accuracy.png"),
-         panels=(("vel_l1_error", "velocity L1 error"), ("umax_rel_error", "u_max error")),
+         panels=(("vel_l1_error", "velocity L1 error"), ("umax_rel_error", "u_max error"),
+                 ("umax_rms_error", "u_max error, RMS over t = 0.1, ..., 1")),
          title=f"Taylor–Green Re = 100, t = {t_end:g}")
 
 

@@ -5,6 +5,7 @@ import importlib.util
 import json
 import os
 
+import numpy as np
 import pytest
 
 BENCH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks")
@@ -33,6 +34,8 @@ def test_speed_accuracy_quick(tmp_path):
     assert all(r["code"] == "isph-jax" for r in d["rows"])
     for r in d["rows"]:
         assert r["wall_s"] > 0 and 0 <= r["vel_l1_error"] < 1, r
+        # the RMS over ten times includes t_end itself
+        assert r["umax_rms_error"] >= r["umax_rel_error"] / np.sqrt(10) - 1e-15, r
     # t = 0.1 at nx = 16: with shifting the vortex is still close to the analytic one
     # (L1 ~ 2 %), without it the error is larger (the ordering the full chart shows)
     xu = next(r for r in d["rows"] if r["method"].startswith("ISPH + Xu, float64"))

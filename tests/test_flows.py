@@ -22,6 +22,16 @@ def test_tgv_with_shifting_tracks_the_analytic_decay(tgv_runs):
     assert m["steps_total"] == round(0.5 / m["dt"])
 
 
+def test_umax_rms_error_samples_ten_times_of_the_run():
+    from isph_jax.scenes.tgv import umax_rms_error
+    nu, dt, n = 0.01, 0.01, 100
+    t = np.arange(n + 1) * dt
+    signed = np.where(np.arange(n + 1) % 20 == 0, 0.02, 0.0)  # +2 % at steps 0, 20, ..., 100
+    umax = np.exp(-8 * np.pi**2 * nu * t) * (1 + signed)
+    # samples at steps 10, 20, ..., 100: five of ten carry 2 % (step 0 is not sampled)
+    assert abs(umax_rms_error(umax, dt=dt, nu=nu) - 0.02 * np.sqrt(0.5)) < 1e-12
+
+
 def test_tgv_without_shifting_degrades(tgv_runs):
     # clumping along the stretching directions: the error grows several-fold
     assert tgv_runs["none"]["vel_l1_error"] > 2 * tgv_runs["xu"]["vel_l1_error"]

@@ -20,7 +20,9 @@ of the checkout is modified.
 
 ``wall_s`` is JAX-SPH's printed loop time (after its warm-up compilation), the relaxation
 time is reported separately (``relax_s``).  Metrics from the last written state: velocity
-L1 (mean | |u| - |u_exact| | / mean |u_exact|) and u_max error, as for this engine.
+L1 (mean | |u| - |u_exact| | / mean |u_exact|) and u_max error, as for this engine;
+``umax_rms_error``: the RMS of the signed u_max error over the states written every
+tenth of the run (this engine's tgv and the PySPH runner report the same).
 """
 import argparse
 import glob
@@ -102,31 +104,44 @@ def main():
         return
     state0 = glob.glob(os.path.join(relaxed, f"tgv_2_{dx}_123.h5"))[0]
     # the relaxation printed JAX-SPH's CFL step (the same rule for the run); write the
-    # initial and the final state only
+    # initial state and every tenth of the run (the u_max error history)
     dt = json.load(open(os.path.join(a.work, "relax.json")))["dt"]
     steps = int(a.tf / dt)
     run_dir = tempfile.mkdtemp(dir=a.work)
     out = _run_main(checkout, common + [
         "solver.name=SPH", "solver.tvf=1.0", f"solver.t_end={a.tf}",
-        f"io.write_every={steps}", f"case.state0_path={state0}", f"io.data_path={run_dir}/"])
+        f"io.write_every={max(1, steps // 10)}", f"case.state0_path={state0}",
+        f"io.data_path={run_dir}/"])
     wall = float(re.findall(r"time: ([0-9.]+) s", out)[-1])
     dt = float(re.findall(r"dt_final\s*:\s*([0-9.eE+-]+)", out)[-1])
     import h5py
 
-    files = sorted(glob.glob(os.path.join(run_dir, "**", "traj_*.h5"), recursive=True))
-    h = h5py.File(files[-1], "r")
-    r, u = np.asarray(h["r"]), np.asarray(h["u"])
-    step = int(re.findall(r"traj_(\d+)\.h5", files[-1])[0])
-    t = step * dt
-    decay = np.exp(-8 * np.pi**2 * 0.01 * t)
-    a2, b2 = 2 * np.pi * r[:, 0], 2 * np.pi * r[:, 1]
-    ue = decay * np.stack([-np.cos(a2) * np.sin(b2), np.sin(a2) * np.cos(b2)], 1)
-    sp, se = np.linalg.norm(u, axis=1), np.linalg.norm(ue, axis=1)
+    def step_of(f):
+        return int(re.findall(r"traj_(\d+)\.h5", f)[0])
+
+    files = sorted(glob.glob(os.path.join(run_dir, "**", "traj_*.h5"), recursive=True),
+                   key=step_of)
+
+    def speeds(f):
+        with h5py.File(f, "r") as h:
+            r, u = np.asarray(h["r"]), np.asarray(h["u"])
+        t = step_of(f) * dt
+        decay = np.exp(-8 * np.pi**2 * 0.01 * t)
+        a2, b2 = 2 * np.pi * r[:, 0], 2 * np.pi * r[:, 1]
+        ue = decay * np.stack([-np.cos(a2) * np.sin(b2), np.sin(a2) * np.cos(b2)], 1)
+        return r, t, decay, np.linalg.norm(u, axis=1), np.linalg.norm(ue, axis=1)
+
+    later = [speeds(f) for f in files if step_of(f) > 0]
+    umax_err = np.asarray([sp.max() / decay - 1.0 for _, _, decay, sp, _ in later])
+    r, t, decay, sp, se = later[-1]
+    step = step_of(files[-1])
     print(json.dumps({
         "code": "JAX-SPH 0.1.0", "method": "tvf-wcsph", "nx": a.nx, "n_particles": int(r.shape[0]),
         "t_end": t, "dt": dt, "steps": step,
         "vel_l1_error": float(np.mean(np.abs(sp - se)) / np.mean(se)),
         "umax_rel_error": float(abs(sp.max() / decay - 1.0)),
+        "umax_rms_error": float(np.sqrt(np.mean(umax_err**2))),
+        "umax_error_times": [x[1] for x in later],
         "wall_s": wall,
     }))
 

@@ -34,6 +34,20 @@ def exact_pressure(x, t, nu):
     return -0.25 * jnp.exp(-16 * jnp.pi**2 * nu * t) * (jnp.cos(a) + jnp.cos(b))
 
 
+def umax_rms_error(umax, *, dt: float, nu: float, samples: int = 10) -> float:
+    """RMS of the signed error ``max|u| / e^{-8 pi^2 nu t} - 1`` at ``samples`` times
+    evenly spread over the run after t = 0 (t_end / 10, 2 t_end / 10, ..., t_end).
+
+    ``umax``: the per-step history (index 0 = t = 0).  The u_max error at t_end alone
+    swings by a few tenths of a percent with the moment it is read (the max over
+    particles follows the particle disorder); this is the whole run's measure, as the
+    benchmark's peers report it from their own outputs at the same times."""
+    n = len(umax) - 1
+    k = np.unique(np.round(np.linspace(0, n, samples + 1)[1:]).astype(int))
+    err = np.asarray(umax)[k] / np.exp(-8 * np.pi**2 * nu * k * dt) - 1.0
+    return float(np.sqrt(np.mean(err**2)))
+
+
 PARAMS = [
     Param("re", float, 100.0, "Reynolds number U L / nu", 1.0, 1e5),
     Param("t_end", float, 1.0, "end time", 0.0, 100.0, low_open=True),
@@ -98,6 +112,7 @@ def _build(prm: dict) -> Setup:
             "t_end": t, "re": prm["re"],
             "ke_rel_error": abs(float(h["ke"][-1]) / (ke0 / 0.25 * ke_exact) - 1.0),
             "umax_rel_error": abs(float(h["umax"][-1]) / decay - 1.0),
+            "umax_rms_error": umax_rms_error(h["umax"], dt=dt, nu=nu),
             "vel_l1_error": float(h["vel_l1"][-1]),
             **cg_metrics(h, prm["cg_tol"]),
             "neighbor_rebuilds": res.rebuilds, "neighbor_reallocations": res.reallocations,
