@@ -235,8 +235,8 @@ STYLE = {  # (code, method prefix) -> marker, colour
 def plot(rows, path, *, panels, title):
     """Error against wall time, log-log, one line per (code, method) labelled by nx;
     ``panels``: ((row key, axis label), ...), one subplot each."""
-    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4.2),
-                             constrained_layout=True)
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4.8),
+                             layout="constrained")
     groups = {}
     for r in rows:
         groups.setdefault((r["code"], r["method"]), []).append(r)
@@ -257,7 +257,8 @@ def plot(rows, path, *, panels, title):
         ax.set_ylabel(name)
         ax.set_title(f"{title} (labels: nx)")
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=7, loc="best")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=7, loc="outside lower center", ncol=4)
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
