@@ -6,8 +6,9 @@ Implicit, the theta method: ``v* - theta dt visc(v*) = v^n + (1 - theta) dt visc
 second order in dt), a symmetric positive definite system once each row is scaled by
 the particle mass, solved by a second matrix-free CG.  It lifts the viscous limit,
 which at a viscosity ratio of 200 is what makes the two-phase cavity affordable, and
-at high resolution (where ``0.125 h^2 / nu`` falls below ``0.25 h / U``) cuts the
-step count of every viscous flow.
+at low Re or high resolution (where ``0.125 h^2 / nu`` falls below ``0.25 h / U``) cuts
+the step count; whether the longer step pays depends on the first-order time error of
+the rest of the projection step (README: it does not for tgv at Re = 100).
 """
 from __future__ import annotations
 
