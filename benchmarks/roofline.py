@@ -17,7 +17,8 @@ Both sides are timed back to back in ``ROUNDS`` interleaved rounds (the machine 
 shared); ``matrix_free_us`` / ``csr_us`` are the best rounds, ``ratio`` = the median
 over rounds of matrix_free / csr (target <= 2), ``ratio_per_round`` all of them.
 ``csr_gb_per_s`` = the bytes a CSR product must read (values, column indices, row
-pointers, the vector gathered once per non-zero, the output) over its time, as the bandwidth the reference reaches.
+pointers, the vector gathered once per non-zero, the output) over its time, as the
+bandwidth the reference reaches.
 Writes ``roofline.json`` under ``--out``.
 """
 from __future__ import annotations

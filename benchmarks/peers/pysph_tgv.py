@@ -9,13 +9,13 @@ Schemes: ``isph`` (Cummins & Rudman + Xu shifting, ``--shift-freq 1 --shift-kind
 simple``, PySPH's defaults otherwise: quintic spline, h = dx, dt = 0.25 h / U) and
 ``edac``.  Output files are written at t = 0 and every tenth of the run (``--pfreq``:
 ten files of at most 20k particles; the u_max error history below), so the timing is
-the time stepping.  ``--dt`` overrides PySPH's step
-(``--timestep``); the final state's finiteness, maximum speed and smallest particle
-distance (in dx) are reported for the stability map.  Metrics are PySPH's own
-post-processing (``results.npz``): ``l1`` = mean | |u| - |u_exact| | / mean |u_exact|
-and ``linf`` = | max |u| / exact max - 1 |, the same measures as this engine's
-``vel_l1_error`` and ``umax_rel_error``; ``umax_rms_error`` = the RMS over the output
-times after t = 0 of the signed u_max error (this engine's tgv reports the same).  ``wall_s`` is PySPH's "Run took" (time
+the time stepping.  ``--dt`` overrides PySPH's step (``--timestep``); the final state's
+finiteness, maximum speed and smallest particle distance (in dx) are reported for the
+stability map.  Metrics are PySPH's own post-processing (``results.npz``): ``l1`` =
+mean | |u| - |u_exact| | / mean |u_exact| and ``linf`` = | max |u| / exact max - 1 |,
+the same measures as this engine's ``vel_l1_error`` and ``umax_rel_error``;
+``umax_rms_error`` = the RMS over the output times after t = 0 of the signed u_max
+error (this engine's tgv reports the same).  ``wall_s`` is PySPH's "Run took" (time
 stepping after its Cython compilation and setup), ``setup_s`` its "Setup took".
 """
 import argparse
@@ -65,7 +65,8 @@ def main():
             "code": "PySPH 1.0b2", "method": a.scheme, "nx": a.nx, "n_particles": a.nx**2,
             "t_end": float(r["t"][-1]), "dt": dt, "steps": int(round(float(r["t"][-1]) / dt)),
             "vel_l1_error": float(r["l1"][-1]), "umax_rel_error": float(r["linf"][-1]),
-            "umax_rms_error": float(np.sqrt(np.mean((r["decay"][1:] / r["decay_ex"][1:] - 1)**2))),
+            "umax_rms_error": float(np.sqrt(np.mean(
+                (r["decay"][1:] / r["decay_ex"][1:] - 1) ** 2))),
             "umax_error_times": r["t"][1:].tolist(),
             "ke_ratio": float(r["ke"][-1] / r["ke_ex"][-1]),
             "wall_s": run_s, "setup_s": setup_s,
