@@ -1,6 +1,6 @@
 """Validation of the ISPH solver (issue: projection solver).
 
-    python benchmarks/solver_study.py [--quick] [--only tgv|tgv-spread|cavity|two-phase|viscous-cost]
+    python benchmarks/solver_study.py [--quick] [--only tgv|tgv-spread|shift-sweep|cavity|two-phase|viscous-cost]
 
 Writes under benchmarks/results/:
   tgv.json, tgv_error.png        Taylor-Green vortex Re = 100 to t = 1, nx in {25, 50,
@@ -112,6 +112,56 @@ def tgv_spread(out_dir, quick):
                                    "stats": stats}, out_dir)
 
 
+SWEEP_VARIANTS = (  # (label, scene overrides)
+    ("all at once (shift_classes=1)", {}),
+    ("4 classes in turn (shift_classes=4)", {"shift_classes": 4}),
+    ("all at once, lattice displaced 1e-3 dx", {"perturb": 1e-3}),
+)
+
+
+def shift_sweep(out_dir, quick):
+    """tgv Re = 100 to t = 1 from the lattice: the simultaneous Xu shift keeps the
+    lattice's symmetry and at nx = 50 the vortex breaks up late and hard (t = 0.1-0.4);
+    a sweep in classes (or a displaced start) breaks the symmetry.  u_max's signed error
+    and L1 at ten times of the run, per nx and variant."""
+    nxs, t_end = ((16,), 0.25) if quick else ((25, 50, 100), 1.0)
+    rows = []
+    for nx in nxs:
+        for label, kw in SWEEP_VARIANTS:
+            setup, prm = build_scene("tgv", nx=nx, t_end=t_end, **kw)
+            res = simulate(setup.state, setup.step, n_steps=setup.n_steps, neighbors=setup.neighbors,
+                           observe=setup.observe, save_every=setup.n_steps)
+            m = setup.summarize(res)
+            h = res.history
+            k = np.linspace(0, setup.n_steps, 11).round().astype(int)
+            decay = np.exp(-8 * np.pi**2 * k * setup.dt / prm["re"])
+            rows.append({"nx": nx, "variant": label, **kw,
+                         **{key: m[key] for key in ("vel_l1_error", "umax_rel_error", "umax_rms_error",
+                                                    "cg_iters_mean", "wall_s")},
+                         "t": (k * setup.dt).tolist(),
+                         "umax_signed_error": (np.asarray(h["umax"])[k] / decay - 1).tolist(),
+                         "vel_l1": np.asarray(h["vel_l1"])[k].tolist()})
+            print("shift-sweep", {q: v for q, v in rows[-1].items() if not isinstance(v, list)}, flush=True)
+    fig, axes = plt.subplots(2, len(nxs), figsize=(4 * len(nxs), 6), squeeze=False,
+                             constrained_layout=True, sharex=True)
+    for c, nx in enumerate(nxs):
+        for r in (r for r in rows if r["nx"] == nx):
+            axes[0, c].plot(r["t"], 100 * np.asarray(r["umax_signed_error"]), "o-", ms=3,
+                            label=r["variant"])
+            axes[1, c].plot(r["t"][1:], 100 * np.asarray(r["vel_l1"][1:]), "o-", ms=3)
+        axes[0, c].axhline(0.0, color="0.6", lw=0.8)
+        axes[0, c].set_title(f"nx = {nx}")
+        axes[1, c].set_yscale("log")
+        axes[1, c].set_xlabel("t")
+    axes[0, 0].set_ylabel("u_max error (signed) [%]")
+    axes[1, 0].set_ylabel("velocity L1 error [%]")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("Taylor-Green vortex Re = 100: when the Xu shift moves the particles")
+    fig.savefig(os.path.join(out_dir, "shift_sweep.png"), dpi=130)
+    plt.close(fig)
+    write_json("shift_sweep.json", {"re": 100.0, "t_end": t_end, "rows": rows}, out_dir)
+
+
 CAVITY_CASES = [  # (re, nx, t_end, overrides of the scene defaults)
     (100, 50, 30.0, {}),
     (100, 50, 30.0, {"pressure_gradient": "difference"}),
@@ -191,14 +241,16 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=RESULTS)
-    ap.add_argument("--only", choices=("tgv", "tgv-spread", "cavity", "two-phase", "viscous-cost"),
+    ap.add_argument("--only", choices=("tgv", "tgv-spread", "shift-sweep", "cavity", "two-phase",
+                                       "viscous-cost"),
                     default=None)
     ap.add_argument("--cavity-case", nargs=2, type=int, metavar=("RE", "NX"),
                     help="run only this cavity case (keeps the other rows of cavity.json)")
     a = ap.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
     sel = None if a.cavity_case is None else tuple(a.cavity_case)
-    for name, fn in (("tgv", tgv), ("tgv-spread", tgv_spread), ("cavity", lambda o, q: cavity(o, q, sel)),
+    for name, fn in (("tgv", tgv), ("tgv-spread", tgv_spread), ("shift-sweep", shift_sweep),
+                     ("cavity", lambda o, q: cavity(o, q, sel)),
                      ("two-phase", two_phase), ("viscous-cost", viscous_cost)):
         if a.only in (None, name):
             fn(a.out, a.quick)

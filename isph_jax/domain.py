@@ -60,14 +60,15 @@ class Domain:
         lo = jnp.asarray(self.lo, dtype=x.dtype)
         return (self._space()[1](x - lo, dx.astype(x.dtype)) + lo).astype(x.dtype)
 
-    def pair_displacement(self, x, idx):
+    def pair_displacement(self, x, idx, rows=None):
         """Displacements ``x_i - x_j`` for a dense neighbour index array.
 
-        x: (N, d), idx: (N, K) (padding index N allowed). Returns (N, K, d).  The
-        minimum-image wrap is jax-md's ``periodic`` rule written on the whole array.
+        x: (N, d), idx: (N, K) (padding index N allowed), or (M, K) with ``rows`` (M,)
+        the particles ``i`` of its rows. Returns (N or M, K, d).  The minimum-image wrap
+        is jax-md's ``periodic`` rule written on the whole array.
         """
         xj = x[jnp.minimum(idx, x.shape[0] - 1)]
-        d = x[:, None, :] - xj
+        d = (x if rows is None else x[rows])[:, None, :] - xj
         if self.periodic:
             side = self.side.astype(x.dtype)
             d = jnp.mod(d + 0.5 * side, side) - 0.5 * side

@@ -93,3 +93,16 @@ def test_stability_map_quick(tmp_path):
     for r in d["rows"]:
         if r["status"] == "blew up":  # stopped with the step and the quantity named
             assert r["failed_step"] > 0 and r["failed_quantity"]
+
+
+def test_shift_sweep_quick(tmp_path):
+    _script("solver_study").main(["--quick", "--only", "shift-sweep", "--out", str(tmp_path)])
+    d = _load(tmp_path / "shift_sweep.json")
+    assert (tmp_path / "shift_sweep.png").stat().st_size > 0
+    assert {r["variant"] for r in d["rows"]} == {label for label, _ in
+                                                 _script("solver_study").SWEEP_VARIANTS}
+    for r in d["rows"]:
+        # ten samples after t = 0; the RMS of the signed errors is the reported one
+        assert len(r["umax_signed_error"]) == 11
+        rms = np.sqrt(np.mean(np.square(r["umax_signed_error"][1:])))
+        assert rms == pytest.approx(r["umax_rms_error"], rel=1e-9), r

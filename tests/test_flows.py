@@ -37,6 +37,19 @@ def test_tgv_without_shifting_degrades(tgv_runs):
     assert tgv_runs["none"]["vel_l1_error"] > 2 * tgv_runs["xu"]["vel_l1_error"]
 
 
+
+def test_shift_sweep_breaks_the_lattice_symmetry():
+    # benchmarks/solver_study.py --only shift-sweep at t = 0.2 (its first 40 steps, the
+    # same dt): from the exact lattice the simultaneous shift keeps the symmetry and the
+    # vortex breaks up (L1 measured 9.6 % at t = 0.2); a sweep in 4 random classes does
+    # not (1.9 %), nor does PySPH's in-place shift (2.1 %).  The thresholds sit halfway
+    # in log: a regression of either path moves it across.
+    m1 = run_scene("tgv", nx=50, t_end=0.2, figures=False)[1]
+    m4 = run_scene("tgv", nx=50, t_end=0.2, shift_classes=4, figures=False)[1]
+    assert m1["vel_l1_error"] > 0.05, m1
+    assert m4["vel_l1_error"] < 0.035, m4
+
+
 def test_two_phase_cavity_reduced(tmp_path):
     _, m = run_scene("two-phase-cavity", nx=20, t_end=1.0, out=tmp_path)
     assert m["status"] == "ok" and m["cg_not_converged"] == 0

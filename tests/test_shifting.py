@@ -2,11 +2,13 @@
 density-invariance source of the PPE."""
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from isph_jax import build_scene
 from isph_jax.kernels import QuinticSpline
 from isph_jax.operators import pair_geometry
-from isph_jax.stages import correct_phi
+from isph_jax.params import ParameterError
+from isph_jax.stages import correct_phi, shift_xu, sweep_classes
 from isph_jax.stages.projection import pressure_project
 
 from test_operators import PERIODIC, _setup
@@ -77,3 +79,49 @@ def test_density_source_pushes_particles_apart_where_packed():
     radial = jnp.sum(relaxed.v * d, axis=1)
     assert float(jnp.mean(jnp.where(ring, radial > 0, 0.0)) / jnp.mean(ring)) > 0.9
     assert float(relaxed.p[jnp.argmin(r[:, 0])]) > float(jnp.mean(relaxed.p)) 
+
+
+def _shift_reference(x, j, mask, scale, rows_by_class):
+    """Numpy reference of the class-by-class Xu sweep on the unit periodic square."""
+    x = np.array(x)
+    for rows in rows_by_class:
+        d = x[rows][:, None, :] - x[np.minimum(j[rows], len(x) - 1)]
+        d = np.mod(d + 0.5, 1.0) - 0.5
+        r = np.sqrt(np.sum(d**2, axis=-1))
+        m = mask[rows]
+        xbar = np.sum(np.where(m, r, 0.0), axis=1) / np.sum(m, axis=1)
+        s = np.sum(np.where(m, 1.0 / np.where(m, r, 1.0) ** 3, 0.0)[..., None] * d, axis=1)
+        x[rows] = np.mod(x[rows] + scale * xbar[:, None] ** 2 * s, 1.0)
+    return x
+
+
+def test_shift_sweep_classes_match_a_sequential_reference():
+    # a disordered periodic cloud: one class is the simultaneous shift; two classes move
+    # the second half on the positions the first half left (the reference recomputes
+    # every pair distance in numpy)
+    s, dx = _state(20, lambda x: x[:, 0] * 0, eps_rel=0.3, shift=0.0)
+    s = s.replace(v=jnp.ones_like(s.x) * jnp.asarray([0.6, -0.8]))  # V_max = 1
+    c, dt = 0.04, 0.01
+    dom = PERIODIC
+    j, mask = np.asarray(s.pairs.j), np.asarray(s.pairs.mask)
+    scale = c * 1.0 * dt
+    n = s.x.shape[0]
+    jacobi = shift_xu(c=c, dt=dt, domain=dom)(s)
+    one = shift_xu(c=c, dt=dt, domain=dom, classes=np.zeros(n, int))(s)
+    np.testing.assert_allclose(np.asarray(one.x), np.asarray(jacobi.x), atol=1e-15)
+    np.testing.assert_allclose(np.asarray(jacobi.x),
+                               _shift_reference(s.x, j, mask, scale, [np.arange(n)]), atol=1e-14)
+    cls = sweep_classes(n, 2, seed=5)
+    assert abs(int(np.sum(cls == 0)) - int(np.sum(cls == 1))) <= 1 and sweep_classes(n, 1) is None
+    two = shift_xu(c=c, dt=dt, domain=dom, classes=cls)(s)
+    want = _shift_reference(s.x, j, mask, scale, [np.flatnonzero(cls == 0), np.flatnonzero(cls == 1)])
+    np.testing.assert_allclose(np.asarray(two.x), want, atol=1e-14)
+    # the sweep differs from the simultaneous shift (the test can fail) ...
+    assert float(jnp.max(jnp.abs(two.x - jacobi.x))) > 1e-3 * float(jnp.max(jnp.abs(jacobi.shift)))
+    # ... and state.shift is each particle's own displacement
+    np.testing.assert_allclose(np.asarray(dom.shift(s.x, two.shift)), np.asarray(two.x), atol=1e-15)
+
+
+def test_shift_classes_is_validated_before_building():
+    with pytest.raises(ParameterError, match="shift_classes"):
+        build_scene("tgv", nx=16, shift_classes=0)

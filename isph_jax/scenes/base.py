@@ -9,7 +9,19 @@ from ..params import Param
 from ..run import RunResult
 from ..state import State
 
-__all__ = ["Scene", "Setup"]
+__all__ = ["Scene", "Setup", "shift_params"]
+
+
+def shift_params() -> list[Param]:
+    """The particle-shifting parameters of every scene that shifts (SPEC §4)."""
+    return [
+        Param("shifting", str, "xu", "particle shifting", choices=("none", "xu")),
+        Param("shift_c", float, 0.04, "Xu shifting constant C in (4.1)", 0.0, 1.0, low_open=True),
+        Param("shift_classes", int, 1,
+              "random particle classes the Xu shift sweeps in turn (1: all at once; "
+              "k > 1: each class sees the classes before it shifted, a k-colour "
+              "Gauss-Seidel sweep that breaks a lattice's symmetry)", 1, 64),
+    ]
 
 
 @dataclasses.dataclass(frozen=True)

@@ -10,11 +10,13 @@ from ..neighbors import Neighbors
 from ..operators import pair_geometry
 from ..params import Param
 from ..preconditioners import MAX_BLOCKS, CoarseCorrection, CoarseGrid
-from ..stages import advance_clock, chain, refresh_neighbors, shift_xu, taylor_correct
+from ..stages import (advance_clock, chain, refresh_neighbors, shift_xu, sweep_classes,
+                      taylor_correct)
 from ..stages.projection import begin_step, pressure_operator, pressure_project, update_positions
 from ..stages.viscosity import implicit_viscous_predict, viscous_predict
 from ..state import State
 from ..walls import BoxWalls, confine, extrapolated_wall_velocity
+from .base import shift_params
 
 __all__ = ["solver_params", "isph_chain", "stable_dt", "cg_metrics", "solver_counters",
            "viscous_nu"]
@@ -43,8 +45,7 @@ def solver_params(*, nx: int, dtype: str = "float64", save_every: int = 50,
               "viscous predictor (3.2): explicit Euler (time step <= 0.125 h^2 / nu), or a "
               "second CG per step: backward Euler ('implicit') or Crank-Nicolson, which lift "
               "the viscous time-step limit", choices=VISCOUS),
-        Param("shifting", str, "xu", "particle shifting", choices=("none", "xu")),
-        Param("shift_c", float, 0.04, "Xu shifting constant C in (4.1)", 0.0, 1.0, low_open=True),
+        *shift_params(),
         Param("velocity_correction", bool, False,
               "Taylor-correct velocity and pressure after shifting (4.3)"),
         Param("density_relaxation", float, density_relaxation,
@@ -121,7 +122,8 @@ def isph_chain(*, dt: float, domain: Domain, neighbors: Neighbors, kernel: Kerne
         stages.append(confine(walls=walls))
     if prm["shifting"] == "xu":
         stages += [refresh_neighbors(neighbors=neighbors, kernel=kernel),
-                   shift_xu(c=prm["shift_c"], dt=dt, domain=domain, walls=walls)]
+                   shift_xu(c=prm["shift_c"], dt=dt, domain=domain, walls=walls,
+                            classes=sweep_classes(state.n, prm["shift_classes"]))]
         if walls is not None:
             stages.append(confine(walls=walls))
         if prm["velocity_correction"]:

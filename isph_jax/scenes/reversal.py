@@ -28,10 +28,11 @@ from ..metrics import accumulated_volume_error, misclassification, phase_volume
 from ..neighbors import Neighbors
 from ..params import Param, ParameterError
 from ..run import RunResult
-from ..stages import advance_clock, advect_rk4, chain, correct_phi, refresh_neighbors, shift_xu
+from ..stages import (advance_clock, advect_rk4, chain, correct_phi, refresh_neighbors, shift_xu,
+                      sweep_classes)
 from ..state import FLUID, WALL, State
 from ..walls import BoxWalls, lattice
-from .base import Scene, Setup
+from .base import Scene, Setup, shift_params
 
 __all__ = ["ReversalCase", "make_scene"]
 
@@ -59,8 +60,7 @@ def _params(case: ReversalCase) -> list[Param]:
         Param("nx", int, 100, "particles per side of the unit square", 8, 1000),
         Param("steps", int, case.steps, "steps before the reversal (as many after)", 1, 10**6),
         Param("dt", float, case.dt, "time step", 0.0, 1.0, low_open=True),
-        Param("shifting", str, "xu", "particle shifting", choices=("none", "xu")),
-        Param("shift_c", float, 0.04, "Xu shifting constant C in (4.1)", 0.0, 1.0, low_open=True),
+        *shift_params(),
         Param("phi_correction", bool, True, "Taylor correction of Phi after each shift (5.3)"),
         Param("renormalise", bool, True, "kernel-gradient correction in grad(Phi)"),
         Param("radius", float, case.radius, "radius of the phase-1 disc", 0.0, 0.5, low_open=True),
@@ -122,7 +122,8 @@ def _build(case: ReversalCase, prm: dict) -> Setup:
         if shifting:
             stages += [
                 refresh_neighbors(neighbors=neighbors, kernel=kernel),
-                shift_xu(c=c, dt=dt, domain=domain, walls=walls),
+                shift_xu(c=c, dt=dt, domain=domain, walls=walls,
+                         classes=sweep_classes(x.shape[0], prm["shift_classes"])),
             ]
             if prm["phi_correction"]:
                 stages.append(correct_phi(renormalise=prm["renormalise"], limit_radius=1.5 * dx))

@@ -25,7 +25,7 @@ from ..state import State
 from .advect import advect_rk4
 from .clock import advance_clock
 from .neighbors import refresh_neighbors
-from .shifting import correct_phi, shift_xu, taylor_correct
+from .shifting import correct_phi, shift_xu, sweep_classes, taylor_correct
 
 Stage = Callable[[State], State]
 
@@ -36,6 +36,7 @@ __all__ = [
     "advance_clock",
     "refresh_neighbors",
     "shift_xu",
+    "sweep_classes",
     "taylor_correct",
     "correct_phi",
 ]

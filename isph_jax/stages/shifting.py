@@ -5,11 +5,26 @@ from __future__ import annotations
 import dataclasses
 
 import jax.numpy as jnp
+import numpy as np
 
 from ..domain import Domain
 from ..operators import correction_matrix, gradient
 from ..state import State
 from ..walls import BoxWalls
+
+
+def _xu_sum(xij, mask, scale):
+    """``scale * xbar_i^2 sum_j x_ij / r_ij^3`` over the masked pairs: (M, K, d) -> (M, d)."""
+    m = mask.astype(xij.dtype)
+    r = jnp.sqrt(jnp.sum(xij**2, axis=-1))
+    r_safe = jnp.where(mask, r, 1.0)
+    xbar = jnp.sum(m * r, axis=1) / jnp.maximum(jnp.sum(m, axis=1), 1.0)
+    return scale * xbar[:, None] ** 2 * jnp.einsum("nk,nkd->nd", m / r_safe**3, xij)
+
+
+def _v_max(state: State):
+    # max of the squared speeds, then the root: differentiable where a speed is zero
+    return jnp.sqrt(jnp.max(jnp.where(state.fluid, jnp.sum(state.v**2, axis=1), 0.0)))
 
 
 def xu_displacement(state: State, *, c: float, dt: float):
@@ -18,27 +33,62 @@ def xu_displacement(state: State, *, c: float, dt: float):
     ``xbar_i = (1/M_i) sum_j r_ij`` over the ``M_i`` neighbours inside the kernel
     support (wall particles included).  Zero for wall particles.  Returns (N, d)."""
     p = state.pairs
-    m = p.mask.astype(state.x.dtype)
-    count = jnp.maximum(jnp.sum(m, axis=1), 1.0)
-    xbar = jnp.sum(m * p.r, axis=1) / count
-    x_vec = xbar[:, None] ** 2 * jnp.einsum("nk,nkd->nd", m / p.r**3, p.xij)
-    # max of the squared speeds, then the root: differentiable where a speed is zero
-    v_max = jnp.sqrt(jnp.max(jnp.where(state.fluid, jnp.sum(state.v**2, axis=1), 0.0)))
-    return jnp.where(state.fluid[:, None], c * v_max * dt * x_vec, 0.0)
+    x_vec = _xu_sum(p.xij, p.mask, c * _v_max(state) * dt)
+    return jnp.where(state.fluid[:, None], x_vec, 0.0)
 
 
-def shift_xu(*, c: float, dt: float, domain: Domain, walls: BoxWalls | None = None):
+def sweep_classes(n: int, k: int, *, seed: int = 0) -> np.ndarray | None:
+    """(n,) int: a random, balanced partition of ``n`` particles into ``k`` sweep classes
+    (class sizes differ by at most one), fixed by ``seed``; None for ``k = 1`` (the
+    simultaneous shift)."""
+    if k < 1:
+        raise ValueError(f"shift_classes must be >= 1, got {k}")
+    return None if k == 1 else np.random.default_rng(seed).permutation(n) % k
+
+
+def shift_xu(*, c: float, dt: float, domain: Domain, walls: BoxWalls | None = None,
+             classes: np.ndarray | None = None):
     """Shift fluid particles by the Xu displacement; store it in ``state.shift``.
 
     Needs ``state.pairs`` of the current positions (a ``refresh_neighbors`` stage before
     it).  With ``walls``, the wall-normal component is removed near a wall (SPEC §4).
+
+    ``classes`` (N,) int (:func:`sweep_classes`), or None: all particles move at once
+    (a Jacobi sweep).  With classes ``0 … k-1`` the shift sweeps them in turn, each
+    class's displacement evaluated on the positions the classes before it left (a
+    ``k``-colour Gauss–Seidel sweep over the same neighbour pairs, ``V_max`` of the
+    step).  Why: a simultaneous shift keeps any symmetry of the configuration, and on a
+    lattice start the Taylor–Green vortex at nx = 50 then breaks up late and hard
+    (L1 9.6 % at t = 0.2); PySPH's shift, which updates positions in place particle by
+    particle, does not (2.1 %), and neither does a sweep in 4 random classes (README,
+    ``benchmarks/shift_sweep.py``).  Cost: the pair displacements are recomputed once
+    over all rows, class by class.
     """
+    if classes is None:
+        def stage(state: State) -> State:
+            dxs = xu_displacement(state, c=c, dt=dt)
+            if walls is not None:
+                dxs = walls.constrain_shift(state.x, dxs)
+            return state.replace(x=domain.shift(state.x, dxs), shift=dxs)
+
+        return stage
+
+    classes = np.asarray(classes)
+    rows = [np.flatnonzero(classes == k) for k in range(int(classes.max()) + 1)]
+    rows = [r for r in rows if r.size]
 
     def stage(state: State) -> State:
-        dxs = xu_displacement(state, c=c, dt=dt)
-        if walls is not None:
-            dxs = walls.constrain_shift(state.x, dxs)
-        return state.replace(x=domain.shift(state.x, dxs), shift=dxs)
+        p = state.pairs
+        scale = c * _v_max(state) * dt
+        x, dxs = state.x, jnp.zeros_like(state.x)
+        for r in rows:
+            xij = domain.pair_displacement(x, p.j[r], rows=r)
+            d = jnp.where(state.fluid[r][:, None], _xu_sum(xij, p.mask[r], scale), 0.0)
+            if walls is not None:
+                d = walls.constrain_shift(x[r], d)
+            x = x.at[r].set(domain.shift(x[r], d))
+            dxs = dxs.at[r].set(d)
+        return state.replace(x=x, shift=dxs)
 
     return stage
 
