@@ -13,13 +13,12 @@ from ..state import State
 from ..walls import BoxWalls
 
 
-def _xu_sum(xij, mask, scale):
-    """``scale * xbar_i^2 sum_j x_ij / r_ij^3`` over the masked pairs: (M, K, d) -> (M, d)."""
+def _xu_sum(xij, r, mask):
+    """``X_i = xbar_i^2 sum_j x_ij / r_ij^3`` over the masked pairs: (M, K, d) -> (M, d)."""
     m = mask.astype(xij.dtype)
-    r = jnp.sqrt(jnp.sum(xij**2, axis=-1))
-    r_safe = jnp.where(mask, r, 1.0)
-    xbar = jnp.sum(m * r, axis=1) / jnp.maximum(jnp.sum(m, axis=1), 1.0)
-    return scale * xbar[:, None] ** 2 * jnp.einsum("nk,nkd->nd", m / r_safe**3, xij)
+    count = jnp.maximum(jnp.sum(m, axis=1), 1.0)
+    xbar = jnp.sum(m * r, axis=1) / count
+    return xbar[:, None] ** 2 * jnp.einsum("nk,nkd->nd", m / r**3, xij)
 
 
 def _v_max(state: State):
@@ -33,8 +32,8 @@ def xu_displacement(state: State, *, c: float, dt: float):
     ``xbar_i = (1/M_i) sum_j r_ij`` over the ``M_i`` neighbours inside the kernel
     support (wall particles included).  Zero for wall particles.  Returns (N, d)."""
     p = state.pairs
-    x_vec = _xu_sum(p.xij, p.mask, c * _v_max(state) * dt)
-    return jnp.where(state.fluid[:, None], x_vec, 0.0)
+    x_vec = _xu_sum(p.xij, p.r, p.mask)
+    return jnp.where(state.fluid[:, None], c * _v_max(state) * dt * x_vec, 0.0)
 
 
 def sweep_classes(n: int, k: int, *, seed: int = 0) -> np.ndarray | None:
@@ -81,9 +80,13 @@ def shift_xu(*, c: float, dt: float, domain: Domain, walls: BoxWalls | None = No
         p = state.pairs
         scale = c * _v_max(state) * dt
         x, dxs = state.x, jnp.zeros_like(state.x)
-        for r in rows:
-            xij = domain.pair_displacement(x, p.j[r], rows=r)
-            d = jnp.where(state.fluid[r][:, None], _xu_sum(xij, p.mask[r], scale), 0.0)
+        for k, r in enumerate(rows):
+            if k == 0:  # nothing has moved yet: the cached pair geometry
+                xij, dist = p.xij[r], p.r[r]
+            else:
+                xij = domain.pair_displacement(x, p.j[r], rows=r)
+                dist = jnp.where(p.mask[r], jnp.sqrt(jnp.sum(xij**2, axis=-1)), 1.0)
+            d = jnp.where(state.fluid[r][:, None], scale * _xu_sum(xij, dist, p.mask[r]), 0.0)
             if walls is not None:
                 d = walls.constrain_shift(x[r], d)
             x = x.at[r].set(domain.shift(x[r], d))
