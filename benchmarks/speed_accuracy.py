@@ -17,11 +17,13 @@ run to the same t = 10 instead of its t = 20.
 Writes ``speed_accuracy_cavity.json/.png``.
 
 Points (each with its code, method, nx, error and wall time):
-  * this engine, Xu shifting, float64 and float32, without shifting (float64), and
-    with Xu shifting but the Jacobi-only CG preconditioner (float64: what the
-    two-level preconditioner saves), nx in {25, 50, 100} (``--nx``), and the two Xu
-    variants also at nx = 141 (twice the particles of nx = 100, four times the cost: the
-    viscous step limit falls as h^2); wall time = the scanned run after compilation
+  * this engine, Xu shifting, float64 and float32, Xu shifting swept in 4 random
+    classes (``shift_classes=4``, float64: the lattice start's symmetry broken, see
+    ``solver_study.py --only shift-sweep``), without shifting (float64), and with Xu
+    shifting but the Jacobi-only CG preconditioner (float64: what the two-level
+    preconditioner saves), nx in {25, 50, 100} (``--nx``), and the three Xu variants
+    also at nx = 141 (twice the particles of nx = 100, four times the cost: the viscous
+    step limit falls as h^2); wall time = the scanned run after compilation
     (``compile_s`` separately);
   * PySPH 1.0b2: ISPH + Xu shifting (its ``taylor_green`` example with ``--scheme isph
     --shift-freq 1 --shift-kind simple``) and EDAC (``--scheme edac``), through
@@ -73,17 +75,21 @@ DEFAULT_JAXSPH = os.path.expanduser("~/.cache/isph_jax_peers/jaxsph")
 ENGINE_VARIANTS = (  # (label, params)
     ("ISPH + Xu, float64", {"shifting": "xu", "dtype": "float64"}),
     ("ISPH + Xu, float32", {"shifting": "xu", "dtype": "float32"}),
+    ("ISPH + Xu, 4-class sweep, float64",
+     {"shifting": "xu", "dtype": "float64", "shift_classes": 4}),
     ("ISPH, no shifting, float64", {"shifting": "none", "dtype": "float64"}),
     ("ISPH + Xu, Jacobi-only CG, float64",
      {"shifting": "xu", "dtype": "float64", "preconditioner": "jacobi"}),
 )
 REFERENCE_MAX_NX = 100  # the last two variants (references) only up to this nx
+MAIN_VARIANTS = 3  # the first three run at every nx
 
 
 def engine_points(nxs, t_end):
     rows = []
     for nx in nxs:
-        for label, prm in ENGINE_VARIANTS[:2] if nx > REFERENCE_MAX_NX else ENGINE_VARIANTS:
+        variants = ENGINE_VARIANTS[:MAIN_VARIANTS] if nx > REFERENCE_MAX_NX else ENGINE_VARIANTS
+        for label, prm in variants:
             _, m = run_scene("tgv", nx=nx, t_end=t_end, figures=False, **prm)
             row = {"code": "isph-jax", "method": label, "nx": nx,
                    "n_particles": m["n_particles"], "steps": m["steps_total"], "dt": m["dt"],
@@ -223,6 +229,7 @@ def _installed(venv, module):
 STYLE = {  # (code, method prefix) -> marker, colour
     ("isph-jax", "ISPH + Xu, float64"): ("o", "#1565c0"),
     ("isph-jax", "ISPH + Xu, float32"): ("s", "#42a5f5"),
+    ("isph-jax", "ISPH + Xu, 4-class"): ("d", "#00897b"),
     ("isph-jax", "ISPH, no shifting"): ("x", "#90a4ae"),
     ("isph-jax", "ISPH + Xu, Jacobi"): ("o", "#9fa8da"),
     ("PySPH 1.0b2", "ISPH"): ("^", "#e53935"),

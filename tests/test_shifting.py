@@ -114,7 +114,8 @@ def test_shift_sweep_classes_match_a_sequential_reference():
     cls = sweep_classes(n, 2, seed=5)
     assert abs(int(np.sum(cls == 0)) - int(np.sum(cls == 1))) <= 1 and sweep_classes(n, 1) is None
     two = shift_xu(c=c, dt=dt, domain=dom, classes=cls)(s)
-    want = _shift_reference(s.x, j, mask, scale, [np.flatnonzero(cls == 0), np.flatnonzero(cls == 1)])
+    halves = [np.flatnonzero(cls == 0), np.flatnonzero(cls == 1)]
+    want = _shift_reference(s.x, j, mask, scale, halves)
     np.testing.assert_allclose(np.asarray(two.x), want, atol=1e-14)
     # the sweep differs from the simultaneous shift (the test can fail) ...
     assert float(jnp.max(jnp.abs(two.x - jacobi.x))) > 1e-3 * float(jnp.max(jnp.abs(jacobi.shift)))
