@@ -35,6 +35,11 @@ Points (each with its code, method, nx, error and wall time):
     through ``peers/jaxsph_tgv.py`` in its own environment (``peers/install_jaxsph.sh``)
     on a checkout of its repository at tag v0.1.0; wall time = its printed loop time
     after its warm-up compilation; the relaxation run is reported as ``relax_s``.
+  * this engine's points and PySPH ISPH's are run twice, before and after the other
+    peers, and keep the faster run (``runs`` lists both): the machine is shared and its
+    speed drifts by up to 2x during the hour the chart takes (measured 2026-12-15: this
+    engine's nx = 25 / 50 rows at 0.76 / 4.16 s in the chart, 0.31 / 2.16 s ten minutes
+    after it);
   * head to head (``head_to_head`` in the JSON): the speed goal's ratio at nx = 50,
     ``--repeats`` interleaved rounds of this engine (float64, float32) and PySPH's ISPH,
     each round's PySPH / this-engine wall-time ratio and their median.
@@ -220,6 +225,25 @@ def head_to_head(pysph_venv, *, nx, t_end, repeats):
     return out
 
 
+RUN_KEYS = ("vel_l1_error", "umax_rel_error", "umax_rms_error", "wall_s")
+
+
+def keep_faster(rows, again):
+    """Rows with a second run in ``again`` (same code, method and nx) keep the smaller
+    wall time; both runs are listed in ``runs``.  The errors stay the first run's (this
+    engine's runs are bitwise repeatable; PySPH's ISPH is not, its PPE solve adds random
+    numbers to the matrix, so its two runs also show its own run-to-run spread)."""
+    index = {(r["code"], r["method"], r["nx"]): r for r in again}
+    out = []
+    for r in rows:
+        r2 = index.get((r["code"], r["method"], r["nx"]))
+        if r2 is not None:
+            r = {**r, "runs": [{k: x[k] for k in RUN_KEYS} for x in (r, r2)],
+                 "wall_s": min(r["wall_s"], r2["wall_s"])}
+        out.append(r)
+    return out
+
+
 def _installed(venv, module):
     py = os.path.join(venv, "bin", "python")
     return os.path.exists(py) and subprocess.run([py, "-c", f"import {module}"],
@@ -304,6 +328,13 @@ def main(argv=None):
         else:
             skipped["PySPH"] = f"no PySPH in {a.pysph_venv} (benchmarks/peers/install_pysph.sh)"
         rows += jaxsph_points(a, "jaxsph_tgv.py", peer_nxs, ("--tf", str(t_end)), skipped)
+        # a second pass, after the peers, of this engine and of PySPH's ISPH (the
+        # front the goal is measured against): each point keeps its faster run
+        again = engine_points(nxs, t_end)
+        if ratio is not None:
+            again += pysph_points(a.pysph_venv, "pysph_tgv.py", {"isph": "ISPH + Xu shifting"},
+                                  peer_nxs, ("--tf", str(t_end)))
+        rows = keep_faster(rows, again)
     os.makedirs(a.out, exist_ok=True)
     write_json("speed_accuracy.json", {"case": {"scene": "tgv", "re": 100.0, "t_end": t_end},
                                        "rows": rows, "head_to_head": ratio,

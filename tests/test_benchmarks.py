@@ -106,3 +106,15 @@ def test_shift_sweep_quick(tmp_path):
         assert len(r["umax_signed_error"]) == 11
         rms = np.sqrt(np.mean(np.square(r["umax_signed_error"][1:])))
         assert rms == pytest.approx(r["umax_rms_error"], rel=1e-9), r
+
+
+def test_speed_accuracy_keeps_the_faster_of_two_runs():
+    keep = _script("speed_accuracy").keep_faster
+    row = {"code": "c", "method": "m", "nx": 25, "vel_l1_error": 0.1, "umax_rel_error": 0.2,
+           "umax_rms_error": 0.3, "wall_s": 5.0}
+    other = {**row, "code": "d"}
+    (a, b) = keep([row, other], [{**row, "umax_rel_error": 0.25, "wall_s": 4.0}])
+    assert a["wall_s"] == 4.0 and a["umax_rel_error"] == 0.2  # errors: the first run's
+    assert [r["wall_s"] for r in a["runs"]] == [5.0, 4.0] and a["runs"][1]["umax_rel_error"] == 0.25
+    assert b == other  # no second run: unchanged
+    assert keep([{**row, "wall_s": 3.0}], [row])[0]["wall_s"] == 3.0
