@@ -60,8 +60,8 @@ def shift_xu(*, c: float, dt: float, domain: Domain, walls: BoxWalls | None = No
     lattice start the Taylor–Green vortex at nx = 50 then breaks up late and hard
     (L1 9.6 % at t = 0.2); PySPH's shift, which updates positions in place particle by
     particle, does not (2.1 %), and neither does a sweep in 4 random classes (README,
-    ``benchmarks/shift_sweep.py``).  Cost: the pair displacements are recomputed once
-    over all rows, class by class.
+    ``benchmarks/solver_study.py --only shift-sweep``).  Cost: the pair displacements of
+    every class after the first are recomputed from the moved positions.
     """
     if classes is None:
         def stage(state: State) -> State:
