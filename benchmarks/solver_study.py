@@ -34,6 +34,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from isph_jax import SimulationError, build_scene, run_scene, simulate  # noqa: E402
+from isph_jax.scenes.tgv import umax_error_samples  # noqa: E402
 
 TGV_KEYS = ("n_particles", "steps_total", "dt", "vel_l1_error", "umax_rel_error", "ke_rel_error",
             "cg_iters_mean", "cg_iters_max", "cg_not_converged", "neighbor_rebuilds",
@@ -132,15 +133,12 @@ def shift_sweep(out_dir, quick):
             res = simulate(setup.state, setup.step, n_steps=setup.n_steps, neighbors=setup.neighbors,
                            observe=setup.observe, save_every=setup.n_steps)
             m = setup.summarize(res)
-            h = res.history
-            k = np.linspace(0, setup.n_steps, 11).round().astype(int)
-            decay = np.exp(-8 * np.pi**2 * k * setup.dt / prm["re"])
+            k, err = umax_error_samples(res.history["umax"], dt=setup.dt, nu=1.0 / prm["re"])
             rows.append({"nx": nx, "variant": label, **kw,
                          **{key: m[key] for key in ("vel_l1_error", "umax_rel_error", "umax_rms_error",
                                                     "cg_iters_mean", "wall_s")},
-                         "t": (k * setup.dt).tolist(),
-                         "umax_signed_error": (np.asarray(h["umax"])[k] / decay - 1).tolist(),
-                         "vel_l1": np.asarray(h["vel_l1"])[k].tolist()})
+                         "t": (k * setup.dt).tolist(), "umax_signed_error": err.tolist(),
+                         "vel_l1": np.asarray(res.history["vel_l1"])[k].tolist()})
             print("shift-sweep", {q: v for q, v in rows[-1].items() if not isinstance(v, list)}, flush=True)
     fig, axes = plt.subplots(2, len(nxs), figsize=(4 * len(nxs), 6), squeeze=False,
                              constrained_layout=True, sharex=True)

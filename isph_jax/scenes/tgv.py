@@ -34,17 +34,26 @@ def exact_pressure(x, t, nu):
     return -0.25 * jnp.exp(-16 * jnp.pi**2 * nu * t) * (jnp.cos(a) + jnp.cos(b))
 
 
+def umax_error_samples(umax, *, dt: float, nu: float, samples: int = 10):
+    """The signed error ``max|u| / e^{-8 pi^2 nu t} - 1`` at ``samples + 1`` steps evenly
+    spread over the run, t = 0 included: returns (steps (M,) int, errors (M,)).
+
+    ``umax``: the per-step history (index 0 = t = 0)."""
+    n = len(umax) - 1
+    k = np.unique(np.round(np.linspace(0, n, samples + 1)).astype(int))
+    return k, np.asarray(umax)[k] / np.exp(-8 * np.pi**2 * nu * k * dt) - 1.0
+
+
 def umax_rms_error(umax, *, dt: float, nu: float, samples: int = 10) -> float:
-    """RMS of the signed error ``max|u| / e^{-8 pi^2 nu t} - 1`` at ``samples`` times
+    """RMS of the signed u_max error (:func:`umax_error_samples`) at ``samples`` times
     evenly spread over the run after t = 0 (t_end / 10, 2 t_end / 10, ..., t_end).
 
-    ``umax``: the per-step history (index 0 = t = 0).  The u_max error at t_end alone
-    swings by a few tenths of a percent with the moment it is read (the max over
-    particles follows the particle disorder); this is the whole run's measure, as the
-    benchmark's peers report it from their own outputs at the same times."""
-    n = len(umax) - 1
-    k = np.unique(np.round(np.linspace(0, n, samples + 1)[1:]).astype(int))
-    err = np.asarray(umax)[k] / np.exp(-8 * np.pi**2 * nu * k * dt) - 1.0
+    The u_max error at t_end alone swings by a few tenths of a percent with the moment
+    it is read (the max over particles follows the particle disorder); this is the whole
+    run's measure, as the benchmark's peers report it from their own outputs at the same
+    times."""
+    k, err = umax_error_samples(umax, dt=dt, nu=nu, samples=samples)
+    err = err[k > 0]
     return float(np.sqrt(np.mean(err**2)))
 
 
