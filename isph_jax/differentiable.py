@@ -1,7 +1,9 @@
 """Differentiable runs: a whole simulation as a pure function of its parameters.
 
 ``jax.grad`` of any scalar of the final state (or of the per-step observations) with
-respect to the scene's continuous parameters flows through every stage: kernel sums,
+respect to any continuous setting of a case (by its path: ``"phases.0.mu"``,
+``"solver.shifting.c"``, ``"body_force"``, ``"box.walls.top.velocity"``, ...) flows
+through every stage: kernel sums,
 shifting, the Φ correction and the pressure solve, which is differentiated implicitly
 (:func:`isph_jax.linalg.solve_spd` wraps CG in ``lax.custom_linear_solve``, so the
 backward pass is one more CG solve per step, never an unrolled loop).
@@ -33,53 +35,61 @@ import numpy as np
 from . import compilation
 from .api import build_scene
 from .params import ParameterError
+from .run import as_chain
 from .state import State
 
 __all__ = ["rollout", "scene_function", "smoothed_heaviside", "smoothed_phase_volume",
            "neighbor_overflow", "ensemble", "fit"]
 
 
-def rollout(step: Callable[[State], State], state: State, *, n_steps: int,
+def rollout(step, state: State, *, n_steps: int,
             observe: Callable[[State], dict] | None = None,
-            checkpoint_every: int | None = None):
-    """Apply ``step`` ``n_steps`` times in one ``lax.scan``; pure and differentiable.
+            checkpoint_every: int | None = None, carry: dict | None = None):
+    """Apply the chain ``step`` ``n_steps`` times in one ``lax.scan``; pure and
+    differentiable.  The stages' carries start from ``carry`` (default
+    ``step.init(state)``).
 
     ``observe(state) -> dict`` of arrays is recorded after every step (history leaves
     get a leading axis of ``n_steps``).  ``checkpoint_every``: rematerialise chunks of
     that many steps in the backward pass (``n_steps`` must be a multiple of it).
     Returns ``(final_state, history)``."""
     obs = observe or (lambda s: {})
+    step = as_chain(step)
 
-    def body(s, _):
-        s = step(s)
-        return s, obs(s)
+    def body(sc, _):
+        s, c = step.apply(*sc)
+        return (s, c), obs(s)
 
+    sc0 = (state, step.init(state) if carry is None else carry)
     if checkpoint_every is None:
-        return jax.lax.scan(body, state, None, length=n_steps)
+        (final, _), hist = jax.lax.scan(body, sc0, None, length=n_steps)
+        return final, hist
     if checkpoint_every < 1 or n_steps % checkpoint_every:
         raise ParameterError(f"checkpoint_every: must divide n_steps={n_steps}, "
                              f"got {checkpoint_every}")
 
     @jax.checkpoint
-    def chunk(s, _):
-        return jax.lax.scan(body, s, None, length=checkpoint_every)
+    def chunk(sc, _):
+        return jax.lax.scan(body, sc, None, length=checkpoint_every)
 
-    final, hist = jax.lax.scan(chunk, state, None, length=n_steps // checkpoint_every)
+    (final, _), hist = jax.lax.scan(chunk, sc0, None, length=n_steps // checkpoint_every)
     return final, jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), hist)
 
 
-def scene_function(name: str, *, wrt: tuple[str, ...], n_steps: int | None = None,
+def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
                    observe: Callable[[State], dict] | None = None,
                    checkpoint_every: int | None = None, capacity_factor: float = 1.5,
                    grad_window: int | None = None, **params):
-    """A scene as a function of its continuous parameters.
+    """A scene (by name, with its flat parameters) or a Case (with setting overrides by
+    path) as a function of its continuous settings.
 
-    ``wrt``: names among the scene's ``Setup.differentiable`` (e.g. ``nu``, ``shift_c``,
-    ``gravity``, ``lid_speed``); every other parameter is fixed by ``params`` and
-    validated now, before anything is traced.  The time step and step count stay those
-    of the concrete build.  Returns ``(fn, theta0)``: ``fn(theta) -> (final_state,
-    history)`` with ``theta`` a dict over ``wrt`` (``theta0``: the built values).
-    Compose with ``jax.grad``, ``jax.jit``, ``jax.vmap`` as usual.
+    ``wrt``: setting paths among the built case's ``Setup.differentiable`` (every float
+    setting that is not static: ``phases.0.mu``, ``solver.shifting.c``, ``body_force``,
+    ``box.walls.top.velocity``, ...); everything else is fixed, and validated now,
+    before anything is traced.  The time step, step count and particles stay those of
+    the concrete build.  Returns ``(fn, theta0)``: ``fn(theta) -> (final_state,
+    history)`` with ``theta`` a dict over ``wrt`` (``theta0``: the built values, vectors
+    as arrays).  Compose with ``jax.grad``, ``jax.jit``, ``jax.vmap`` as usual.
 
     ``grad_window = W``: truncated differentiation: the state entering the last ``W``
     steps (and the history before them) is a constant of the differentiation, so the
@@ -95,12 +105,15 @@ def scene_function(name: str, *, wrt: tuple[str, ...], n_steps: int | None = Non
     the disorder of the ISPH scenes measured here (tgv nx = 50 needs 1.3x within 100
     steps); check the result with
     :func:`neighbor_overflow` (outside ``jax.grad``) and raise it if needed."""
-    setup, prm = build_scene(name, **params)
+    setup, _ = build_scene(target, **params)
+    if isinstance(wrt, str):
+        wrt = (wrt,)
     unknown = [w for w in wrt if w not in setup.differentiable]
-    if setup.make is None or unknown:
-        raise ParameterError(f"wrt: must be among {sorted(setup.differentiable)} for scene "
-                             f"{name!r}, got {list(wrt)}")
-    theta0 = {w: setup.differentiable[w] for w in wrt}
+    if unknown:
+        raise ParameterError(f"wrt: must be among {sorted(setup.differentiable)} for "
+                             f"{setup.case.name!r}, got {list(wrt)}")
+    theta0 = {w: (jnp.asarray(v) if isinstance(v, tuple) else v)
+              for w, v in setup.differentiable.items() if w in wrt}
     n = setup.n_steps if n_steps is None else int(n_steps)
     if n < 1:
         raise ParameterError(f"n_steps: must be >= 1, got {n_steps}")

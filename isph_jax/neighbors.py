@@ -1,4 +1,4 @@
-"""Neighbour lists: a thin layer over ``jax_md.partition`` (SPEC.md §3).
+"""Neighbour lists: a thin layer over ``jax_md.partition`` (the runner, :mod:`isph_jax.run`, checks overflow).
 
 The list is jax-md's dense format, ``idx`` of shape (N, K) padded with ``N``.  It holds
 every pair closer than ``cutoff + skin`` when it was built; ``update`` rebuilds it (inside
@@ -49,9 +49,9 @@ class Neighbors:
     @property
     def _fns(self):
         side = np.asarray(self.domain.side)
-        if not self.domain.periodic:
-            # a small margin so points on the upper face still hash into a cell
-            side = side + 1e-6 * float(side.max())
+        # a small margin on the walled axes so points on the upper face still hash into
+        # a cell (a periodic axis keeps its period: the cells must tile it exactly)
+        side = np.where(self.domain.axes, side, side + 1e-6 * float(side.max()))
         return partition.neighbor_list(
             self.domain.displacement,
             jnp.asarray(side),

@@ -17,19 +17,26 @@ def _subplots(*grid, figsize):
     axes = fig.subplots(*grid)
     return fig, axes
 
-__all__ = ["snapshots", "interface_zoom", "volume_history"]
+__all__ = ["snapshots", "interface_zoom", "volume_history", "error_history", "speed_map",
+           "centrelines", "final_frame"]
 
 PHASE_COLORS = ("#c6d7ea", "#1f3b73")  # phase 2 light, phase 1 dark (as in the paper)
 
 
 def _curve_segments(curve, periodic):
-    """Split a marker polyline where it wraps around a periodic box."""
-    c = np.asarray(curve)
-    c = np.concatenate([c, c[:1]])
-    if not periodic:
-        return [c]
-    jump = np.nonzero(np.any(np.abs(np.diff(c, axis=0)) > 0.5, axis=1))[0]
-    return np.split(c, jump + 1)
+    """Closed marker polylines (one (M, 2) array or a list of them), split where they
+    wrap around a periodic box."""
+    lines = [curve] if isinstance(curve, np.ndarray) and curve.ndim == 2 else list(curve)
+    out = []
+    for c in lines:
+        c = np.asarray(c)
+        c = np.concatenate([c, c[:1]])
+        if not periodic:
+            out.append(c)
+            continue
+        jump = np.nonzero(np.any(np.abs(np.diff(c, axis=0)) > 0.5, axis=1))[0]
+        out.extend(np.split(c, jump + 1))
+    return out
 
 
 def _phase_scatter(ax, frame, fluid, size):
@@ -41,7 +48,8 @@ def _phase_scatter(ax, frame, fluid, size):
 def snapshots(frames, *, curves, titles, fluid, path, suptitle="", periodic=True):
     """Panels of particles coloured by phase with the exact interface (red) over them.
 
-    frames: list of dicts with ``x`` (N, 2) and ``phi`` (N,); curves: list of (M, 2)."""
+    frames: list of dicts with ``x`` (N, 2) and ``phi`` (N,); curves: per frame, one
+    closed polyline (M, 2) or a list of them."""
     n = len(frames)
     fig, axes = _subplots(1, n, figsize=(3.3 * n, 3.6))
     size = max(0.3, 2.0e4 / max(int(np.sum(fluid)), 1) * 0.25)
@@ -61,18 +69,18 @@ def snapshots(frames, *, curves, titles, fluid, path, suptitle="", periodic=True
     return path
 
 
-def interface_zoom(frame, *, curve, fluid, center, radius, dx, path, title="", width=None):
-    """Zoom on the final interface around the circle's upper-right point (Fig. 3, 4, 6)."""
+def interface_zoom(frame, *, curve, fluid, point, dx, path, title="", width=None):
+    """Zoom on the final interface around ``point`` (Fig. 3, 4, 6); ``curve``: the exact
+    interface, one closed polyline or a list of them."""
     width = 12 * dx if width is None else width
-    cx = center[0] + radius * np.cos(np.pi / 4)
-    cy = center[1] + radius * np.sin(np.pi / 4)
+    cx, cy = point
     fig, ax = _subplots(figsize=(4.4, 4.4))
     x = np.asarray(frame["x"])[fluid]
     sel = (np.abs(x[:, 0] - cx) < width) & (np.abs(x[:, 1] - cy) < width)
     sub = {"x": x[sel], "phi": np.asarray(frame["phi"])[fluid][sel]}
     _phase_scatter(ax, sub, np.ones(int(sel.sum()), bool), 18)
-    cu = np.concatenate([curve, curve[:1]])
-    ax.plot(cu[:, 0], cu[:, 1], "r-", lw=1.0, label="exact interface")
+    for k, cu in enumerate(_curve_segments(curve, periodic=False)):
+        ax.plot(cu[:, 0], cu[:, 1], "r-", lw=1.0, label="exact interface" if k == 0 else None)
     ax.set_xlim(cx - width, cx + width)
     ax.set_ylim(cy - width, cy + width)
     ax.set_aspect("equal")
@@ -147,3 +155,26 @@ def centrelines(s, u_line, v_line, ref, *, path, title=""):
     fig.suptitle(title, fontsize=9)
     fig.savefig(path, dpi=150)
     return path
+
+
+def final_frame(frame, *, setup, path):
+    """The last frame of any case: fluid particles coloured by phase (two phases) or by
+    speed, wall particles grey.  Returns ``[path]``."""
+    x = np.asarray(frame["x"])
+    fluid = setup.fluid
+    box = setup.case.box
+    fig, ax = _subplots(figsize=(4.8, 4.2))
+    ax.scatter(x[~fluid, 0], x[~fluid, 1], s=1, c="0.7", linewidths=0, rasterized=True)
+    size = max(0.3, 2.0e4 / max(int(np.sum(fluid)), 1) * 0.25)
+    if frame.get("phi") is not None:
+        _phase_scatter(ax, frame, fluid, size)
+    else:
+        sc = ax.scatter(x[fluid, 0], x[fluid, 1], c=np.linalg.norm(np.asarray(frame["v"])[fluid],
+                        axis=1), s=size, cmap="viridis", linewidths=0, rasterized=True)
+        fig.colorbar(sc, ax=ax, label="|v|")
+    ax.set_xlim(box.lo[0], box.hi[0])
+    ax.set_ylim(box.lo[1], box.hi[1])
+    ax.set_aspect("equal")
+    ax.set_title(setup.case.name, fontsize=9)
+    fig.savefig(path, dpi=150)
+    return [path]

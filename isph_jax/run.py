@@ -1,18 +1,20 @@
-"""The chunked ``lax.scan`` runner: the only host loop (SPEC §3, DESIGN.md).
+"""The chunked ``lax.scan`` runner: the only host loop.
 
-``simulate`` runs ``n_steps`` of a step function as a sequence of jit-compiled
-``lax.scan`` chunks of ``save_every`` steps.  After each chunk, on the host, it:
+``simulate`` runs ``n_steps`` of a step chain as a sequence of jit-compiled
+``lax.scan`` chunks of ``save_every`` steps; the scan carries the physics state and the
+stages' own carries.  After each chunk, on the host, it:
 
 1. checks jax-md's sticky neighbour-overflow bit; on overflow it reallocates a larger
    list and re-runs the chunk from its saved start (the chunk's results are discarded),
    so no pair is ever silently dropped;
 2. checks that positions, velocities, Φ and pressure are finite, and that every
-   observation named ``ok_<quantity>`` is true (a scene's own bounds, e.g. the CG
-   residual); otherwise raises :class:`SimulationError` naming the first bad step and
-   the quantity;
+   observation named ``ok_<quantity>`` is true (a case's own bounds, the CG
+   residual's of the projection stage); otherwise raises :class:`SimulationError`
+   naming the first bad step and the quantity;
 3. hands the state to ``on_frame`` (e.g. the HDF5 writer).
 
-Per-step observations (``observe(state) -> dict of scalars``) come back stacked.
+Per-step observations come back stacked: the case's (``observe(state) -> dict of
+scalars``) and the stages' (``Chain.observe``: CG iterations, neighbour rebuilds, ...).
 """
 from __future__ import annotations
 
@@ -27,6 +29,7 @@ from tqdm.auto import tqdm
 
 from . import compilation
 from .neighbors import Neighbors
+from .stages.chain import Chain, Stage, chain
 from .state import State
 
 __all__ = ["simulate", "RunResult", "SimulationError"]
@@ -51,7 +54,8 @@ class RunResult:
     state: the final State; history: dict name -> (n_steps + 1,) numpy array (index 0 is
     the initial state); compile_s / wall_s: compilation and execution seconds (wall_s
     excludes compilation and re-run chunks are counted); rebuilds: neighbour-list
-    rebuilds; reallocations: overflow reallocations.
+    rebuilds; reallocations: overflow reallocations; carry: the stages' final carries
+    (``{name: carry}``).
     """
 
     state: State
@@ -60,6 +64,7 @@ class RunResult:
     wall_s: float
     rebuilds: int
     reallocations: int
+    carry: dict = dataclasses.field(default_factory=dict)
 
 
 def _finite_flags(state: State) -> dict:
@@ -71,21 +76,32 @@ def _finite_flags(state: State) -> dict:
     return out
 
 
-def _observe_all(observe, state):
+def _observe_all(observe, step: Chain, state, carries):
     obs = dict(observe(state))
+    obs.update(step.observe(carries))
     obs.update(_finite_flags(state))
-    obs["rebuilds"] = state.rebuilds if state.rebuilds is not None else jnp.asarray(0, jnp.int32)
     return obs
 
 
+def as_chain(step) -> Chain:
+    """A :class:`Chain` from a chain, a stage, or a plain ``State -> State`` function."""
+    if isinstance(step, Chain):
+        return step
+    if isinstance(step, Stage):
+        return chain(step)
+    if callable(step):
+        return chain(Stage(name="step", apply=lambda s, c, links: (step(s), c)))
+    raise TypeError(f"step: must be a Chain, a Stage or a function, got {step!r}")
+
+
 def simulate(
-    state: State,
-    step: Callable[[State], State],
+    state,
+    step: Chain | Callable[[State], State] | None = None,
     *,
-    n_steps: int,
+    n_steps: int | None = None,
     neighbors: Neighbors | None = None,
-    observe: Callable[[State], dict] = lambda s: {},
-    save_every: int = 50,
+    observe: Callable[[State], dict] | None = None,
+    save_every: int | None = None,
     on_frame: Callable[[State], None] | None = None,
     progress: bool = False,
     max_reallocations: int = 8,
@@ -93,37 +109,60 @@ def simulate(
 ) -> RunResult:
     """Run ``n_steps`` of ``step`` in jit-compiled scanned chunks of ``save_every``.
 
+    ``simulate(setup, ...)`` takes the state, chain, step count, neighbour builder,
+    observations, frame interval and stop rule from a built case
+    (:class:`~isph_jax.setup.Setup`, or a :class:`~isph_jax.case.Case`, built here);
+    keywords given override them.  ``simulate(state, step, n_steps=...)`` is the same
+    runner on a state and a chain of your own.
+
     ``on_frame(state)`` is called for the initial state and after every chunk;
     ``until(history)`` (host, the per-step history so far) ends the run early when true.  Raises
     :class:`SimulationError` on non-finite values or on an overflow that persists after
     ``max_reallocations`` reallocations; frames already handed out stay valid.
     """
+    if not isinstance(state, State):
+        from .setup import as_setup
+
+        setup = as_setup(state)
+        state, step = setup.state, setup.step if step is None else step
+        n_steps = setup.n_steps if n_steps is None else n_steps
+        neighbors = setup.neighbors if neighbors is None else neighbors
+        observe = setup.observe if observe is None else observe
+        save_every = setup.save_every if save_every is None else save_every
+        until = setup.until if until is None else until
+    if step is None or n_steps is None:
+        raise ValueError("simulate: give a setup, or a state with step= and n_steps=")
+    step = as_chain(step)
+    observe = observe or (lambda s: {})
+    save_every = 50 if save_every is None else save_every
     if n_steps < 0:
         raise ValueError(f"n_steps must be >= 0, got {n_steps}")
     if save_every < 1:
         raise ValueError(f"save_every must be >= 1, got {save_every}")
 
-    def chunk(s, length):
+    def chunk(sc, length):
         def body(carry, _):
-            carry = step(carry)
-            return carry, _observe_all(observe, carry)
+            s, c = step.apply(*carry)
+            return (s, c), _observe_all(observe, step, s, c)
 
-        return jax.lax.scan(body, s, None, length=length)
+        return jax.lax.scan(body, sc, None, length=length)
 
     compiled: dict = {}
     compile_s = 0.0
 
-    def get(length, s):
+    def get(length, sc):
         nonlocal compile_s
-        nb = s.nbrs
+        nb = sc[0].nbrs
         key = (length, None if nb is None else (nb.max_occupancy, nb.cell_list_capacity))
         if key not in compiled:
             t0 = time.perf_counter()
-            compiled[key] = compilation.jit(chunk, static_argnums=1).lower(s, length).compile()
+            compiled[key] = compilation.jit(chunk, static_argnums=1).lower(sc, length).compile()
             compile_s += time.perf_counter() - t0
         return compiled[key]
 
-    first = jax.device_get(compilation.jit(lambda s: _observe_all(observe, s))(state))
+    carries = step.init(state)
+    first = jax.device_get(compilation.jit(
+        lambda s, c: _observe_all(observe, step, s, c))(state, carries))
     hist = {k: [np.asarray(v)[None]] for k, v in first.items()}
     if on_frame is not None:
         on_frame(state)
@@ -137,9 +176,9 @@ def simulate(
             length = min(save_every, n_steps - done)
             tries = 0
             while True:
-                fn = get(length, state)
+                fn = get(length, (state, carries))
                 t0 = time.perf_counter()
-                new_state, obs = fn(state)
+                (new_state, new_carries), obs = fn((state, carries))
                 jax.block_until_ready(new_state)
                 wall_s += time.perf_counter() - t0
                 if new_state.nbrs is None or not bool(new_state.nbrs.did_buffer_overflow):
@@ -180,7 +219,7 @@ def simulate(
                 )
             for k, v in obs.items():
                 hist[k].append(np.asarray(v))
-            state = new_state
+            state, carries = new_state, new_carries
             done += length
             bar.update(length)
             if on_frame is not None:
@@ -190,11 +229,13 @@ def simulate(
     finally:
         bar.close()
     history = {k: np.concatenate(v) for k, v in hist.items()}
+    rebuilds = history.get("rebuilds")
     return RunResult(
         state=state,
         history=history,
         compile_s=compile_s,
         wall_s=wall_s,
-        rebuilds=int(history["rebuilds"][-1] - history["rebuilds"][0]),
+        rebuilds=0 if rebuilds is None else int(rebuilds[-1] - rebuilds[0]),
         reallocations=reallocations,
+        carry=carries,
     )

@@ -1,10 +1,14 @@
-"""Typed PyTree state of a simulation (DESIGN.md "State").
+"""Typed PyTree state of a simulation: the physics, and the neighbourhood it is seen in.
 
 ``State`` is an immutable dataclass registered as a JAX PyTree; stages return new states
-with :func:`dataclasses.replace`.  Wall particles live in the same arrays as fluid ones,
-marked by ``kind``, so every pair sum sees them without special cases.  Fields a scene
+with :meth:`State.replace`.  Wall particles live in the same arrays as fluid ones,
+marked by ``kind``, so every pair sum sees them without special cases.  Fields a case
 does not need are ``None`` (an empty PyTree), so they cost nothing: a single-phase flow
-has ``phi = None``; a prescribed-flow transport test has ``p = None``.
+has ``phi = None``; a prescribed-flow transport test has ``p = rho = mu = None``.
+
+What a stage keeps for itself (the CG statistics, the shift's displacement, the
+neighbour rebuild count, ...) is not here: it is the stage's own carry
+(:mod:`isph_jax.stages.chain`).
 """
 from __future__ import annotations
 
@@ -57,15 +61,12 @@ class State:
       kind:   (N,) int   FLUID or WALL
       volume: (N,) particle volumes ``V = m / rho``
       t:      () time;  step: () int step counter
-      nbrs:   jax-md NeighborList
-      pairs:  :class:`Pairs` of the positions at the last neighbour refresh
-      shift:  (N, d) displacement applied by the last shifting stage (zeros if none)
-      rebuilds: () int32, neighbour-list rebuilds so far (cumulative)
+      nbrs:   the jax-md NeighborList (shared by every neighbour refresh of a chain; the
+              runner grows it on overflow), or None where no stage needs neighbours
+      pairs:  :class:`Pairs` of the positions at the last neighbour refresh of this step
+              (a cache, cleared by the clock: never part of the scan carry)
       p:      (N,) pressure, or None
-      rho, mu: (N,) density and dynamic viscosity (solver scenes), or None
-      x_n, v_n: (N, d) positions and velocities at the start of the step (projection)
-      cg_iters, cg_residual: () iterations and relative residual of the last pressure solve
-      visc_iters: () iterations of the last implicit viscous solve, or None
+      rho, mu: (N,) density and dynamic viscosity (solver cases), or None
     """
 
     x: jax.Array
@@ -77,16 +78,9 @@ class State:
     step: jax.Array
     nbrs: Any
     pairs: Any = None
-    shift: Any = None
-    rebuilds: Any = None
     p: Any = None
     rho: Any = None
     mu: Any = None
-    x_n: Any = None
-    v_n: Any = None
-    cg_iters: Any = None
-    cg_residual: Any = None
-    visc_iters: Any = None
 
     @property
     def n(self) -> int:
@@ -102,6 +96,6 @@ class State:
 
 
 def phase_one(phi) -> jax.Array:
-    """Phase indicator: True where ``phi < 0`` (SPEC §5: phase = sign(Phi))."""
+    """Phase indicator: True where ``phi < 0`` (paper §5: the phase is sign(Φ))."""
     return phi < 0
 

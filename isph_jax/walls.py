@@ -1,19 +1,25 @@
-"""Walls made of fixed particles around an axis-aligned fluid box (SPEC §2, boundaries).
+"""Walls made of fixed particles (paper §3, last paragraph): layers around the box on its
+walled axes, and solid regions of any shape.
 
-Wall particles are ordinary particles with ``kind = WALL``: they sit on the continuation
-of the fluid lattice, ``layers`` deep (enough to fill the kernel support), so pair sums
-near a wall see a full neighbourhood.  This module also keeps shifting from pushing
-fluid through a wall (:meth:`BoxWalls.constrain_shift`).
+Wall particles are ordinary particles with ``kind = WALL``: box walls sit on the
+continuation of the fluid lattice, ``layers`` deep (enough to fill the kernel support),
+so pair sums near a wall see a full neighbourhood.  Their velocity is the boundary
+condition the fluid sees (a lid, a belt); the particles themselves stay in place, so a
+moving wall is one that slides in its own surface.  This module also keeps shifting from
+pushing fluid through a wall (:meth:`Boundaries.constrain_shift`); the stages that use
+it are in :mod:`isph_jax.stages.walls`.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Callable, Sequence
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["BoxWalls", "lattice"]
+__all__ = ["BoxWalls", "Boundaries", "WallMotion", "lattice"]
 
 
 def lattice(lo, hi, dx):
@@ -24,28 +30,33 @@ def lattice(lo, hi, dx):
 
 @dataclasses.dataclass(frozen=True)
 class BoxWalls:
-    """Solid walls on every face of the fluid box ``[lo, hi]``.
+    """Solid walls on the faces of the fluid box ``[lo, hi]`` along the ``walled`` axes
+    (all of them by default; a periodic axis has none).
 
-    ``band``: fluid particles closer than this to a face have the face-normal component
-    of their shift removed (SPEC §4), defaults to one particle spacing.
-    """
+    ``layers`` lattice layers of wall particles lie beyond each walled face."""
 
     lo: tuple[float, ...]
     hi: tuple[float, ...]
     dx: float
     layers: int
+    walled: tuple[bool, ...] | None = None
 
     @classmethod
-    def for_kernel(cls, lo, hi, *, dx: float, support: float) -> "BoxWalls":
-        return cls(tuple(lo), tuple(hi), dx, int(math.ceil(support / dx - 1e-9)))
+    def for_kernel(cls, lo, hi, *, dx: float, support: float, walled=None) -> "BoxWalls":
+        return cls(tuple(lo), tuple(hi), dx, int(math.ceil(support / dx - 1e-9)),
+                   None if walled is None else tuple(bool(w) for w in walled))
+
+    @property
+    def axes(self) -> tuple[bool, ...]:
+        return (True,) * len(self.lo) if self.walled is None else self.walled
 
     @property
     def outer_lo(self):
-        return tuple(l - self.layers * self.dx for l in self.lo)
+        return tuple(l - self.layers * self.dx if w else l for l, w in zip(self.lo, self.axes))
 
     @property
     def outer_hi(self):
-        return tuple(h + self.layers * self.dx for h in self.hi)
+        return tuple(h + self.layers * self.dx if w else h for h, w in zip(self.hi, self.axes))
 
     def particles(self) -> np.ndarray:
         """Wall particle positions (M, d): the outer lattice minus the fluid box."""
@@ -53,50 +64,68 @@ class BoxWalls:
         inside = np.all((pts > np.asarray(self.lo)) & (pts < np.asarray(self.hi)), axis=1)
         return pts[~inside]
 
+    def side_of(self, x) -> np.ndarray:
+        """(M,) int: for each point outside the box, the face it lies beyond, numbered
+        ``2 * axis + (0 for lo, 1 for hi)``; -1 for a point beyond two faces at once (a
+        corner block) or none.  Host numpy."""
+        x = np.asarray(x)
+        below = x < np.asarray(self.lo)
+        above = x > np.asarray(self.hi)
+        beyond = np.concatenate([below[:, :, None], above[:, :, None]], axis=2).reshape(len(x), -1)
+        one = beyond.sum(axis=1) == 1
+        return np.where(one, np.argmax(beyond, axis=1), -1)
+
     def constrain_shift(self, x, dxs, band=None):
         """Remove the wall-normal component of shifts ``dxs`` (N, d) of particles within
-        ``band`` of a face. x: (N, d)."""
+        ``band`` (one spacing by default) of a walled face. x: (N, d)."""
         band = self.dx if band is None else band
         lo = jnp.asarray(self.lo, dtype=x.dtype)
         hi = jnp.asarray(self.hi, dtype=x.dtype)
         near = (x - lo < band) | (hi - x < band)
+        if self.walled is not None:
+            near = near & jnp.asarray(self.walled)
         return jnp.where(near, 0.0, dxs)
 
 
-def confine(*, walls: "BoxWalls", margin: float = 0.25):
-    """Stage: a fluid particle that ended a step closer than ``margin * dx`` to a wall face
-    (or beyond it) is put back at that distance and loses its outward normal velocity.
-    A safeguard that makes "fluid never crosses a wall" hold by construction.  It is not
-    a wall model: where the pressure does not hold fluid off a wall, particles collect on
-    the plane ``margin * dx`` from it (seen in the two-phase cavity, see the README)."""
-    import jax.numpy as jnp
+@dataclasses.dataclass(frozen=True, eq=False)
+class Boundaries:
+    """Everything that keeps fluid in: the box walls (or None) and solid regions, each
+    a signed distance function ``sdf(x) (N, d) -> (N,)``, negative inside the solid."""
 
-    def stage(s):
-        lo = jnp.asarray(walls.lo, s.x.dtype) + margin * walls.dx
-        hi = jnp.asarray(walls.hi, s.x.dtype) - margin * walls.dx
-        f = s.fluid[:, None]
-        below, above = s.x < lo, s.x > hi
-        x = jnp.where(f, jnp.clip(s.x, lo, hi), s.x)
-        v = jnp.where(f & ((below & (s.v < 0)) | (above & (s.v > 0))), 0.0, s.v)
-        return s.replace(x=x, v=v)
+    box: BoxWalls | None
+    solids: tuple[Callable, ...] = ()
+    dx: float = 1.0
 
-    return stage
+    def constrain_shift(self, x, dxs):
+        """:meth:`BoxWalls.constrain_shift`, then, within one spacing of a solid's
+        surface, the component along the solid's outward normal ``grad sdf`` removed."""
+        if self.box is not None:
+            dxs = self.box.constrain_shift(x, dxs)
+        for sdf in self.solids:
+            d = sdf(x)
+            n = jax.vmap(jax.grad(lambda p: sdf(p[None])[0]))(x)
+            n = n / jnp.maximum(jnp.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+            normal = jnp.sum(dxs * n, axis=1, keepdims=True)
+            dxs = jnp.where((d < self.dx)[:, None], dxs - normal * n, dxs)
+        return dxs
 
 
-def extrapolated_wall_velocity(*, prescribed):
-    """Stage: wall particles take ``v_w = 2 v_prescribed - v~_w`` with ``v~_w`` the
-    Shepard average of the fluid velocities around them (Adami, Hu & Adams 2012), so the
-    no-slip, no-penetration condition holds on the wall surface rather than at the wall
-    particles; fluid particles are untouched.  ``prescribed``: (N, d) array (zero rows
-    for fluid).  Needs ``state.pairs``."""
-    import jax.numpy as jnp  # local: this module is otherwise numpy-only
+@dataclasses.dataclass(frozen=True, eq=False)
+class WallMotion:
+    """The prescribed velocity of every particle (zero for fluid rows) as a function
+    of time: ``steady`` (N, d) plus, for each time-dependent wall, its rows ``mask``
+    (N,) bool times its velocity ``fn(t) -> (d,)``."""
 
-    def stage(s):
-        p = s.pairs
-        w = jnp.where(p.mask & s.fluid[p.j], p.w, 0.0)
-        wsum = jnp.sum(w, axis=1)
-        vt = jnp.einsum("nk,nkd->nd", w, s.v[p.j]) / jnp.where(wsum > 0, wsum, 1.0)[:, None]
-        vw = jnp.where((wsum > 0)[:, None], 2.0 * prescribed - vt, prescribed)
-        return s.replace(v=jnp.where(s.fluid[:, None], s.v, vw.astype(s.v.dtype)))
+    steady: jax.Array
+    moving: Sequence[tuple[np.ndarray, Callable]] = ()
 
-    return stage
+    @property
+    def depends_on_time(self) -> bool:
+        return bool(self.moving)
+
+    def at(self, t, dtype):
+        """(N, d) prescribed velocities at time ``t``."""
+        v = jnp.asarray(self.steady, dtype)
+        for mask, fn in self.moving:
+            v = jnp.where(jnp.asarray(mask)[:, None], jnp.asarray(fn(t), dtype), v)
+        return v

@@ -1,7 +1,10 @@
-"""Scene registry: ``get_scene(name)``, ``SCENES`` (name -> Scene)."""
+"""Scene registry: ``get_scene(name)``, ``SCENES`` (name -> Scene).
+
+Every scene is a short module that returns a :class:`~isph_jax.case.Case` built with
+the public API, exactly as a user's own case would be."""
 from __future__ import annotations
 
-from .base import Scene, Setup
+from .base import Scene
 from .cavity import SCENE as _cavity
 from .single_vortex import SCENE as _single_vortex
 from .tg_transport import SCENE as _tg_transport
@@ -11,7 +14,7 @@ from .two_phase_cavity import SCENE as _two_phase_cavity
 SCENES: dict[str, Scene] = {s.name: s for s in (_tg_transport, _single_vortex, _tgv, _cavity,
                                                _two_phase_cavity)}
 
-__all__ = ["SCENES", "Scene", "Setup", "get_scene"]
+__all__ = ["SCENES", "Scene", "get_scene"]
 
 
 def get_scene(name: str) -> Scene:

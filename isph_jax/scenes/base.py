@@ -1,64 +1,38 @@
-"""What a scene is: typed parameters plus a builder of the initial state and chain."""
+"""What a registered scene is: a function that returns a :class:`~isph_jax.case.Case`,
+its own typed parameters, and the flags (:mod:`isph_jax.config`) that name settings of
+its options on the command line."""
 from __future__ import annotations
 
 import dataclasses
 from typing import Callable, Sequence
 
-from ..neighbors import Neighbors
-from ..params import Param
-from ..run import RunResult
-from ..state import State
+from ..config import scene_options, scene_params
+from ..params import Param, resolve
 
-__all__ = ["Scene", "Setup", "shift_params"]
-
-
-def shift_params() -> list[Param]:
-    """The particle-shifting parameters of every scene that shifts (SPEC §4)."""
-    return [
-        Param("shifting", str, "xu", "particle shifting", choices=("none", "xu")),
-        Param("shift_c", float, 0.04, "Xu shifting constant C in (4.1)", 0.0, 1.0, low_open=True),
-        Param("shift_classes", int, 1,
-              "random particle classes the Xu shift sweeps in turn (1: all at once; "
-              "k > 1: each class sees the classes before it shifted, a k-colour "
-              "Gauss-Seidel sweep that breaks a lattice's symmetry)", 1, 64),
-    ]
-
-
-@dataclasses.dataclass(frozen=True)
-class Setup:
-    """A built scene, ready for :func:`isph_jax.run.simulate`.
-
-    state: initial State; step: the composed chain; n_steps: total steps;
-    neighbors: the neighbour-list builder; observe: per-step scalars;
-    summarize(result) -> metrics dict; figures(frames, result, out_dir) -> list of paths;
-    dx: particle spacing; dt: time step; until(history) -> bool: stop early (steady state); save_every: frame interval when
-    the scene derives it (else the ``save_every`` parameter).
-    differentiable: the continuous parameters a differentiable run may trace, with
-    their built values; make(theta) -> (state, step): the initial state and chain for
-    traced values ``theta`` (a dict over some of those names), everything else as
-    built (:mod:`isph_jax.differentiable`).
-    """
-
-    state: State
-    step: Callable[[State], State]
-    n_steps: int
-    neighbors: Neighbors
-    observe: Callable[[State], dict]
-    summarize: Callable[[RunResult], dict]
-    figures: Callable
-    dx: float
-    dt: float
-    until: Callable[[dict], bool] | None = None
-    save_every: int | None = None
-    differentiable: dict = dataclasses.field(default_factory=dict)
-    make: Callable[[dict], tuple] | None = None
+__all__ = ["Scene"]
 
 
 @dataclasses.dataclass(frozen=True)
 class Scene:
-    """A named scene: its parameters (with defaults and ranges) and its builder."""
+    """A named scene.  ``case(**kwargs) -> Case``: keyword-only, its parameters' and its
+    options' defaults in its signature; ``own``: the parameters it takes itself;
+    ``flags``: the option settings it exposes by flat name."""
 
     name: str
     doc: str
-    params: Sequence[Param]
-    build: Callable[[dict], Setup]
+    case: Callable
+    own: Sequence[Param]
+    flags: Sequence = ()
+
+    @property
+    def params(self) -> list[Param]:
+        """Every flat parameter, with defaults, ranges and docs."""
+        return scene_params(self.own, self.flags, self.case)
+
+    def resolve(self, given: dict) -> dict:
+        """Defaults overridden by ``given``, validated (ParameterError otherwise)."""
+        return resolve(self.params, given)
+
+    def make_case(self, prm: dict):
+        """The Case for resolved parameters ``prm``."""
+        return self.case(**scene_options(prm, self.own, self.flags, self.case))

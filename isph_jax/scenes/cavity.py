@@ -1,11 +1,10 @@
 """``cavity``: the lid-driven cavity, unit square, lid ``u = (1, 0)`` on top, no-slip
-walls elsewhere, validated against Ghia, Ghia & Shin (1982) (SPEC §6).
+walls elsewhere, validated against Ghia, Ghia & Shin (1982).
 
-Walls are ``ceil(support/dx)`` layers of fixed particles; the top-wall particles above
-the fluid (0 < x < 1; the corner blocks stay at rest) move with the lid; the wall
-velocity seen by the fluid is extrapolated (Adami et al. 2012, :mod:`isph_jax.walls`).  Steady state: the run stops at ``t_end`` or
-earlier once the kinetic energy changes by less than ``steady_tol`` (relative) over one
-time unit, checked after every saved chunk.
+The top wall slides at the lid speed (its corner blocks stay at rest); the wall velocity
+seen by the fluid is extrapolated (Adami et al. 2012, :mod:`isph_jax.stages.walls`).
+Steady state: the run stops at ``t_end`` or earlier once the kinetic energy changes by
+less than ``steady_tol`` (relative) over one time unit, checked after every saved chunk.
 
 Two departures from the paper's projection, both measured at Re = 100, nx = 50 (RMS
 difference from Ghia, u / v): the PPE carries the density-invariance source
@@ -28,27 +27,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import plots
-from ..domain import Domain
-from ..kernels import make_kernel
-from ..neighbors import Neighbors
+from ..case import Box, Case, NoSlip, Phase
+from ..config import FLOW_FLAGS
+from ..options import ISPH, Numerics
 from ..params import Param
-from ..run import RunResult
-from ..state import FLUID, WALL, State
-from ..walls import BoxWalls, lattice
-from .base import Scene, Setup
-from .flow import (cg_metrics, isph_chain, solver_counters, solver_params, stability_guards,
-                   stable_dt, viscous_nu)
+from .base import Scene
 
 GHIA = os.environ.get("ISPH_JAX_GHIA", os.path.join(os.path.dirname(__file__), "ghia1982.json"))
-
-PARAMS = [
-    Param("re", float, 100.0, "Reynolds number U L / nu", 1.0, 1e4),
-    Param("t_end", float, 30.0, "end time (upper bound; see steady_tol)", 0.0, 1000.0, low_open=True),
-    Param("steady_tol", float, 1e-3, "stop when KE changes less than this over one time unit",
-          0.0, 1.0),
-    *solver_params(nx=50, save_every=100, density_relaxation=0.05,
-                   pressure_gradient="symmetric"),
-]
 
 
 def ghia_reference(re: float) -> dict:
@@ -87,112 +72,62 @@ def centreline_errors(state_x, state_v, kernel, ref):
             "ghia_u_max": float(np.max(np.abs(du))), "ghia_v_max": float(np.max(np.abs(dv)))}, (u_sph, v_sph)
 
 
-def cavity_particles(prm: dict, *, mu, phi=None):
-    """Fluid lattice plus wall layers with the lid (top wall, 0 < x < 1) at u = 1.
-
-    ``mu``: viscosity, a number or a function of the positions (N, 2) -> (N,);
-    ``phi``: None or a function of the positions -> (N,) (two-phase scenes).
-    Returns ``(state, walls, domain, neighbors, kernel, n_fluid)``."""
-    dtype = jnp.float64 if prm["dtype"] == "float64" else jnp.float32
-    dx = 1.0 / prm["nx"]
-    kernel = make_kernel(prm["kernel"], h=prm["h_factor"] * dx, dim=2)
-    walls = BoxWalls.for_kernel((0.0, 0.0), (1.0, 1.0), dx=dx, support=kernel.support)
-    domain = Domain(walls.outer_lo, walls.outer_hi, periodic=False)
-    neighbors = Neighbors(domain=domain, cutoff=kernel.support, skin=prm["skin"] * dx)
-    xf = lattice((0.0, 0.0), (1.0, 1.0), dx)
-    xw = walls.particles()
-    x = np.concatenate([xf, xw])
-    n, nf = x.shape[0], xf.shape[0]
-    kind = np.full(n, WALL, np.int8)
-    kind[:nf] = FLUID
-    v = np.zeros_like(x)
-    v[nf:, 0] = np.where((xw[:, 1] > 1.0) & (xw[:, 0] > 0.0) & (xw[:, 0] < 1.0), 1.0, 0.0)  # the lid
-    x = jnp.asarray(x, dtype)
-    mu_arr = mu(x) if callable(mu) else jnp.full(n, mu)
-    state = State(
-        x=x, v=jnp.asarray(v, dtype), phi=None if phi is None else phi(x).astype(dtype),
-        kind=jnp.asarray(kind),
-        volume=jnp.full(n, dx * dx, dtype), t=jnp.asarray(0.0, dtype),
-        step=jnp.asarray(0, jnp.int32), nbrs=neighbors.allocate(x), shift=jnp.zeros_like(x),
-        rebuilds=jnp.asarray(0, jnp.int32), p=jnp.zeros(n, dtype), rho=jnp.ones(n, dtype),
-        mu=mu_arr.astype(dtype), cg_iters=jnp.asarray(0), cg_residual=jnp.asarray(0.0, dtype),
-        visc_iters=None if prm["viscous"] == "explicit" else jnp.asarray(0),
-    )
-    return state, walls, domain, neighbors, kernel, nf
-
-
-def _build(prm: dict) -> Setup:
-    nx = prm["nx"]
-    dx = 1.0 / nx
-    nu = 1.0 / prm["re"]
-    state, walls, domain, neighbors, kernel, nf = cavity_particles(prm, mu=nu)
-    n = state.n
-    dt = prm["dt"] or prm["cfl"] * stable_dt(h=kernel.h, u_ref=1.0, nu_max=viscous_nu(prm, nu))
-    n_steps = max(1, int(round(prm["t_end"] / dt)))
-    ref = ghia_reference(prm["re"])
+def ke_change(ke, dt: float) -> float:
+    """Relative change of the kinetic energy over the last time unit (inf if shorter)."""
     per_unit = max(1, int(round(1.0 / dt)))
+    ke = np.asarray(ke)
+    if ke.size <= per_unit:
+        return np.inf
+    return abs(ke[-1] - ke[-1 - per_unit]) / max(abs(ke[-1]), 1e-300)
 
-    def observe(s: State) -> dict:
-        sp2 = jnp.sum(s.v**2, axis=1)
-        umax = jnp.sqrt(jnp.max(jnp.where(s.fluid, sp2, 0.0)))
-        return {"ke": 0.5 * jnp.sum(jnp.where(s.fluid, s.volume * sp2, 0.0)), "umax": umax,
-                **solver_counters(s),
-                **stability_guards(s, umax=umax, u_ref=1.0, cg_tol=prm["cg_tol"])}
 
-    def ke_change(ke):
-        if ke.size <= per_unit:
-            return np.inf
-        return abs(ke[-1] - ke[-1 - per_unit]) / max(abs(ke[-1]), 1e-300)
+def lid_cavity() -> Box:
+    """The unit square with its top wall sliding at u = (1, 0)."""
+    return Box(lo=(0.0, 0.0), hi=(1.0, 1.0), walls={"top": NoSlip(velocity=(1.0, 0.0))})
 
-    def until(history) -> bool:
-        return ke_change(np.asarray(history["ke"])) < prm["steady_tol"]
 
-    def summarize(res: RunResult) -> dict:
-        h = res.history
-        out = {"scene": "cavity", "n_particles": n, "n_fluid": nf, "steps_total": int(res.state.step),
-               "dt": dt, "t_end": float(res.state.t), "re": prm["re"],
-               "steady_ke_change": float(ke_change(np.asarray(h["ke"]))),
-               "fluid_outside_box": int(np.sum(np.any((np.asarray(res.state.x[:nf]) < 0)
-                                                      | (np.asarray(res.state.x[:nf]) > 1), axis=1))),
-               **cg_metrics(h, prm["cg_tol"]),
-               "neighbor_rebuilds": res.rebuilds, "neighbor_reallocations": res.reallocations,
-               "compile_s": res.compile_s, "wall_s": res.wall_s,
-               "ms_per_step": 1e3 * res.wall_s / max(int(res.state.step), 1)}
+OWN = [
+    Param("nx", int, 50, "particles per side of the unit square", 8, 1000),
+    Param("re", float, 100.0, "Reynolds number U L / nu", 1.0, 1e4),
+    Param("t_end", float, 30.0, "end time (upper bound; see steady_tol)", 0.0, 1000.0, low_open=True),
+    Param("steady_tol", float, 1e-3, "stop when KE changes less than this over one time unit",
+          0.0, 1.0),
+]
+
+
+def case(*, nx=50, re=100.0, t_end=30.0, steady_tol=1e-3,
+         solver=ISPH(density_relaxation=0.05, pressure_gradient="symmetric"),
+         numerics=Numerics(), save_every=100) -> Case:
+    ref = ghia_reference(re)
+
+    def summarize(res, setup):
+        xf = np.asarray(res.state.x[:setup.n_fluid])
+        out = {"re": re, "steady_ke_change": float(ke_change(res.history["ke"], setup.dt)),
+               "fluid_outside_box": int(np.sum(np.any((xf < 0) | (xf > 1), axis=1)))}
         if ref:
-            err, _ = centreline_errors(res.state.x, res.state.v, kernel, ref)
-            out.update(err)
+            out.update(centreline_errors(res.state.x, res.state.v, setup.kernel, ref)[0])
         return out
 
-    def figures(frames, res: RunResult, out_dir):
-        paths = [plots.speed_map(frames[max(frames)], path=f"{out_dir}/speed.png",
-                                 fluid=np.arange(n) < nf,
-                                 title=f"cavity Re={prm['re']:g} nx={nx} t={float(res.state.t):.3g}")]
+    def figures(frames, res, setup, out):
+        s = res.state
+        label = f"cavity Re={re:g} nx={nx}"
+        paths = [plots.speed_map(frames[max(frames)], path=f"{out}/speed.png", fluid=setup.fluid,
+                                 title=f"{label} t={float(s.t):.3g}")]
         if ref:
-            _, (u_sph, v_sph) = centreline_errors(res.state.x, res.state.v, kernel, ref)
             fine = np.linspace(0, 1, 101)
-            line_u = shepard_probe(np.stack([np.full_like(fine, 0.5), fine], 1),
-                                   np.asarray(res.state.x), np.asarray(res.state.v), kernel)[:, 0]
-            line_v = shepard_probe(np.stack([fine, np.full_like(fine, 0.5)], 1),
-                                   np.asarray(res.state.x), np.asarray(res.state.v), kernel)[:, 1]
-            paths.append(plots.centrelines(fine, line_u, line_v, ref, path=f"{out_dir}/ghia.png",
-                                           title=f"cavity Re={prm['re']:g}, nx={nx}"))
+            probe = [np.stack([np.full_like(fine, 0.5), fine], 1),
+                     np.stack([fine, np.full_like(fine, 0.5)], 1)]
+            line_u, line_v = (shepard_probe(p, np.asarray(s.x), np.asarray(s.v), setup.kernel)[:, k]
+                              for k, p in enumerate(probe))
+            paths.append(plots.centrelines(fine, line_u, line_v, ref, path=f"{out}/ghia.png",
+                                           title=label))
         return paths
 
-    def make(theta):
-        st = state
-        if "lid_speed" in theta:
-            st = st.replace(v=state.v * theta["lid_speed"])  # only the lid rows are non-zero
-        if "nu" in theta:
-            st = st.replace(mu=jnp.full(n, theta["nu"], state.mu.dtype))
-        return st, isph_chain(dt=dt, domain=domain, neighbors=neighbors, kernel=kernel,
-                              prm={**prm, "shift_c": theta.get("shift_c", prm["shift_c"])},
-                              walls=walls, wall_velocity=st.v, state=st)
-
-    setup = Setup(state=state, step=make({})[1], n_steps=n_steps, neighbors=neighbors, observe=observe,
-                  summarize=summarize, figures=figures, dx=dx, dt=dt, until=until, make=make,
-                  differentiable={"nu": nu, "lid_speed": 1.0, "shift_c": prm["shift_c"]})
-    return setup
+    return Case(name="cavity", box=lid_cavity(), dx=1.0 / nx, phases=[Phase(rho=1.0, mu=1.0 / re)],
+                solver=solver, numerics=numerics, t_end=t_end, u_ref=1.0, save_every=save_every,
+                until=lambda h, setup: ke_change(h["ke"], setup.dt) < steady_tol,
+                summarize=summarize, figures=figures)
 
 
 SCENE = Scene(name="cavity", doc="lid-driven cavity against Ghia et al. 1982 (walls, moving lid)",
-              params=PARAMS, build=_build)
+              case=case, own=OWN, flags=FLOW_FLAGS)

@@ -1,10 +1,18 @@
-"""``tg-transport``: particles in the steady Taylor–Green field (5.1), periodic unit
-square, a disc of radius 0.4 at (0.5, 0.5), reversal after ``steps`` (SPEC scene 1)."""
+"""``tg-transport``: the paper's Taylor–Green transport with reversal (§5, Fig. 2-4, 7):
+the fixed field (5.1) carries a disc of radius 0.4 at (0.5, 0.5) for 400 steps of
+0.00125, reverses, and brings it back in 400 more.  The field's normal velocity does not
+vanish on the square's sides, so the box is periodic."""
 from __future__ import annotations
 
 import jax.numpy as jnp
 
-from .reversal import ReversalCase, make_scene
+from .. import sdf
+from ..case import Box
+from ..config import TRANSPORT_FLAGS
+from ..options import Numerics, TaylorPhi, Xu
+from ..params import Param
+from .base import Scene
+from .reversal import reversal_case, reversal_params
 
 
 def taylor_green_field(x, t):
@@ -13,14 +21,20 @@ def taylor_green_field(x, t):
     return jnp.stack([-jnp.cos(a) * jnp.sin(b), jnp.sin(a) * jnp.cos(b)], axis=1)
 
 
-SCENE = make_scene(ReversalCase(
-    name="tg-transport",
-    doc="Taylor-Green transport with reversal (paper Fig. 2-4, 7), periodic",
-    velocity=taylor_green_field,
-    center=(0.5, 0.5),
-    radius=0.4,
-    periodic=True,
-    steps=400,
-    dt=0.00125,
-    save_every=50,
-))
+OWN = [*reversal_params(steps=400, dt=0.00125),
+       Param("radius", float, 0.4, "radius of the phase-1 disc", 0.0, 0.5, low_open=True)]
+
+
+def case(*, nx=100, steps=400, dt=0.00125, radius=0.4, shifting=Xu(), interface=TaylorPhi(),
+         numerics=Numerics(), save_every=50):
+    disc = sdf.circle((0.5, 0.5), radius, period=(1.0, 1.0))
+    return reversal_case(name="tg-transport", velocity=taylor_green_field, region=disc,
+                         box=Box(lo=(0.0, 0.0), hi=(1.0, 1.0), periodic=True), nx=nx,
+                         steps=steps, dt=dt, shifting=shifting, interface=interface,
+                         numerics=numerics, save_every=save_every,
+                         zoom=(0.5 + radius * 0.5**0.5, 0.5 + radius * 0.5**0.5))
+
+
+SCENE = Scene(name="tg-transport",
+              doc="Taylor-Green transport with reversal (paper Fig. 2-4, 7), periodic",
+              case=case, own=OWN, flags=TRANSPORT_FLAGS)

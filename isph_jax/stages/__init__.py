@@ -1,11 +1,13 @@
-"""Stages of a time step, composed like optax transformations.
+"""Stages of a time step, composed like optax transformations (:mod:`.chain`).
 
-A *stage* is a pure function ``State -> State`` built from keyword-only configuration.
-A scene picks its chain, e.g. the paper's transport test with interface correction::
+A *stage* is a named ``(init, apply)`` pair built from keyword-only configuration; a
+case picks its chain (:mod:`isph_jax.chains` builds the ISPH and the transport chains
+from a case's options).  The paper's transport test with interface correction is::
 
+    nb = refresh_neighbors(neighbors=nbrs, kernel=kernel)
     step = chain(
         advect_rk4(velocity=field, dt=dt, domain=domain, t_reverse=0.5),
-        refresh_neighbors(neighbors=nb, kernel=kernel),
+        nb,
         shift_xu(c=0.04, dt=dt, domain=domain),
         correct_phi(limit_radius=1.5 * dx),
         advance_clock(dt=dt),
@@ -13,43 +15,24 @@ A scene picks its chain, e.g. the paper's transport test with interface correcti
 
 A chain without ``shift_xu`` compiles no shifting; a chain without ``correct_phi``
 carries Φ (the colour) unchanged.  Stages read the pair geometry cached in
-``state.pairs`` by ``refresh_neighbors``; the Taylor corrections read it *before* the
+``state.pairs`` by a neighbour refresh; the Taylor corrections read it *before* the
 shift moved the particles, which is what (4.3)/(5.3) need (expansion about the old
-position).
+position), and read the displacement from the shift's carry.
 """
 from __future__ import annotations
 
-from typing import Callable
-
-from ..state import State
 from .advect import advect_rk4
+from .chain import Chain, Stage, chain, named_chain, no_carry, stage
 from .clock import advance_clock
+from .interface import assign_materials
 from .neighbors import refresh_neighbors
+from .projection import begin_step, pressure_project, update_positions
 from .shifting import correct_phi, shift_xu, sweep_classes, taylor_correct
-
-Stage = Callable[[State], State]
+from .viscosity import implicit_viscous_predict, viscous_predict
 
 __all__ = [
-    "Stage",
-    "chain",
-    "advect_rk4",
-    "advance_clock",
-    "refresh_neighbors",
-    "shift_xu",
-    "sweep_classes",
-    "taylor_correct",
-    "correct_phi",
+    "Stage", "Chain", "chain", "named_chain", "stage", "no_carry",
+    "advect_rk4", "advance_clock", "refresh_neighbors", "shift_xu", "sweep_classes",
+    "taylor_correct", "correct_phi", "assign_materials", "begin_step", "pressure_project",
+    "update_positions", "viscous_predict", "implicit_viscous_predict",
 ]
-
-
-def chain(*stages: Stage) -> Stage:
-    """Compose stages left to right into one step function ``State -> State``."""
-    stages = tuple(s for s in stages if s is not None)
-
-    def step(state: State) -> State:
-        for stage in stages:
-            state = stage(state)
-        return state
-
-    step.stages = stages
-    return step

@@ -1,4 +1,5 @@
-"""Advection of particle paths in a prescribed velocity field (SPEC §6, scenes 1–2)."""
+"""Advection of particle paths in a prescribed velocity field (the paper's §5 transport
+tests)."""
 from __future__ import annotations
 
 from typing import Callable
@@ -7,15 +8,11 @@ import jax.numpy as jnp
 
 from ..domain import Domain
 from ..state import State
+from .chain import Stage
 
 
-def advect_rk4(
-    *,
-    velocity: Callable,
-    dt: float,
-    domain: Domain,
-    t_reverse: float | None = None,
-):
+def advect_rk4(*, velocity: Callable, dt: float, domain: Domain,
+               t_reverse: float | None = None, name: str = "advect") -> Stage:
     """Classical RK4 for ``dx/dt = s(n) u(x, t)`` on fluid particles; walls stay put.
 
     ``velocity(x, t)``: (N, d), () -> (N, d).  If ``t_reverse`` is given the field is
@@ -25,7 +22,7 @@ def advect_rk4(
     the new positions (used by shifting for ``V_max``).
     """
 
-    def stage(state: State) -> State:
+    def apply(state: State, carry, links):
         t0 = state.step * dt
         if t_reverse is None:
             sign = 1.0
@@ -43,6 +40,6 @@ def advect_rk4(
         k3 = u(domain.shift(x0, 0.5 * dt * k2), t0 + 0.5 * dt)
         k4 = u(domain.shift(x0, dt * k3), t0 + dt)
         x1 = domain.shift(x0, dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
-        return state.replace(x=x1, v=u(x1, t0 + dt))
+        return state.replace(x=x1, v=u(x1, t0 + dt)), carry
 
-    return stage
+    return Stage(name=name, apply=apply)

@@ -7,18 +7,20 @@ from ..kernels import Kernel
 from ..neighbors import Neighbors
 from ..operators import pair_geometry
 from ..state import State
+from .chain import Stage
 
 
-def refresh_neighbors(*, neighbors: Neighbors, kernel: Kernel):
+def refresh_neighbors(*, neighbors: Neighbors, kernel: Kernel, name: str = "neighbors") -> Stage:
     """Update ``state.nbrs`` for the current positions (rebuilding only past the Verlet
-    skin), count rebuilds in ``state.rebuilds``, and cache :class:`~isph_jax.state.Pairs` in
-    ``state.pairs`` for the stages that follow."""
+    skin) and cache :class:`~isph_jax.state.Pairs` in ``state.pairs`` for the stages that
+    follow.  Carry: the number of rebuilds so far (int32), observed as ``rebuilds``.
+    Use the same stage object wherever a chain refreshes, so the count is one."""
 
-    def stage(state: State) -> State:
+    def apply(state: State, count, links):
         nbrs = neighbors.update(state.nbrs, state.x)
         rebuilt = jnp.any(nbrs.reference_position != state.nbrs.reference_position)
-        count = jnp.asarray(0, jnp.int32) if state.rebuilds is None else state.rebuilds
         pairs = pair_geometry(state.x, nbrs.idx, domain=neighbors.domain, kernel=kernel)
-        return state.replace(nbrs=nbrs, pairs=pairs, rebuilds=count + rebuilt.astype(jnp.int32))
+        return state.replace(nbrs=nbrs, pairs=pairs), count + rebuilt.astype(jnp.int32)
 
-    return stage
+    return Stage(name=name, apply=apply, init=lambda s: jnp.asarray(0, jnp.int32),
+                 observe=lambda count: {"rebuilds": count})

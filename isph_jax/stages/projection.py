@@ -1,9 +1,10 @@
-"""The ISPH projection step of Cummins & Rudman (1999) (paper §3; SPEC §2), as stages.
+"""The ISPH projection step of Cummins & Rudman (1999) (paper §3), as stages.
 
 A step is ``begin_step`` (3.1) -> ``refresh_neighbors`` -> a viscous predictor (3.2)
 (:mod:`isph_jax.stages.viscosity`) ->
 ``pressure_project`` (3.3)-(3.4) -> ``update_positions`` (3.5), optionally followed by
-shifting.  Boundary treatment (SPEC §2): wall particles carry a velocity (prescribed, or
+shifting (:func:`isph_jax.chains.flow_chain` composes it).  Boundary treatment (paper §3,
+last paragraph): wall particles carry a velocity (prescribed, or
 extrapolated for no-slip by :func:`isph_jax.walls.extrapolated_wall_velocity`) that
 enters the velocity divergence and the viscous sum.  The pressure Poisson equation is
 solved on fluid *and* wall particles: fluid rows carry ``div(v*)/dt``, wall rows a
@@ -19,20 +20,31 @@ import jax
 import jax.numpy as jnp
 
 from ..domain import Domain
-from ..linalg import solve_spd
+from ..linalg import CGInfo, solve_spd
 from ..operators import divergence, interpolate, laplacian_coefficients
 from ..preconditioners import CoarseCorrection, jacobi, two_level
 from ..state import State
+from .chain import Stage
+
+GRADIENT_FORMS = ("difference", "symmetric")
 
 
-def begin_step(*, dt: float, domain: Domain):
-    """Keep ``x^n, v^n`` and move fluid to ``x* = x^n + dt v^n`` (3.1)."""
+def is_zero(value) -> bool:
+    """True for a concrete number equal to zero: an option switched off when the chain
+    is built.  A traced value (a differentiable run) is never "off", so its term is
+    compiled and its derivative exists even at zero."""
+    return isinstance(value, (int, float)) and value == 0
 
-    def stage(s: State) -> State:
+
+def begin_step(*, dt: float, domain: Domain, name: str = "begin_step") -> Stage:
+    """Keep ``x^n, v^n`` (the carry, read by :func:`update_positions`) and move fluid to
+    ``x* = x^n + dt v^n`` (3.1)."""
+
+    def apply(s: State, carry, links):
         dx = jnp.where(s.fluid[:, None], dt * s.v, 0.0)
-        return s.replace(x_n=s.x, v_n=s.v, x=domain.shift(s.x, dx))
+        return s.replace(x=domain.shift(s.x, dx)), (s.x, s.v)
 
-    return stage
+    return Stage(name=name, apply=apply, init=lambda s: (s.x, s.v))
 
 
 class PressureOperator(NamedTuple):
@@ -79,14 +91,18 @@ def pressure_operator(s: State, *, h: float) -> PressureOperator:
 def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 500,
                      density_relaxation: float = 0.0, w0: float | None = None,
                      n0: float = 1.0, gradient_form: str = "difference",
-                     coarse: CoarseCorrection | None = None):
+                     coarse: CoarseCorrection | None = None, fail_factor: float = 100.0,
+                     name: str = "project") -> Stage:
     """Solve ``div((1/rho) grad p) = div(v*) / dt`` (3.3) by preconditioned,
     matrix-free CG warm-started from the previous pressure, then
     ``v^{n+1} = v* - dt (1/rho) grad p`` (3.4) with the difference-form gradient (2.6).
 
     Fluid rows carry ``div(v*)/dt``, wall rows zero; the right-hand side is projected
     onto zero mean (all-Neumann / periodic null space) and the mean pressure is pinned
-    to zero.  Stores ``p``, ``cg_iters`` and ``cg_residual``.  The preconditioner is
+    to zero.  Stores ``p``; the carry is the solve's :class:`~isph_jax.linalg.CGInfo`,
+    observed as ``cg_iters`` and ``cg_residual``, with the guard ``ok_cg_residual``: a
+    relative residual above ``fail_factor x tol`` ends the run (one between 1x and
+    ``fail_factor`` x is kept, and counted as not converged).  The preconditioner is
     Jacobi, or with ``coarse`` the two-level Jacobi + coarse-grid correction of
     :func:`isph_jax.preconditioners.two_level`.
 
@@ -104,12 +120,16 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
     arbitrary constant of the ISPH pressure, and with ``p >= 0`` every pair term is
     repulsive (no tensile clumping); the offset adds the regularising
     ``2 p_0 sum_j V_j grad W_ij`` that a background pressure gives."""
+    if gradient_form not in GRADIENT_FORMS:
+        raise ValueError(f"gradient_form: must be one of {'|'.join(GRADIENT_FORMS)}, "
+                         f"got {gradient_form!r}")
+    relax = not is_zero(density_relaxation)
 
-    def stage(s: State) -> State:
+    def apply(s: State, carry, links):
         fluid = s.fluid
         div = divergence(s.v, s.pairs, volume=s.volume)
         b = -div / dt
-        if density_relaxation:
+        if relax:
             n_i = interpolate(jnp.ones_like(s.volume), s.pairs, volume=s.volume, w0=w0)
             b = b + density_relaxation * (n_i / n0 - 1.0) / dt**2
         b = jnp.where(fluid, b, 0.0)
@@ -130,16 +150,26 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
                             s.pairs.gw)
             acc = gp / s.rho[:, None]
         v = jnp.where(fluid[:, None], s.v - dt * acc, s.v)
-        return s.replace(v=v, p=p, cg_iters=info.iterations, cg_residual=info.residual)
+        return s.replace(v=v, p=p), info
 
-    return stage
+    def init(s: State):
+        return CGInfo(iterations=jnp.asarray(0), residual=jnp.asarray(0.0, s.x.dtype))
+
+    def observe(info: CGInfo) -> dict:
+        return {"cg_iters": info.iterations, "cg_residual": info.residual,
+                "ok_cg_residual": info.residual <= fail_factor * tol}
+
+    return Stage(name=name, apply=apply, init=init, observe=observe)
 
 
-def update_positions(*, dt: float, domain: Domain):
-    """``x^{n+1} = x^n + dt/2 (v^{n+1} + v^n)`` (3.5) for fluid particles."""
+def update_positions(*, dt: float, domain: Domain, start: str = "begin_step",
+                     name: str = "update_positions") -> Stage:
+    """``x^{n+1} = x^n + dt/2 (v^{n+1} + v^n)`` (3.5) for fluid particles, with ``x^n,
+    v^n`` from the carry of the link named ``start`` (:func:`begin_step`)."""
 
-    def stage(s: State) -> State:
-        dx = jnp.where(s.fluid[:, None], 0.5 * dt * (s.v + s.v_n), 0.0)
-        return s.replace(x=domain.shift(s.x_n, dx), x_n=None, v_n=None)
+    def apply(s: State, carry, links):
+        x_n, v_n = links[start]
+        dx = jnp.where(s.fluid[:, None], 0.5 * dt * (s.v + v_n), 0.0)
+        return s.replace(x=domain.shift(x_n, dx)), carry
 
-    return stage
+    return Stage(name=name, apply=apply)

@@ -7,10 +7,12 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
+from typing import Callable
+
 from ..domain import Domain
 from ..operators import correction_matrix, gradient
 from ..state import State
-from ..walls import BoxWalls
+from .chain import Stage
 
 
 def _xu_sum(xij, r, mask):
@@ -45,12 +47,15 @@ def sweep_classes(n: int, k: int, *, seed: int = 0) -> np.ndarray | None:
     return None if k == 1 else np.random.default_rng(seed).permutation(n) % k
 
 
-def shift_xu(*, c: float, dt: float, domain: Domain, walls: BoxWalls | None = None,
-             classes: np.ndarray | None = None):
-    """Shift fluid particles by the Xu displacement; store it in ``state.shift``.
+def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None = None,
+             classes: np.ndarray | None = None, name: str = "shift") -> Stage:
+    """Shift fluid particles by the Xu displacement; the carry is the displacement
+    (N, d) of this step, which the Taylor corrections read.
 
     Needs ``state.pairs`` of the current positions (a ``refresh_neighbors`` stage before
-    it).  With ``walls``, the wall-normal component is removed near a wall (SPEC §4).
+    it).  ``constrain(x, dxs) -> dxs`` removes the wall-normal component of the shift of
+    particles near a wall (:meth:`isph_jax.walls.Boundaries.constrain_shift`), so the
+    shift never pushes fluid through a wall.
 
     ``classes`` (N,) int (:func:`sweep_classes`), or None: all particles move at once
     (a Jacobi sweep).  With classes ``0 … k-1`` the shift sweeps them in turn, each
@@ -63,20 +68,21 @@ def shift_xu(*, c: float, dt: float, domain: Domain, walls: BoxWalls | None = No
     ``benchmarks/solver_study.py --only shift-sweep``).  Cost: the pair displacements of
     every class after the first are recomputed from the moved positions.
     """
+    init = lambda s: jnp.zeros_like(s.x)  # noqa: E731
     if classes is None:
-        def stage(state: State) -> State:
+        def apply(state: State, carry, links):
             dxs = xu_displacement(state, c=c, dt=dt)
-            if walls is not None:
-                dxs = walls.constrain_shift(state.x, dxs)
-            return state.replace(x=domain.shift(state.x, dxs), shift=dxs)
+            if constrain is not None:
+                dxs = constrain(state.x, dxs)
+            return state.replace(x=domain.shift(state.x, dxs)), dxs
 
-        return stage
+        return Stage(name=name, apply=apply, init=init)
 
     classes = np.asarray(classes)
     rows = [np.flatnonzero(classes == k) for k in range(int(classes.max()) + 1)]
     rows = [r for r in rows if r.size]
 
-    def stage(state: State) -> State:
+    def apply(state: State, carry, links):
         p = state.pairs
         scale = c * _v_max(state) * dt
         x, dxs = state.x, jnp.zeros_like(state.x)
@@ -87,20 +93,22 @@ def shift_xu(*, c: float, dt: float, domain: Domain, walls: BoxWalls | None = No
                 xij = domain.pair_displacement(x, p.j[r], rows=r)
                 dist = jnp.where(p.mask[r], jnp.sqrt(jnp.sum(xij**2, axis=-1)), 1.0)
             d = jnp.where(state.fluid[r][:, None], scale * _xu_sum(xij, dist, p.mask[r]), 0.0)
-            if walls is not None:
-                d = walls.constrain_shift(x[r], d)
+            if constrain is not None:
+                d = constrain(x[r], d)
             x = x.at[r].set(domain.shift(x[r], d))
             dxs = dxs.at[r].set(d)
-        return state.replace(x=x, shift=dxs)
+        return state.replace(x=x), dxs
 
-    return stage
+    return Stage(name=name, apply=apply, init=init)
 
 
-def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float | None = None):
+def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float | None = None,
+                   shift: str = "shift", name: str | None = None) -> Stage:
     """First-order Taylor correction of a carried field after a shift (4.3):
     ``f_i' = f_i + dx_i . grad(f)_i``, with the gradient (2.6) at the pre-shift positions
-    (``state.pairs``) and ``dx_i = state.shift``.  ``renormalise`` applies the
-    kernel-gradient correction (exact for linear fields, SPEC §1).  Wall values stay,
+    (``state.pairs``) and ``dx_i`` the displacement in the carry of the link named
+    ``shift``.  ``renormalise`` applies the kernel-gradient correction (exact for linear
+    fields).  Wall values stay,
     and walls do not enter the gradient: a wall particle's carried value is boundary
     data (Φ of a wall is its initial value, long stale once the phases have moved), so
     the sum runs over fluid neighbours only and the renormalisation makes up for the
@@ -109,15 +117,17 @@ def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float 
     ``limit_radius``: if set, clip the corrected value to the range of the particle's own
     value and those of its fluid neighbours closer than this (see :func:`correct_phi`).
 
-    ``field``: the name of a State field of shape (N,) or (N, m)."""
+    ``field``: the name of a State field of shape (N,) or (N, m); the stage is named
+    ``correct_<field>`` unless ``name`` is given."""
 
-    def stage(state: State) -> State:
+    def apply(state: State, carry, links):
         f = getattr(state, field)
+        dx_shift = links[shift]
         p = state.pairs
         p = dataclasses.replace(p, gw=jnp.where(state.fluid[p.j][..., None], p.gw, 0.0))
         corr = correction_matrix(p, volume=state.volume) if renormalise else None
         g = gradient(f, p, volume=state.volume, correction=corr)
-        df = jnp.einsum("n...d,nd->n...", g, state.shift)
+        df = jnp.einsum("n...d,nd->n...", g, dx_shift)
         fc = f + df
         if limit_radius is not None:
             near = (p.mask & state.fluid[p.j] & (p.r < limit_radius)).reshape(
@@ -127,12 +137,13 @@ def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float 
             hi = jnp.maximum(f, jnp.max(jnp.where(near, fj, -jnp.inf), axis=1))
             fc = jnp.clip(fc, lo, hi)
         fluid = state.fluid.reshape((-1,) + (1,) * (f.ndim - 1))
-        return state.replace(**{field: jnp.where(fluid, fc, f)})
+        return state.replace(**{field: jnp.where(fluid, fc, f)}), carry
 
-    return stage
+    return Stage(name=name or f"correct_{field}", apply=apply)
 
 
-def correct_phi(*, limit_radius: float | None, renormalise: bool = True):
+def correct_phi(*, limit_radius: float | None, renormalise: bool = True,
+                shift: str = "shift") -> Stage:
     """The paper's interface correction (5.3): ``Phi_i' = Phi_i + dx_i . grad(Phi)_i``
     after every shift; the phase is then ``sign(Phi')`` (``Phi < 0``: phase 1).
 
@@ -144,4 +155,4 @@ def correct_phi(*, limit_radius: float | None, renormalise: bool = True):
     the phases scattered (23 % interface outliers, 16 % volume error; limited: 6 %, 2 %).
     In the reversal tests, where shifts are few and Φ stays smooth, the limiter changes
     nothing (tg-transport nx = 100: identical counts)."""
-    return taylor_correct("phi", renormalise=renormalise, limit_radius=limit_radius)
+    return taylor_correct("phi", renormalise=renormalise, limit_radius=limit_radius, shift=shift)

@@ -1,4 +1,4 @@
-"""The viscous predictor (3.2), explicit or implicit (SPEC §1 Morris term (2.7)).
+"""The viscous predictor (3.2), explicit or implicit, with the Morris term (2.7).
 
 Explicit: ``v* = v^n + dt (visc(v^n) + g)``; stable for ``dt <= 0.125 h^2 / nu_max``.
 Implicit, the theta method: ``v* - theta dt visc(v*) = v^n + (1 - theta) dt visc(v^n)
@@ -17,24 +17,39 @@ import jax.numpy as jnp
 from ..linalg import solve_spd
 from ..operators import ETA2, viscous_morris
 from ..state import State
+from .chain import Stage
 
 
-def viscous_predict(*, dt: float, h: float, gravity=None, harmonic: bool = False):
+def body_acceleration(gravity, s: State, dtype):
+    """The body force per unit mass at the particles: ``gravity`` is None, a constant
+    (d,) vector, or a function ``g(x, t) -> (N, d)`` (evaluated at ``t^n``)."""
+    if gravity is None:
+        return None
+    if callable(gravity):
+        return jnp.asarray(gravity(s.x, s.t), dtype=dtype)
+    return jnp.asarray(gravity, dtype=dtype)
+
+
+def viscous_predict(*, dt: float, h: float, gravity=None, harmonic: bool = False,
+                    name: str = "viscous") -> Stage:
     """Explicit ``v* = v^n + dt (visc(v^n) + g)`` (3.2), Morris term on the pairs of
-    ``x*``; ``harmonic`` selects the harmonic viscosity mean (SPEC §1).  Fluid only."""
+    ``x*``; ``harmonic`` selects the harmonic viscosity mean.  Fluid only.
+    ``gravity``: see :func:`body_acceleration`."""
 
-    def stage(s: State) -> State:
+    def apply(s: State, carry, links):
         acc = viscous_morris(s.v, s.pairs, volume=s.volume, rho=s.rho, mu=s.mu, h=h,
                              harmonic=harmonic)
-        if gravity is not None:
-            acc = acc + jnp.asarray(gravity, dtype=acc.dtype)
-        return s.replace(v=jnp.where(s.fluid[:, None], s.v + dt * acc, s.v))
+        g = body_acceleration(gravity, s, acc.dtype)
+        if g is not None:
+            acc = acc + g
+        return s.replace(v=jnp.where(s.fluid[:, None], s.v + dt * acc, s.v)), carry
 
-    return stage
+    return Stage(name=name, apply=apply)
 
 
 def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: bool = False,
-                             theta: float = 1.0, tol: float = 1e-8, maxiter: int = 1000):
+                             theta: float = 1.0, tol: float = 1e-8, maxiter: int = 1000,
+                             name: str = "viscous") -> Stage:
     """Theta-method viscous step ``(I - theta dt visc) v* = v^n + (1 - theta) dt visc(v^n)
     + dt g`` on fluid particles (``theta`` in (0, 1]: 1 backward Euler, 1/2 Crank–Nicolson).
 
@@ -46,12 +61,12 @@ def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: boo
     (``dt`` above stands for ``theta dt``; the explicit part ``(1 - theta) dt visc(v^n)``
     uses the same weights, wall neighbours included);
     both velocity components are solved together (block-diagonal system), warm-started
-    from ``v^n``; its iteration count goes to ``state.visc_iters``."""
+    from ``v^n``; its iteration count is the carry, observed as ``visc_iters``."""
     if not 0.0 < theta <= 1.0:
         raise ValueError(f"theta must be in (0, 1], got {theta}")
     a = theta * dt  # the implicit share of the step
 
-    def stage(s: State) -> State:
+    def apply(s: State, carry, links):
         p = s.pairs
         fluid = s.fluid
         mui, muj = s.mu[:, None], s.mu[p.j]
@@ -63,7 +78,8 @@ def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: boo
         k_ff = jnp.where(fluid_j, k, 0.0)
         k_sum = jnp.sum(k, axis=1)
         mass = s.rho * s.volume
-        rhs = s.v if gravity is None else s.v + dt * jnp.asarray(gravity, dtype=s.v.dtype)
+        g = body_acceleration(gravity, s, s.v.dtype)
+        rhs = s.v if g is None else s.v + dt * g
         if theta < 1.0:  # explicit share: (1 - theta) dt sum_j k_ij (v_j - v_i)
             rhs = rhs + (dt - a) * jnp.einsum("nk,nkd->nd", k, s.v[p.j] - s.v[:, None, :])
         wall_v = jnp.where(fluid_j[..., None], 0.0, s.v[p.j])
@@ -77,9 +93,10 @@ def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: boo
         diag = jnp.where(fluid, mass * (1.0 + a * k_sum), 1.0)
         v, info = solve_spd(matvec, rhs, x0=s.v, tol=tol, maxiter=maxiter,
                             precond=lambda r: r / diag[:, None])
-        return s.replace(v=jnp.where(fluid[:, None], v, s.v), visc_iters=info.iterations)
+        return s.replace(v=jnp.where(fluid[:, None], v, s.v)), info.iterations
 
-    return stage
+    return Stage(name=name, apply=apply, init=lambda s: jnp.asarray(0),
+                 observe=lambda iters: {"visc_iters": iters})
 
 
-__all__ = ["viscous_predict", "implicit_viscous_predict"]
+__all__ = ["viscous_predict", "implicit_viscous_predict", "body_acceleration"]

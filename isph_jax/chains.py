@@ -1,0 +1,105 @@
+"""The stage chains a case's solver option composes (:mod:`isph_jax.stages`).
+
+* :func:`flow_chain`: the ISPH step (3.1)-(3.5), then shifting;
+* :func:`transport_chain`: RK4 in a prescribed field, then shifting;
+* :func:`shifting_stages`: what both share after the particles have moved: a neighbour
+  refresh, the Xu shift (4.1), the Taylor corrections of carried fields (4.3), the
+  paper's Φ correction (5.3) and the phase materials.
+
+Each option switched off is a stage left out, so a chain compiles only what its case
+needs: a prescribed flow has no pressure solve, a single-phase flow no Φ, a run
+without shifting no neighbour list at all (transport) and no corrections.
+"""
+from __future__ import annotations
+
+from .domain import Domain
+from .kernels import Kernel
+from .neighbors import Neighbors
+from .options import ISPH, Explicit, Prescribed, Xu
+from .stages import (advance_clock, advect_rk4, begin_step, chain, correct_phi,
+                     implicit_viscous_predict, pressure_project, refresh_neighbors, shift_xu,
+                     sweep_classes, taylor_correct, update_positions, viscous_predict)
+from .stages.chain import Chain, Stage
+from .stages.walls import confine, wall_velocity
+from .walls import Boundaries, WallMotion
+
+__all__ = ["flow_chain", "transport_chain", "shifting_stages"]
+
+
+def shifting_stages(shifting: Xu | None, *, interface, dt: float, dx: float, domain: Domain,
+                    refresh: Stage, boundaries: Boundaries | None, n: int,
+                    confinement: Stage | None = None, carried=(), materials: Stage | None = None):
+    """The links after the particles moved: ``refresh`` (the chain's neighbour stage),
+    the Xu shift (constrained at walls), ``confinement``, the Taylor corrections (4.3) of
+    the ``carried`` fields, the Φ correction (5.3) if ``interface`` is a
+    :class:`~isph_jax.options.TaylorPhi`, then ``materials``.  Without shifting nothing
+    moves Φ, so none of it is needed."""
+    if shifting is None:
+        return []
+    constrain = None if boundaries is None else boundaries.constrain_shift
+    stages = [refresh,
+              shift_xu(c=shifting.c, dt=dt, domain=domain, constrain=constrain,
+                       classes=sweep_classes(n, shifting.classes)),
+              confinement]
+    stages += [taylor_correct(field) for field in carried]
+    if interface is not None:
+        limit = None if interface.limit_radius is None else interface.limit_radius * dx
+        stages.append(correct_phi(limit_radius=limit, renormalise=interface.renormalise))
+    stages.append(materials)
+    return stages
+
+
+def flow_chain(solver: ISPH, *, dt: float, dx: float, kernel: Kernel, domain: Domain,
+               neighbors: Neighbors, boundaries: Boundaries | None, motion: WallMotion | None,
+               gravity, n: int, coarse, w0: float, n0: float, phi: bool,
+               materials: Stage | None) -> Chain:
+    """The ISPH step of the paper's §3: (3.1) ``begin_step``, the neighbour refresh, the
+    wall velocities, the viscous predictor (3.2), the projection (3.3)-(3.4), (3.5)
+    ``update_positions``, confinement in the box, then :func:`shifting_stages` and the
+    clock.  ``motion``: the walls' prescribed velocities (None: no wall particles);
+    ``phi``: the case carries Φ (two phases), so the interface option applies."""
+    h = kernel.h
+    refresh = refresh_neighbors(neighbors=neighbors, kernel=kernel)
+    walls = [] if motion is None else [wall_velocity(motion=motion, dt=dt)]
+    harmonic = solver.viscosity_mean == "harmonic"
+    v = solver.viscous
+    viscous = (viscous_predict(dt=dt, h=h, gravity=gravity, harmonic=harmonic)
+               if isinstance(v, Explicit) else
+               implicit_viscous_predict(dt=dt, h=h, gravity=gravity, harmonic=harmonic,
+                                        theta=v.theta, tol=v.tol, maxiter=v.maxiter))
+    box = None if boundaries is None else boundaries.box
+    confinement = None if box is None else confine(walls=box)
+    cg = solver.cg
+    return chain(
+        begin_step(dt=dt, domain=domain),
+        refresh,
+        *walls,
+        viscous,
+        *walls,
+        pressure_project(dt=dt, h=h, tol=cg.tol, maxiter=cg.maxiter,
+                         density_relaxation=solver.density_relaxation, w0=w0, n0=n0,
+                         gradient_form=solver.pressure_gradient, coarse=coarse),
+        update_positions(dt=dt, domain=domain),
+        confinement,
+        *shifting_stages(solver.shifting, interface=solver.interface if phi else None, dt=dt,
+                         dx=dx, domain=domain, refresh=refresh, boundaries=boundaries, n=n,
+                         confinement=confinement,
+                         carried=("v", "p") if solver.velocity_correction else (),
+                         materials=materials),
+        advance_clock(dt=dt),
+    )
+
+
+def transport_chain(solver: Prescribed, *, dt: float, dx: float, kernel: Kernel,
+                    domain: Domain, neighbors: Neighbors, boundaries: Boundaries | None,
+                    n: int, phi: bool) -> Chain:
+    """The paper's §5 transport step: RK4 in the prescribed field, then
+    :func:`shifting_stages` and the clock."""
+    return chain(
+        advect_rk4(velocity=solver.velocity, dt=dt, domain=domain, t_reverse=solver.reverse_at),
+        *shifting_stages(solver.shifting, interface=solver.interface if phi else None, dt=dt,
+                         dx=dx, domain=domain, refresh=refresh_neighbors(neighbors=neighbors,
+                                                                  kernel=kernel),
+                         boundaries=boundaries, n=n),
+        advance_clock(dt=dt),
+    )

@@ -1,0 +1,249 @@
+"""Typed, validated option objects: the numerics of a case.
+
+Every option is a frozen, keyword-only dataclass whose fields are *settings* with a
+documented range; a value out of range, a misspelt choice or an option of the wrong
+type raises :class:`~isph_jax.params.ParameterError` at construction, naming the field
+(``Xu.c: must be a number in (0, 1], got 2.0``), before anything is built or compiled.
+
+* the flow: :class:`ISPH` (the projection method of the paper's §3, with its shifting,
+  interface, viscous and CG options) or :class:`Prescribed` (particles carried by a
+  given velocity field, the paper's §5 transport tests);
+* shifting: :class:`Xu` (4.1)-(4.2), or ``None``;
+* interface: :class:`TaylorPhi` (5.3), or ``None``;
+* viscous predictor (3.2): :class:`Explicit` or :class:`Implicit` (theta method);
+* pressure solve (3.3): :class:`CG` with :class:`Jacobi` or :class:`TwoLevel`;
+* :class:`Numerics`: kernel, smoothing length, neighbour skin and head room, dtype,
+  and the time-step rule.
+
+A setting marked *static* fixes the discretisation (the lattice, the step count, the
+compiled shapes) and cannot be traced by :func:`isph_jax.scene_function`; every other
+float setting can.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable
+
+import jax
+
+from .params import Param, ParameterError
+
+__all__ = ["setting", "Options", "Xu", "TaylorPhi", "Jacobi", "TwoLevel", "CG", "Explicit",
+           "Implicit", "ISPH", "Prescribed", "Numerics", "is_traced", "KERNELS", "DTYPES"]
+
+KERNELS = ("quintic", "wendland_c2")
+DTYPES = ("float32", "float64")
+
+
+def is_traced(value) -> bool:
+    """True for a JAX tracer (a value traced by ``jax.grad`` or ``jax.jit``)."""
+    return any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(value))
+
+
+def setting(default=dataclasses.MISSING, doc: str = "", *, low=None, high=None,
+            low_open=False, choices=None, types=None, static=False, kind=None,
+            default_factory=dataclasses.MISSING):
+    """A documented option field.  ``low``/``high``/``low_open``/``choices`` bound a
+    number or a string (as :class:`~isph_jax.params.Param` does); ``types`` lists the
+    allowed classes of an option-valued field (``None`` allowed if listed); ``static``:
+    fixes the discretisation, never traced."""
+    meta = dict(doc=doc, low=low, high=high, low_open=low_open, choices=choices, types=types,
+                static=static, kind=kind)
+    if default_factory is not dataclasses.MISSING:
+        return dataclasses.field(default_factory=default_factory, metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def _type_name(t) -> str:
+    return "None" if t is type(None) else t.__name__
+
+
+def check_field(owner: str, f: dataclasses.Field, value):
+    """Validate one setting's value against its metadata (tracers pass: a traced run
+    was validated on its concrete values)."""
+    m = f.metadata
+    name = f"{owner}.{f.name}"
+    if m.get("types") is not None:
+        if not isinstance(value, tuple(m["types"])):
+            allowed = " or ".join(_type_name(t) for t in m["types"])
+            raise ParameterError(f"{name}: must be {allowed}, got {value!r}")
+        return
+    kind = m.get("kind")
+    if kind is None or is_traced(value) or (value is None and f.default is None):
+        return
+    param = Param(name, kind, f.default, m.get("doc", ""), m.get("low"), m.get("high"),
+                  m.get("low_open", False), m.get("choices"))
+    numeric = kind in (int, float)
+    if (numeric and (isinstance(value, (bool, str)) or value is None)) or (
+            kind is bool and not isinstance(value, bool)):
+        param._fail(value)
+    param.coerce(value)
+
+
+class Options:
+    """Base of the option dataclasses: validates every setting in ``__post_init__``."""
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            check_field(type(self).__name__, f, getattr(self, f.name))
+        self.validate()
+
+    def validate(self):
+        """Checks across fields (override)."""
+
+    def replace(self, **changes):
+        """A copy with ``changes`` (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+
+def options(cls):
+    """Class decorator: a frozen, keyword-only option dataclass."""
+    return dataclasses.dataclass(frozen=True, kw_only=True)(cls)
+
+
+@options
+class Xu(Options):
+    """Xu, Stansby & Laurence (2009) shifting (4.1)-(4.2): ``dx_i = C alpha X_i``,
+    ``alpha = V_max dt``, after every step.
+
+    ``classes = k > 1`` sweeps the particles in ``k`` random classes in turn, each
+    class shifted on the positions the classes before it left (a k-colour Gauss-Seidel
+    sweep that breaks a lattice's symmetry, :func:`isph_jax.stages.shift_xu`)."""
+
+    c: float = setting(0.04, "the constant C of (4.1)", low=0.0, high=1.0, low_open=True,
+                       kind=float)
+    classes: int = setting(1, "random particle classes the shift sweeps in turn", low=1,
+                           high=64, kind=int, static=True)
+
+
+@options
+class TaylorPhi(Options):
+    """The paper's interface correction (5.3): ``Phi_i' = Phi_i + dx_i . grad(Phi)_i``
+    after every shift, with the kernel-gradient renormalisation (``renormalise``) and a
+    local maximum-principle limiter over the neighbours closer than
+    ``limit_radius * dx`` (``None``: the bare update;
+    :func:`isph_jax.stages.correct_phi`)."""
+
+    limit_radius: float | None = setting(1.5, "limiter radius in units of dx (None: off)",
+                                         low=0.0, high=3.0, low_open=True, kind=float)
+    renormalise: bool = setting(True, "kernel-gradient correction in grad(Phi)", kind=bool,
+                                static=True)
+
+
+@options
+class Jacobi(Options):
+    """Jacobi (diagonal) preconditioner."""
+
+
+@options
+class TwoLevel(Options):
+    """Jacobi plus a coarse-grid correction on Cartesian blocks of ``block`` dx
+    (:func:`isph_jax.preconditioners.two_level`)."""
+
+    block: float = setting(4.0, "edge of the coarse blocks in units of dx", low=1.0,
+                           high=1000.0, kind=float, static=True)
+
+
+@options
+class CG(Options):
+    """The matrix-free conjugate-gradient pressure solve (3.3)."""
+
+    tol: float = setting(1e-6, "relative residual tolerance", low=0.0, high=0.1,
+                         low_open=True, kind=float)
+    maxiter: int = setting(1000, "iteration cap", low=1, high=100000, kind=int, static=True)
+    preconditioner: Any = setting(default_factory=TwoLevel, doc="Jacobi() or TwoLevel()",
+                                  types=(Jacobi, TwoLevel))
+
+
+@options
+class Explicit(Options):
+    """Explicit viscous predictor (3.2); stable for ``dt <= 0.125 h^2 / nu_max``."""
+
+
+@options
+class Implicit(Options):
+    """Theta-method viscous predictor (``theta = 1``: backward Euler; ``1/2``:
+    Crank-Nicolson), a second matrix-free CG per step that lifts the viscous time-step
+    limit (:func:`isph_jax.stages.implicit_viscous_predict`)."""
+
+    theta: float = setting(1.0, "implicitness (1: backward Euler, 0.5: Crank-Nicolson)",
+                           low=0.0, high=1.0, low_open=True, kind=float, static=True)
+    tol: float = setting(1e-8, "relative residual tolerance of the viscous CG", low=0.0,
+                         high=0.1, low_open=True, kind=float)
+    maxiter: int = setting(1000, "iteration cap of the viscous CG", low=1, high=100000,
+                           kind=int, static=True)
+
+
+@options
+class ISPH(Options):
+    """The incompressible SPH flow solver: the projection step (3.1)-(3.5) of Cummins &
+    Rudman (1999) as the paper's §3 gives it, then shifting, its Taylor corrections
+    and the interface correction.
+
+    ``pressure_gradient``: the paper's difference form (2.6), or the
+    momentum-conserving symmetric form; ``density_relaxation``: the density-invariance
+    source of stabilised ISPH (0: the paper's divergence-only PPE);
+    ``velocity_correction``: Taylor-correct velocity and pressure after shifting (4.3);
+    ``viscosity_mean``: ``mu_ij`` of the Morris term, arithmetic ``mu_i + mu_j`` or
+    harmonic ``4 mu_i mu_j / (mu_i + mu_j)``."""
+
+    shifting: Any = setting(default_factory=Xu, doc="Xu() or None", types=(Xu, type(None)))
+    interface: Any = setting(default_factory=TaylorPhi, doc="TaylorPhi() or None",
+                             types=(TaylorPhi, type(None)))
+    viscous: Any = setting(default_factory=Explicit, doc="Explicit() or Implicit()",
+                           types=(Explicit, Implicit))
+    viscosity_mean: str = setting("arithmetic", "mu_ij across pairs",
+                                  choices=("arithmetic", "harmonic"), kind=str, static=True)
+    pressure_gradient: str = setting("difference", "the pressure gradient of (3.4)",
+                                     choices=("difference", "symmetric"), kind=str, static=True)
+    density_relaxation: float = setting(0.0, "alpha of the density-invariance PPE source",
+                                        low=0.0, high=1.0, kind=float)
+    velocity_correction: bool = setting(False, "Taylor-correct v and p after shifting (4.3)",
+                                        kind=bool, static=True)
+    cg: Any = setting(default_factory=CG, doc="CG(...)", types=(CG,))
+
+
+@options
+class Prescribed(Options):
+    """Particles carried by a prescribed velocity ``velocity(x, t) -> (N, d)`` (jnp) with
+    classical RK4, the paper's §5 transport tests: no pressure, no viscosity.  With
+    ``reverse_at`` the field is reversed for every step that starts at or after that
+    time.  Shifting and the Φ correction apply after every step as in the flow solver."""
+
+    velocity: Callable = setting(None, "the field u(x, t): (N, d), () -> (N, d)")
+    reverse_at: float | None = setting(None, "time at which the field reverses", low=0.0,
+                                       kind=float, static=True)
+    shifting: Any = setting(default_factory=Xu, doc="Xu() or None", types=(Xu, type(None)))
+    interface: Any = setting(default_factory=TaylorPhi, doc="TaylorPhi() or None",
+                             types=(TaylorPhi, type(None)))
+
+    def validate(self):
+        if not callable(self.velocity):
+            raise ParameterError(f"Prescribed.velocity: must be a function u(x, t) of the "
+                                 f"positions (N, d) and the time, got {self.velocity!r}")
+
+
+@options
+class Numerics(Options):
+    """The discretisation: kernel, smoothing length ``h = h_factor dx``, Verlet skin and
+    neighbour-list head room, floating-point precision, and the time-step rule.
+
+    The time step is ``dt`` if given (the run takes ``round(t_end / dt)`` steps of
+    exactly that size), else the stable one: ``cfl x min(0.25 h / u_ref,
+    0.125 h^2 / nu_max)`` (the viscous limit only with the explicit viscous step; no
+    sound speed: this is ISPH), shortened so that a whole number of steps lands on
+    ``t_end``."""
+
+    kernel: str = setting("quintic", "smoothing kernel", choices=KERNELS, kind=str, static=True)
+    h_factor: float = setting(1.0, "smoothing length h in units of dx", low=0.5, high=3.0,
+                              kind=float, static=True)
+    skin: float = setting(0.5, "Verlet skin in units of dx", low=0.0, high=3.0, kind=float,
+                          static=True)
+    neighbor_capacity: float = setting(1.25, "head room of the neighbour list's capacity",
+                                       low=1.0, high=10.0, kind=float, static=True)
+    dtype: str = setting("float64", "floating-point precision", choices=DTYPES, kind=str,
+                         static=True)
+    dt: float | None = setting(None, "fixed time step (None: the stable one)", low=0.0,
+                               high=1.0, low_open=True, kind=float, static=True)
+    cfl: float = setting(1.0, "fraction of the stable time step", low=0.0, high=4.0,
+                         low_open=True, kind=float, static=True)

@@ -1,0 +1,86 @@
+"""Signed distance functions for regions and interfaces: ``f(x) (N, d) -> (N,)``,
+negative inside (the paper's (5.2) for a circle).  Pure jnp, so they can be traced and
+differentiated (a solid's normal is ``grad f``).
+
+Combinations (:func:`union`, :func:`intersection`, :func:`difference`, :func:`complement`)
+are the usual min/max rules: exact outside the region for a union, a bound elsewhere
+near corners, and always a correct sign, which is what a phase needs; the Φ
+correction (5.3) only uses Φ near its zero level.
+"""
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import jax.numpy as jnp
+
+__all__ = ["circle", "rectangle", "half_plane", "union", "intersection", "difference",
+           "complement", "periodic_offset"]
+
+SDF = Callable
+
+
+def periodic_offset(x, center, period):
+    """``x - center`` (N, d), wrapped to the minimum image where ``period`` (d,) is given
+    (None entries: not periodic); the arithmetic of jax-md's periodic displacement."""
+    d = x - jnp.asarray(center, dtype=x.dtype)
+    if period is None:
+        return d
+    per = jnp.asarray([p is not None for p in period])
+    side = jnp.asarray([1.0 if p is None else p for p in period], dtype=x.dtype)
+    return jnp.where(per, jnp.mod(d + side * 0.5, side) - 0.5 * side, d)
+
+
+def circle(center: Sequence[float], radius: float, *, period=None) -> SDF:
+    """``|x - c| - r`` (5.2), a disc (a ball in 3D); ``period``: the box's periods per
+    axis (None for a walled one) for the minimum-image distance in a periodic box."""
+
+    def f(x):
+        d = periodic_offset(x, center, period)
+        return jnp.sqrt(jnp.sum(d * d, axis=-1)) - radius
+
+    return f
+
+
+def rectangle(lo: Sequence[float], hi: Sequence[float]) -> SDF:
+    """The exact signed distance to the box ``[lo, hi]`` (a rectangle in 2D)."""
+
+    def f(x):
+        lo_, hi_ = jnp.asarray(lo, x.dtype), jnp.asarray(hi, x.dtype)
+        c, half = 0.5 * (lo_ + hi_), 0.5 * (hi_ - lo_)
+        q = jnp.abs(x - c) - half
+        outside = jnp.sqrt(jnp.sum(jnp.maximum(q, 0.0) ** 2, axis=-1))
+        return outside + jnp.minimum(jnp.max(q, axis=-1), 0.0)
+
+    return f
+
+
+def half_plane(point: Sequence[float], normal: Sequence[float]) -> SDF:
+    """The region on the side of the plane through ``point`` that ``normal`` points
+    away from: ``f = (x - point) . n / |n|`` (negative inside).  E.g. the upper half of
+    the unit square: ``half_plane((0, 0.5), (0, -1))``."""
+
+    def f(x):
+        n = jnp.asarray(normal, x.dtype)
+        return (x - jnp.asarray(point, x.dtype)) @ (n / jnp.linalg.norm(n))
+
+    return f
+
+
+def union(*fs: SDF) -> SDF:
+    """Inside any of them: ``min_k f_k``."""
+    return lambda x: jnp.min(jnp.stack([f(x) for f in fs]), axis=0)
+
+
+def intersection(*fs: SDF) -> SDF:
+    """Inside all of them: ``max_k f_k``."""
+    return lambda x: jnp.max(jnp.stack([f(x) for f in fs]), axis=0)
+
+
+def complement(f: SDF) -> SDF:
+    """Outside ``f``: ``-f``."""
+    return lambda x: -f(x)
+
+
+def difference(a: SDF, b: SDF) -> SDF:
+    """Inside ``a`` and outside ``b``: ``max(f_a, -f_b)``."""
+    return lambda x: jnp.maximum(a(x), -b(x))

@@ -1,0 +1,136 @@
+"""Stages and chains: a time step as a composition of small pure transformations,
+in the manner of optax's ``GradientTransformation(init, update)`` and ``chain``.
+
+A :class:`Stage` is a named pair of pure functions:
+
+* ``init(state) -> carry``: the stage's own carried state, made from the physics state
+  (``()`` for a stage that keeps nothing);
+* ``apply(state, carry, links) -> (state, carry)``: one application within a step.
+  ``links`` maps the name of every link of the chain to its carry as it stands at
+  this point of the step (read-only), so a stage can read what an earlier one wrote
+  (the Φ correction reads the shift's displacement from ``links["shift"]``);
+* ``observe(carry) -> dict`` (optional): per-step scalars the runner records (the CG
+  iterations, neighbour rebuilds, ...) and guards (``ok_<quantity>`` flags).
+
+:func:`chain` composes stages left to right into a :class:`Chain`, whose carry is the
+dict ``name -> carry`` of its links.  A chain compiles only what it contains.  The same
+stage object may appear more than once (the two neighbour refreshes of an ISPH step):
+its occurrences share one carry.  :func:`named_chain` renames links; ``chain[name]``
+finds one.  :func:`stage` turns a plain ``State -> State`` function into a stage.
+"""
+from __future__ import annotations
+
+import dataclasses
+import types
+from typing import Any, Callable, Mapping
+
+from ..state import State
+
+__all__ = ["Stage", "Chain", "chain", "named_chain", "stage", "no_carry"]
+
+
+def no_carry(state: State):
+    """The carry of a stage that keeps nothing: ``()`` (an empty PyTree)."""
+    return ()
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Stage:
+    """A named link of a time step: ``init``, ``apply`` and optionally ``observe``
+    (see the module docstring for their signatures)."""
+
+    name: str
+    apply: Callable[[State, Any, Mapping[str, Any]], tuple[State, Any]]
+    init: Callable[[State], Any] = no_carry
+    observe: Callable[[Any], dict] | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"stage name: must be a non-empty string, got {self.name!r}")
+
+    def renamed(self, name: str) -> "Stage":
+        return dataclasses.replace(self, name=name)
+
+    def __call__(self, state: State, carry=None, links: Mapping[str, Any] | None = None):
+        """Apply the stage once outside a chain (tests, notebooks): ``carry`` defaults
+        to ``init(state)``; returns ``(state, carry)``."""
+        carry = self.init(state) if carry is None else carry
+        return self.apply(state, carry, types.MappingProxyType(dict(links or {})))
+
+
+def stage(fn: Callable[[State], State], *, name: str | None = None) -> Stage:
+    """A carry-less stage from a pure ``State -> State`` function (a user's own
+    forcing, damping or diagnostic)."""
+    nm = name or getattr(fn, "__name__", None)
+    if not nm or nm == "<lambda>":
+        raise ValueError("stage: give a name= for an anonymous function")
+    return Stage(name=nm, apply=lambda s, c, links: (fn(s), c))
+
+
+class Chain:
+    """Stages applied in order (:func:`chain`).  The carry is ``{name: carry}``.
+
+    ``init(state)``, ``apply(state, carries) -> (state, carries)``,
+    ``observe(carries) -> dict``, ``chain[name]`` (a link), ``names``, ``links``."""
+
+    def __init__(self, links):
+        flat = []
+        for link in links:
+            if link is None:
+                continue
+            flat.extend(link.links if isinstance(link, Chain) else [link])
+        by_name: dict[str, Stage] = {}
+        for link in flat:
+            if not isinstance(link, Stage):
+                raise TypeError(f"chain: every link must be a Stage, got {link!r}")
+            if by_name.setdefault(link.name, link) is not link:
+                raise ValueError(f"chain: two different stages are named {link.name!r}; "
+                                 "rename one (named_chain)")
+        self.links = tuple(flat)
+        self._by_name = by_name
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The distinct link names, in order of first appearance."""
+        return tuple(self._by_name)
+
+    def __getitem__(self, name: str) -> Stage:
+        if name not in self._by_name:
+            raise KeyError(f"no stage {name!r} in this chain; it has {list(self._by_name)}")
+        return self._by_name[name]
+
+    def __contains__(self, name) -> bool:
+        return name in self._by_name
+
+    def init(self, state: State) -> dict:
+        return {name: link.init(state) for name, link in self._by_name.items()}
+
+    def apply(self, state: State, carries: Mapping[str, Any]):
+        carries = dict(carries)
+        view = types.MappingProxyType(carries)
+        for link in self.links:
+            state, carries[link.name] = link.apply(state, carries[link.name], view)
+        return state, carries
+
+    __call__ = apply
+
+    def observe(self, carries: Mapping[str, Any]) -> dict:
+        out: dict = {}
+        for name, link in self._by_name.items():
+            if link.observe is not None:
+                out.update(link.observe(carries[name]))
+        return out
+
+    def __repr__(self):
+        return f"Chain({', '.join(link.name for link in self.links)})"
+
+
+def chain(*stages: Stage | Chain | None) -> Chain:
+    """Compose stages (or chains, flattened) left to right; ``None`` entries are
+    skipped, so a builder can write ``shift if shifting else None``."""
+    return Chain(stages)
+
+
+def named_chain(*pairs: tuple[str, Stage]) -> Chain:
+    """``named_chain(("a", stage_a), ("b", stage_b))``: a chain whose links are renamed."""
+    return Chain([s.renamed(n) for n, s in pairs])
