@@ -22,8 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _common import RESULTS, write_json  # noqa: E402
+from common import RESULTS, write_json  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 from isph_jax import compilation  # noqa: E402
@@ -35,6 +34,11 @@ def kinetic_energy(s):
     return 0.5 * jnp.sum(jnp.where(s.fluid, s.volume * jnp.sum(s.v**2, axis=1), 0.0))
 
 
+NU = "phases.0.mu"  # the tgv's viscosity (rho = 1: mu = nu)
+C = "solver.shifting.c"  # Xu's C
+LID = "box.walls.top.velocity"  # the cavity lid's velocity vector
+
+
 def _fd(f, x, rel=1e-4):
     h = rel * abs(x)
     return float((f(x + h) - f(x - h)) / (2 * h))
@@ -43,26 +47,33 @@ def _fd(f, x, rel=1e-4):
 def gradient_checks(quick: bool) -> list[dict]:
     rows = []
     # (i) d KE(step 20) / d nu, tgv nx = 20 (20 CG solves, implicit adjoint)
-    fn, th = scene_function("tgv", wrt=("nu",), nx=20, n_steps=20, cg_tol=1e-12)
-    loss = compilation.jit(lambda t: kinetic_energy(fn(t)[0]))
-    g = float(compilation.jit(jax.grad(loss))(th)["nu"])
-    fd = _fd(lambda nu: loss({"nu": nu}), th["nu"])
+    fn, th = scene_function("tgv", wrt=(NU,), nx=20, n_steps=20, cg_tol=1e-12)
+    plain = lambda t: kinetic_energy(fn(t)[0])  # noqa: E731
+    loss = compilation.jit(plain)  # (compiler options go on the outermost jit only)
+    g = float(compilation.jit(jax.grad(plain))(th)[NU])
+    fd = _fd(lambda nu: loss({NU: nu}), th[NU])
     rows.append({"check": "dKE(step 20)/dnu, tgv nx=20, 20 CG solves", "grad": g, "fd": fd,
                  "rel_error": abs(g - fd) / abs(fd)})
     # (ii) d smoothed phase-1 volume after 50 steps / d shift_c, tg-transport nx = 30, Φ on
-    fn, th = scene_function("tg-transport", wrt=("shift_c",), nx=30, n_steps=50)
-    loss = compilation.jit(lambda t: smoothed_phase_volume(fn(t)[0], eps=1.0 / 30))
-    g = float(compilation.jit(jax.grad(loss))(th)["shift_c"])
-    fd = _fd(lambda c: loss({"shift_c": c}), th["shift_c"])
+    fn, th = scene_function("tg-transport", wrt=(C,), nx=30, n_steps=50)
+    plain = lambda t: smoothed_phase_volume(fn(t)[0], eps=1.0 / 30)  # noqa: E731
+    loss = compilation.jit(plain)
+    g = float(compilation.jit(jax.grad(plain))(th)[C])
+    fd = _fd(lambda c: loss({C: c}), th[C])
     rows.append({"check": "dV_smooth(step 50)/dC, tg-transport nx=30, phi correction",
                  "grad": g, "fd": fd, "rel_error": abs(g - fd) / abs(fd)})
     # (iii) lid speed of the cavity: gradient through wall velocities and 10 CG solves
     n = 10
-    fn, th = scene_function("cavity", wrt=("lid_speed",), nx=16 if quick else 20, n_steps=n,
+    fn, th = scene_function("cavity", wrt=(LID,), nx=16 if quick else 20, n_steps=n,
                             cg_tol=1e-12)
-    loss = compilation.jit(lambda t: kinetic_energy(fn(t)[0]))
-    g = float(compilation.jit(jax.grad(loss))(th)["lid_speed"])
-    fd = _fd(lambda u: loss({"lid_speed": u}), th["lid_speed"])
+
+    def plain(u):  # the lid's speed: its velocity is (u, 0)
+        return kinetic_energy(fn({LID: jnp.stack([u, 0.0 * u])})[0])
+
+    loss = compilation.jit(plain)
+    u0 = float(th[LID][0])
+    g = float(compilation.jit(jax.grad(plain))(u0))
+    fd = _fd(loss, u0)
     rows.append({"check": f"dKE(step {n})/d lid_speed, cavity, {n} CG solves", "grad": g,
                  "fd": fd, "rel_error": abs(g - fd) / abs(fd)})
     return rows
@@ -79,7 +90,7 @@ def memory(quick: bool) -> dict:
     nx, n_steps, every = (20, 100, 10) if quick else (50, 1000, 20)
     out = {"scene": "tgv", "nx": nx, "n_steps": n_steps}
     for label, ck in (("plain", None), ("checkpointed", every)):
-        fn, th = scene_function("tgv", wrt=("nu",), nx=nx, n_steps=n_steps, checkpoint_every=ck)
+        fn, th = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps, checkpoint_every=ck)
         grad = compilation.jit(jax.grad(lambda t: kinetic_energy(fn(t)[0])))
         t0 = time.perf_counter()
         compiled = grad.lower(th).compile()
@@ -94,7 +105,7 @@ def memory(quick: bool) -> dict:
     out["checkpointed"]["run_s"] = time.perf_counter() - t0
     out["checkpointed"]["peak_rss_gb_process"] = resource.getrusage(
         resource.RUSAGE_SELF).ru_maxrss / 1e6
-    out["checkpointed"]["grad"] = float(g["nu"])
+    out["checkpointed"]["grad"] = float(g[NU])
     return out
 
 
@@ -110,7 +121,7 @@ def _timed(f, *args, reps=3):
 
 def speed(quick: bool) -> dict:
     nx, n_steps = (20, 20) if quick else (50, 100)
-    fn, th = scene_function("tgv", wrt=("nu",), nx=nx, n_steps=n_steps)
+    fn, th = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps)
     fwd = compilation.jit(lambda t: kinetic_energy(fn(t)[0]))
     grad = compilation.jit(jax.value_and_grad(lambda t: kinetic_energy(fn(t)[0])))
     tf, tg = _timed(fwd, th), _timed(grad, th)
@@ -120,13 +131,13 @@ def speed(quick: bool) -> dict:
 
 def ensembles(quick: bool) -> dict:
     nx, n_steps, b = (16, 10, 4) if quick else (30, 50, 8)
-    fn, th = scene_function("tgv", wrt=("nu",), nx=nx, n_steps=n_steps)
+    fn, th = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps)
     f1 = compilation.jit(lambda t: kinetic_energy(fn(t)[0]))
     nus = jnp.linspace(0.005, 0.02, b)
-    t_single = sum(_timed(f1, {"nu": nu}, reps=1) for nu in nus)
+    t_single = sum(_timed(f1, {NU: nu}, reps=1) for nu in nus)
     fb = ensemble(lambda s: kinetic_energy(fn(s)[0]), devices=jax.devices()[:1])
-    t_batch = _timed(fb, {"nu": nus}, reps=1)
-    overflow = any(neighbor_overflow(compilation.jit(fn)({"nu": nu})[0]) for nu in nus)
+    t_batch = _timed(fb, {NU: nus}, reps=1)
+    overflow = any(neighbor_overflow(compilation.jit(fn)({NU: nu})[0]) for nu in nus)
     return {"scene": "tgv", "nx": nx, "n_steps": n_steps, "batch": b, "neighbor_overflow": overflow,
             "separate_total_s": t_single, "vmapped_total_s": t_batch,
             "per_member_separate_s": t_single / b, "per_member_vmapped_s": t_batch / b,

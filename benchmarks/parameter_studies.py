@@ -32,8 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _common import RESULTS, write_json  # noqa: E402
+from common import RESULTS, write_json  # noqa: E402
 
 import matplotlib  # noqa: E402
 
@@ -44,8 +43,11 @@ jax.config.update("jax_enable_x64", True)
 from isph_jax import build_scene, compilation  # noqa: E402
 from isph_jax.differentiable import (fit, neighbor_overflow, scene_function,  # noqa: E402
                                      smoothed_phase_volume)
-from isph_jax.kernels import make_kernel  # noqa: E402
 from isph_jax.operators import interpolate, pair_geometry  # noqa: E402
+
+
+NU = "phases.0.mu"  # the tgv's viscosity (rho = 1: mu = nu)
+C = "solver.shifting.c"  # Xu's C
 
 
 def kinetic_energy(s):
@@ -58,12 +60,12 @@ def viscosity_study(quick: bool) -> dict:
     # and an unstable run has a meaningless gradient
     nx, dt, n_steps, iters = (16, 0.01, 20, 15) if quick else (30, 0.0025, 100, 40)
     nu_true = 0.01
-    fn, _ = scene_function("tgv", wrt=("nu",), nx=nx, n_steps=n_steps, dt=dt,
+    fn, _ = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps, dt=dt,
                            observe=lambda s: {"ke": kinetic_energy(s)})
-    target = compilation.jit(fn)({"nu": jnp.asarray(nu_true)})[1]["ke"]
+    target = compilation.jit(fn)({NU: jnp.asarray(nu_true)})[1]["ke"]
 
     def loss(th):
-        ke = fn({"nu": jnp.exp(th["log_nu"])})[1]["ke"]
+        ke = fn({NU: jnp.exp(th["log_nu"])})[1]["ke"]
         return jnp.mean((ke / target - 1.0) ** 2)
 
     t0 = time.perf_counter()
@@ -83,19 +85,19 @@ def shift_study(quick: bool) -> dict:
     nx, steps, iters = (20, 40, 8) if quick else (30, 100, 30)
     kw = dict(nx=nx, dt=0.5 / steps, steps=steps)  # reversal time 0.5 as the defaults
     setup, _ = build_scene("tg-transport", **kw)
-    dx = 1.0 / nx
-    kernel = make_kernel("quintic", h=dx)
+    dx = setup.dx
+    kernel = setup.kernel
     w0, n0 = float(kernel.w(0.0)), kernel.lattice_sum(dx)
     v0 = float(smoothed_phase_volume(setup.state, eps=dx))
 
     def observe(s):
-        p = pair_geometry(s.x, s.nbrs.idx, domain=setup.neighbors.domain, kernel=kernel)
+        p = pair_geometry(s.x, s.nbrs.idx, domain=setup.domain, kernel=kernel)
         n = interpolate(jnp.ones_like(s.volume), p, volume=s.volume, w0=w0)
         return {"vol": (smoothed_phase_volume(s, eps=dx) / v0 - 1.0) ** 2,
                 "unif": jnp.mean((n / n0 - 1.0) ** 2)}
 
     window = 10
-    fn, _ = scene_function("tg-transport", wrt=("shift_c",), n_steps=steps, capacity_factor=2.5,
+    fn, _ = scene_function("tg-transport", wrt=(C,), n_steps=steps, capacity_factor=2.5,
                            observe=observe, grad_window=window, **kw)
 
     def terms(c):
@@ -103,7 +105,7 @@ def shift_study(quick: bool) -> dict:
         # steps only (grad_window): full-horizon gradients through 100 steps of shifting
         # in a clumping particle system explode (|dJ/dlogC| 1e7-1e9, up to 1e177 where
         # the shifting is unstable: measured with an earlier version of this study)
-        s, h = fn({"shift_c": c})
+        s, h = fn({C: c})
         return jnp.mean(h["vol"][-window:]), jnp.mean(h["unif"][-window:]), s
 
     def loss(th):

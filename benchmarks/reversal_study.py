@@ -25,8 +25,7 @@ import tempfile
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _common import RESULTS, write_json  # noqa: E402
+from common import RESULTS, write_json  # noqa: E402
 
 import matplotlib  # noqa: E402
 
@@ -34,8 +33,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from isph_jax import build_scene, run_scene, simulate  # noqa: E402
-from isph_jax.metrics import misclassification  # noqa: E402
-from isph_jax.scenes.reversal import _exact_phi_np  # noqa: E402
+from isph_jax.metrics import host_sdf, misclassification  # noqa: E402
 
 VARIANTS = {"none": dict(shifting="none"), "xu": dict(shifting="xu", phi_correction=False),
             "xu+phi": dict(shifting="xu", phi_correction=True)}
@@ -66,13 +64,11 @@ def defaults_block(out_dir, quick):
 def paired_run(scene, **prm):
     """One xu+Φ run; returns both the corrected and the carried-colour ("xu") counts."""
     setup, p = build_scene(scene, shifting="xu", phi_correction=True, **prm)
-    res = simulate(setup.state, setup.step, n_steps=setup.n_steps, neighbors=setup.neighbors,
-                   observe=setup.observe, save_every=setup.n_steps)
+    res = simulate(setup, save_every=setup.n_steps)
     m = setup.summarize(res)
-    case_center = (0.5, 0.5) if scene == "tg-transport" else (0.5, 0.75)
     nf = m["n_fluid"]
     xf = np.asarray(res.state.x[:nf], np.float64)
-    exact = _exact_phi_np(xf, case_center, p["radius"], scene == "tg-transport")
+    exact = host_sdf(setup.case.phases[1].region, xf)  # the exact disc
     colour = np.asarray(setup.state.phi[:nf]) < 0
     mx = misclassification(colour, exact, dx=setup.dx, n_phase1=m["n_phase1"])
     return m, mx

@@ -33,11 +33,9 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _common import RESULTS, write_json  # noqa: E402
+from common import RESULTS, write_json  # noqa: E402
 
 from isph_jax import build_scene, compilation, simulate  # noqa: E402
-from isph_jax.kernels import make_kernel  # noqa: E402
 from isph_jax.operators import laplacian_coefficients, pair_geometry  # noqa: E402
 from isph_jax.stages.projection import pressure_operator  # noqa: E402
 
@@ -47,11 +45,10 @@ ROUNDS = 7
 
 def measure(nx, dtype):
     setup, prm = build_scene("tgv", nx=nx, dtype=dtype)
-    res = simulate(setup.state, setup.step, n_steps=20, neighbors=setup.neighbors,
-                   observe=setup.observe, save_every=20)
+    res = simulate(setup, n_steps=20, save_every=20)
     s = res.state
-    kernel = make_kernel(prm["kernel"], h=prm["h_factor"] * setup.dx, dim=2)
-    pairs = pair_geometry(s.x, s.nbrs.idx, domain=setup.neighbors.domain, kernel=kernel)
+    kernel = setup.kernel
+    pairs = pair_geometry(s.x, s.nbrs.idx, domain=setup.domain, kernel=kernel)
     s = s.replace(pairs=pairs)
     matvec = pressure_operator(s, h=kernel.h).matvec
     n = s.n

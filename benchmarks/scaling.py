@@ -31,8 +31,7 @@ import time
 import jax
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _common import RESULTS, write_json  # noqa: E402
+from common import RESULTS, write_json  # noqa: E402
 
 import matplotlib  # noqa: E402
 
@@ -46,11 +45,12 @@ SKIP = ("ThunkExecutor", "$", "SlinkyThreadPool")
 
 
 def _chunk(step, n):
-    def run(s):
+    """``n`` steps of the chain in one scan: ((state, carries), CG iterations per step)."""
+    def run(sc):
         def body(c, _):
-            c = step(c)
-            return c, c.cg_iters
-        return jax.lax.scan(body, s, None, length=n)
+            c = step.apply(*c)
+            return c, c[1]["project"].iterations
+        return jax.lax.scan(body, sc, None, length=n)
     return compilation.jit(run)
 
 
@@ -78,26 +78,25 @@ def _profile(fn, state, total_iters, rebuilds):
 
 def measure(nx, dtype):
     setup, prm = build_scene("tgv", nx=nx, dtype=dtype, t_end=1.0)
-    warm = simulate(setup.state, setup.step, n_steps=WARM, neighbors=setup.neighbors,
-                    observe=setup.observe, save_every=WARM)
-    state = warm.state
+    warm = simulate(setup, n_steps=WARM, save_every=WARM)
+    state, carry = warm.state, warm.carry
     fn = _chunk(setup.step, STEPS)
     for _ in range(4):  # grow the list if this chunk overflows it
         t0 = time.perf_counter()
-        compiled = fn.lower(state).compile()
+        compiled = fn.lower((state, carry)).compile()
         compile_s = time.perf_counter() - t0
-        out, iters = compiled(state)
+        (out, out_carry), iters = compiled((state, carry))
         if not bool(out.nbrs.did_buffer_overflow):
             break
         state = state.replace(nbrs=setup.neighbors.grow(state.nbrs, state.x, out.x))
     best = np.inf
     for _ in range(2):
         t0 = time.perf_counter()
-        jax.block_until_ready(compiled(state))
+        jax.block_until_ready(compiled((state, carry)))
         best = min(best, time.perf_counter() - t0)
     total_iters = int(np.sum(np.asarray(iters)))
-    rebuilds = int(out.rebuilds) - int(state.rebuilds)
-    frac = _profile(compiled, state, total_iters, rebuilds)
+    rebuilds = int(out_carry["neighbors"]) - int(carry["neighbors"])
+    frac = _profile(compiled, (state, carry), total_iters, rebuilds)
     mem = compiled.memory_analysis()
     ms = 1e3 * best / STEPS
     row = {

@@ -25,8 +25,7 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _common import RESULTS, write_json  # noqa: E402
+from common import RESULTS, write_json  # noqa: E402
 
 import matplotlib  # noqa: E402
 
@@ -57,9 +56,7 @@ def tgv(out_dir, quick):
         for sh in ("xu", "none"):
             for vc in ((False, True) if (sh == "xu" and nx == nxs[1]) else (False,)):
                 setup, prm = build_scene("tgv", nx=nx, t_end=t_end, shifting=sh, velocity_correction=vc)
-                res = simulate(setup.state, setup.step, n_steps=setup.n_steps,
-                               neighbors=setup.neighbors, observe=setup.observe,
-                               save_every=max(1, setup.n_steps // 4))
+                res = simulate(setup, save_every=max(1, setup.n_steps // 4))
                 m = setup.summarize(res)
                 row = {"nx": nx, "shifting": sh, "velocity_correction": vc,
                        **{k: m[k] for k in TGV_KEYS}}
@@ -130,8 +127,7 @@ def shift_sweep(out_dir, quick):
     for nx in nxs:
         for label, kw in SWEEP_VARIANTS:
             setup, prm = build_scene("tgv", nx=nx, t_end=t_end, **kw)
-            res = simulate(setup.state, setup.step, n_steps=setup.n_steps, neighbors=setup.neighbors,
-                           observe=setup.observe, save_every=setup.n_steps)
+            res = simulate(setup, save_every=setup.n_steps)
             m = setup.summarize(res)
             k, err = umax_error_samples(res.history["umax"], dt=setup.dt, nu=1.0 / prm["re"])
             rows.append({"nx": nx, "variant": label, **kw,

@@ -18,8 +18,7 @@ import sys
 import tempfile
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _common import RESULTS, write_json  # noqa: E402
+from common import RESULTS, write_json  # noqa: E402
 
 from isph_jax import build_scene, simulate  # noqa: E402
 from isph_jax.stages import chain  # noqa: E402
@@ -27,7 +26,9 @@ from isph_jax.stages import chain  # noqa: E402
 
 def split(nx, dtype, steps):
     setup, _ = build_scene("tg-transport", nx=nx, steps=steps, dtype=dtype)
-    advect, refresh, shift, correct, clock = setup.step.stages
+    link = setup.step.__getitem__
+    advect, refresh, shift, correct, clock = (link(n) for n in ("advect", "neighbors", "shift",
+                                                                "correct_phi", "clock"))
     prefixes = {
         "advect": (advect, clock),
         "advect+neighbors": (advect, refresh, clock),

@@ -63,8 +63,7 @@ import subprocess
 import sys
 import tempfile
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _common import RESULTS, write_json  # noqa: E402
+from common import RESULTS, write_json  # noqa: E402
 
 import matplotlib  # noqa: E402
 

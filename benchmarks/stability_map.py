@@ -24,8 +24,7 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _common import RESULTS, write_json  # noqa: E402
+from common import RESULTS, write_json  # noqa: E402
 
 import matplotlib  # noqa: E402
 

@@ -41,7 +41,7 @@ from .stages.projection import pressure_operator
 from .state import FLUID, WALL, State
 from .walls import Boundaries, BoxWalls, WallMotion, lattice
 
-__all__ = ["Setup", "build", "as_setup", "stable_dt", "ensure_dtype"]
+__all__ = ["Setup", "build", "as_setup", "stable_dt", "ensure_dtype", "coarse_correction"]
 
 
 def ensure_dtype(dtype: str):
@@ -328,16 +328,19 @@ def _initial_state(case: Case, lay: _Layout, motion: WallMotion | None, nbrs) ->
                  p=p0, rho=rho, mu=mu)
 
 
-def _coarse(case: Case, lay: _Layout, state: State):
+def coarse_correction(case: Case, state: State, *, domain: Domain, kernel: Kernel):
+    """The two-level preconditioner's coarse blocks (``TwoLevel.block`` dx) and the
+    inverse of the Galerkin coarse operator of ``state`` (the initial configuration;
+    ``state.nbrs`` allocated), or None for Jacobi or a case without a pressure solve."""
     solver = case.solver
     if not isinstance(solver, ISPH) or isinstance(solver.cg.preconditioner, Jacobi):
         return None
-    grid = CoarseGrid.over(lo=lay.domain.lo, hi=lay.domain.hi,
+    grid = CoarseGrid.over(lo=domain.lo, hi=domain.hi,
                            block=solver.cg.preconditioner.block * case.dx)
     with jax.ensure_compile_time_eval():
-        s = state.replace(pairs=pair_geometry(state.x, state.nbrs.idx, domain=lay.domain,
-                                              kernel=lay.kernel))
-        op = pressure_operator(s, h=lay.kernel.h)
+        s = state.replace(pairs=pair_geometry(state.x, state.nbrs.idx, domain=domain,
+                                              kernel=kernel))
+        op = pressure_operator(s, h=kernel.h)
     return CoarseCorrection.of(grid, x=state.x, diag=op.diag_pairs, offdiag=op.offdiag,
                                cols=op.cols, rank_one=op.rank_one)
 
@@ -419,7 +422,7 @@ def build(case: Case, *, config: dict | None = None) -> Setup:
     dt, n_steps = _time_step(case, lay, u_ref)
     with jax.ensure_compile_time_eval():  # constants, also when make() runs under a trace
         consts = (float(lay.kernel.w(0.0)), lay.kernel.lattice_sum(case.dx))
-    coarse = _coarse(case, lay, state)
+    coarse = coarse_correction(case, state, domain=lay.domain, kernel=lay.kernel)
 
     def make(theta: dict):
         c = with_settings(case, theta) if theta else case

@@ -11,6 +11,13 @@ import pytest
 BENCH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks")
 
 
+@pytest.fixture(autouse=True)
+def _bench_on_path(monkeypatch):
+    # the scripts import their shared helpers (benchmarks/common.py) as
+    # `python benchmarks/NAME.py` does: from the script's own folder
+    monkeypatch.syspath_prepend(BENCH)
+
+
 def _script(name):
     spec = importlib.util.spec_from_file_location(f"bench_{name}", os.path.join(BENCH, f"{name}.py"))
     mod = importlib.util.module_from_spec(spec)

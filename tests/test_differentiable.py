@@ -31,15 +31,15 @@ def tgv_fn():
     # cg_tol 1e-12: the finite difference differentiates the *approximate* CG solution;
     # at the default 1e-6 its solver error over the FD step (1e-4 relative) would swamp
     # the comparison.  20 steps = 20 pressure solves differentiated implicitly.
-    fn, th0 = scene_function("tgv", wrt=("nu",), nx=20, n_steps=20, cg_tol=1e-12)
+    fn, th0 = scene_function("tgv", wrt=("phases.0.mu",), nx=20, n_steps=20, cg_tol=1e-12)
     return fn, th0
 
 
 def test_grad_ke_wrt_viscosity_matches_finite_differences(tgv_fn):
     fn, th0 = tgv_fn
     loss = jax.jit(lambda th: kinetic_energy(fn(th)[0]))
-    g = float(jax.jit(jax.grad(loss))(th0)["nu"])
-    fd = float(central_difference(lambda nu: loss({"nu": nu}), th0["nu"], 1e-4))
+    g = float(jax.jit(jax.grad(loss))(th0)["phases.0.mu"])
+    fd = float(central_difference(lambda nu: loss({"phases.0.mu": nu}), th0["phases.0.mu"], 1e-4))
     # measured 6.6e-10; the issue's bound is 1e-4
     assert abs(g - fd) / abs(fd) < 1e-4, (g, fd)
     assert g < 0  # more viscosity, less kinetic energy
@@ -48,20 +48,20 @@ def test_grad_ke_wrt_viscosity_matches_finite_differences(tgv_fn):
 
 def test_checkpointed_gradient_is_the_same(tgv_fn):
     fn, th0 = tgv_fn
-    fn_ck, _ = scene_function("tgv", wrt=("nu",), nx=20, n_steps=20, cg_tol=1e-12,
+    fn_ck, _ = scene_function("tgv", wrt=("phases.0.mu",), nx=20, n_steps=20, cg_tol=1e-12,
                               checkpoint_every=5)
-    g = jax.jit(jax.grad(lambda th: kinetic_energy(fn(th)[0])))(th0)["nu"]
-    g_ck = jax.jit(jax.grad(lambda th: kinetic_energy(fn_ck(th)[0])))(th0)["nu"]
+    g = jax.jit(jax.grad(lambda th: kinetic_energy(fn(th)[0])))(th0)["phases.0.mu"]
+    g_ck = jax.jit(jax.grad(lambda th: kinetic_energy(fn_ck(th)[0])))(th0)["phases.0.mu"]
     assert abs(float(g - g_ck)) <= 1e-10 * abs(float(g))  # recomputation, same arithmetic
     with pytest.raises(ParameterError, match="checkpoint_every"):
-        scene_function("tgv", wrt=("nu",), nx=20, n_steps=20, checkpoint_every=7)[0](th0)
+        scene_function("tgv", wrt=("phases.0.mu",), nx=20, n_steps=20, checkpoint_every=7)[0](th0)
 
 
 def test_grad_smoothed_volume_wrt_shift_c_matches_finite_differences():
-    fn, th0 = scene_function("tg-transport", wrt=("shift_c",), nx=30, n_steps=50)
+    fn, th0 = scene_function("tg-transport", wrt=("solver.shifting.c",), nx=30, n_steps=50)
     loss = jax.jit(lambda th: smoothed_phase_volume(fn(th)[0], eps=1.0 / 30))
-    g = float(jax.jit(jax.grad(loss))(th0)["shift_c"])
-    fd = float(central_difference(lambda c: loss({"shift_c": c}), th0["shift_c"], 1e-4))
+    g = float(jax.jit(jax.grad(loss))(th0)["solver.shifting.c"])
+    fd = float(central_difference(lambda c: loss({"solver.shifting.c": c}), th0["solver.shifting.c"], 1e-4))
     # measured 2e-9 at a 1e-4 step (limiter and max() are piecewise linear: a much
     # larger step, 1e-2, straddles a kink and differs by 10 %)
     assert abs(g - fd) / abs(fd) < 1e-4, (g, fd)
@@ -69,7 +69,7 @@ def test_grad_smoothed_volume_wrt_shift_c_matches_finite_differences():
 
 def test_grad_wrt_initial_velocity_through_ten_solves():
     # directional derivative of KE after 10 ISPH steps along a perturbation of v0
-    fn, th0 = scene_function("tgv", wrt=("nu",), nx=16, n_steps=10, cg_tol=1e-12)
+    fn, th0 = scene_function("tgv", wrt=("phases.0.mu",), nx=16, n_steps=10, cg_tol=1e-12)
     from isph_jax import build_scene
     setup, _ = build_scene("tgv", nx=16, cg_tol=1e-12)
     s0, step = setup.make(th0)
@@ -92,10 +92,10 @@ def test_grad_wrt_initial_velocity_through_ten_solves():
 def test_grad_wrt_body_force_matches_finite_differences():
     # a uniform body force on the periodic vortex: d(mean u_x after 10 steps)/d g_x is
     # about the elapsed time (10 dt) plus what shifting and viscosity make of it
-    fn, th0 = scene_function("tgv", wrt=("gravity",), nx=16, n_steps=10, cg_tol=1e-12)
+    fn, th0 = scene_function("tgv", wrt=("body_force",), nx=16, n_steps=10, cg_tol=1e-12)
 
     def mean_u(gx):
-        s = fn({"gravity": jnp.asarray([gx, 0.0])})[0]
+        s = fn({"body_force": jnp.asarray([gx, 0.0])})[0]
         return jnp.mean(s.v[:, 0])
 
     g = float(jax.jit(jax.grad(mean_u))(0.05))
@@ -112,10 +112,10 @@ def test_unknown_wrt_is_refused_before_tracing():
 
 
 def test_vmapped_ensemble_equals_separate_runs(tgv_fn):
-    fn, th0 = scene_function("tgv", wrt=("nu",), nx=16, n_steps=5)
+    fn, th0 = scene_function("tgv", wrt=("phases.0.mu",), nx=16, n_steps=5)
     nus = jnp.asarray([0.005, 0.01, 0.02, 0.04])
-    batch = ensemble(lambda th: kinetic_energy(fn(th)[0]), devices=jax.devices()[:1])({"nu": nus})
-    single = [float(jax.jit(lambda th: kinetic_energy(fn(th)[0]))({"nu": nu})) for nu in nus]
+    batch = ensemble(lambda th: kinetic_energy(fn(th)[0]), devices=jax.devices()[:1])({"phases.0.mu": nus})
+    single = [float(jax.jit(lambda th: kinetic_energy(fn(th)[0]))({"phases.0.mu": nu})) for nu in nus]
     np.testing.assert_allclose(np.asarray(batch), single, rtol=1e-10)
     assert np.all(np.diff(np.asarray(batch)) < 0)
 
@@ -126,14 +126,14 @@ def test_sharded_ensemble_on_two_host_devices():
         jax.config.update("jax_enable_x64", True)
         from isph_jax.differentiable import ensemble, scene_function
         assert len(jax.devices()) == 2, jax.devices()
-        fn, _ = scene_function("tgv", wrt=("nu",), nx=16, n_steps=5)
+        fn, _ = scene_function("tgv", wrt=("phases.0.mu",), nx=16, n_steps=5)
         def energy(th):
             s = fn(th)[0]
             return 0.5 * jnp.sum(s.volume * jnp.sum(s.v**2, axis=1))
         nus = jnp.asarray([0.005, 0.01, 0.02, 0.04])
-        out = ensemble(energy)({"nu": nus})
+        out = ensemble(energy)({"phases.0.mu": nus})
         assert len(out.sharding.device_set) == 2, out.sharding
-        ref = ensemble(energy, devices=jax.devices()[:1])({"nu": nus})
+        ref = ensemble(energy, devices=jax.devices()[:1])({"phases.0.mu": nus})
         np.testing.assert_allclose(np.asarray(out), np.asarray(ref), rtol=1e-10)
         print("OK", out.sharding)
     """)

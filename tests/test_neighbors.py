@@ -52,7 +52,7 @@ def test_compression_overflow_is_reallocated_and_nothing_dropped():
     n = x.shape[0]
     state = State(x=x, v=jnp.zeros_like(x), phi=None, kind=jnp.full(n, FLUID, jnp.int8),
                   volume=jnp.full(n, dx * dx), t=jnp.asarray(0.0), step=jnp.asarray(0),
-                  nbrs=nbrs0, rebuilds=jnp.asarray(0, jnp.int32))
+                  nbrs=nbrs0)
     res = simulate(state, step, n_steps=60, neighbors=nb, save_every=10)
     # compressed by e^{-0.6} ~ 0.55 in each direction: ~3.3x the initial neighbour count
     assert res.reallocations >= 1

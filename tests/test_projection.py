@@ -10,7 +10,7 @@ from isph_jax.linalg import cg
 from isph_jax.operators import pair_geometry
 from isph_jax.kernels import QuinticSpline
 from isph_jax.preconditioners import CoarseGrid, jacobi, two_level
-from isph_jax.scenes.flow import coarse_correction
+from isph_jax.setup import coarse_correction
 from isph_jax.run import SimulationError
 from isph_jax.stages.projection import pressure_operator
 
@@ -66,7 +66,7 @@ def test_two_level_preconditioner_spd_and_cuts_iterations(walled_state):
     # perturbed configuration the CG actually solves on
     s, dx = walled_state
     setup, prm = build_scene("cavity", nx=20)
-    coarse = coarse_correction(setup.state, prm=prm, domain=setup.neighbors.domain,
+    coarse = coarse_correction(setup.case, setup.state, domain=setup.domain,
                                kernel=QuinticSpline(h=dx))
     assert coarse.grid.counts == (7, 7)  # 4 dx blocks over the 20 dx cavity + wall layers
     op = pressure_operator(s, h=dx)

@@ -5,21 +5,20 @@ import pytest
 
 from isph_jax.io import TrajectoryWriter, read_trajectory
 from isph_jax.run import SimulationError, simulate
-from isph_jax.stages import advance_clock, chain
+from isph_jax.stages import advance_clock, chain, stage
 from isph_jax.state import FLUID, State
 
 
 def _state(n=50):
     x = jnp.linspace(0, 1, 2 * n).reshape(n, 2)
     return State(x=x, v=jnp.ones_like(x), phi=x[:, 0] - 0.5, kind=jnp.full(n, FLUID, jnp.int8),
-                 volume=jnp.full(n, 0.01), t=jnp.asarray(0.0), step=jnp.asarray(0), nbrs=None,
-                 rebuilds=jnp.asarray(0, jnp.int32))
+                 volume=jnp.full(n, 0.01), t=jnp.asarray(0.0), step=jnp.asarray(0), nbrs=None)
 
 
 def _poison_v_at(k):
-    def stage(s):
+    def poison(s):
         return s.replace(v=jnp.where(s.step == k - 1, jnp.nan, s.v), x=s.x + 0.001 * s.v)
-    return stage
+    return stage(poison)
 
 
 def test_nan_stops_with_step_and_quantity_and_keeps_frames(tmp_path):

@@ -54,7 +54,7 @@ def test_theta_schemes_apply_their_amplification_factor(lam_dt):
                            (1 - lam_dt / 2) / (1 + lam_dt / 2)),
     }
     for name, (stage, g) in factors.items():
-        out = stage(s)
+        out, _ = stage(s)
         np.testing.assert_allclose(np.asarray(out.v), g * np.asarray(s.v), atol=1e-9,
                                    err_msg=name)
 

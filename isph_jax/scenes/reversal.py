@@ -61,7 +61,7 @@ def advect_markers(markers, setup, frame_steps) -> dict:
                kind=jnp.zeros(len(x), jnp.int8), volume=jnp.zeros(len(x), dtype),
                t=jnp.asarray(0.0, dtype), step=jnp.asarray(0, jnp.int32), nbrs=None)
     run = compilation.jit(lambda s, n: jax.lax.fori_loop(
-        0, n, lambda i, c: step.apply(c, {})[0], s))
+        0, n, lambda i, c: step.apply(c, step.init(c))[0], s))
     out, done = {0: markers}, 0
     for k in sorted(set(int(k) for k in frame_steps if k > 0)):
         ms = run(ms, k - done)
