@@ -263,3 +263,47 @@ def config_of(value: Any) -> Any:
         mod = getattr(value, "__module__", "?")
         return f"<function {mod}.{getattr(value, '__qualname__', repr(value))}>"
     return value
+
+
+def load_object(spec: str):
+    """The object a user case names: ``path/to/file.py`` (its ``case``, or its only
+    :class:`~isph_jax.case.Case`), ``path/to/file.py:name`` or ``package.module:name``.
+    Returns ``(object, spec)`` with the spec made absolute (a file's path), so that a
+    saved configuration finds it again from anywhere."""
+    import importlib
+    import importlib.util
+    import os
+
+    from .case import Case
+
+    path, _, name = spec.partition(":") if not spec.endswith(".py") else (spec, "", "")
+    if path.endswith(".py"):
+        path = os.path.abspath(path)
+        if not os.path.isfile(path):
+            raise ParameterError(f"case: no such file {path!r}")
+        mod_name = "isph_jax_user_case_" + os.path.splitext(os.path.basename(path))[0]
+        loader = importlib.util.spec_from_file_location(mod_name, path)
+        module = importlib.util.module_from_spec(loader)
+        try:
+            loader.loader.exec_module(module)
+        except ParameterError:
+            raise
+        except Exception as err:
+            raise ParameterError(f"case: {path} failed to load: {type(err).__name__}: "
+                                 f"{err}") from err
+        where = path
+    else:
+        try:
+            module = importlib.import_module(path)
+        except ImportError as err:
+            raise ParameterError(f"case: cannot import {path!r}: {err}") from None
+        where = path
+    if not name:
+        cases = [k for k, v in vars(module).items() if isinstance(v, Case)]
+        name = "case" if "case" in vars(module) else (cases[0] if len(cases) == 1 else "")
+        if not name:
+            raise ParameterError(f"case: {where} defines {len(cases)} Case objects; name one "
+                                 f"as {where}:NAME (found: {', '.join(cases) or 'none'})")
+    if not hasattr(module, name):
+        raise ParameterError(f"case: {where} has no object {name!r}")
+    return getattr(module, name), f"{where}:{name}"

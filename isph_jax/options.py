@@ -125,7 +125,8 @@ class TaylorPhi(Options):
     :func:`isph_jax.stages.correct_phi`)."""
 
     limit_radius: float | None = setting(1.5, "limiter radius in units of dx (None: off)",
-                                         low=0.0, high=3.0, low_open=True, kind=float)
+                                         low=0.0, high=3.0, low_open=True, kind=float,
+                                         static=True)
     renormalise: bool = setting(True, "kernel-gradient correction in grad(Phi)", kind=bool,
                                 static=True)
 
@@ -149,7 +150,7 @@ class CG(Options):
     """The matrix-free conjugate-gradient pressure solve (3.3)."""
 
     tol: float = setting(1e-6, "relative residual tolerance", low=0.0, high=0.1,
-                         low_open=True, kind=float)
+                         low_open=True, kind=float, static=True)
     maxiter: int = setting(1000, "iteration cap", low=1, high=100000, kind=int, static=True)
     preconditioner: Any = setting(default_factory=TwoLevel, doc="Jacobi() or TwoLevel()",
                                   types=(Jacobi, TwoLevel))
@@ -169,7 +170,7 @@ class Implicit(Options):
     theta: float = setting(1.0, "implicitness (1: backward Euler, 0.5: Crank-Nicolson)",
                            low=0.0, high=1.0, low_open=True, kind=float, static=True)
     tol: float = setting(1e-8, "relative residual tolerance of the viscous CG", low=0.0,
-                         high=0.1, low_open=True, kind=float)
+                         high=0.1, low_open=True, kind=float, static=True)
     maxiter: int = setting(1000, "iteration cap of the viscous CG", low=1, high=100000,
                            kind=int, static=True)
 

@@ -1,6 +1,7 @@
 """Command line: bad input is refused before compilation with exit code 2."""
 import json
 
+import numpy as np
 import pytest
 
 from isph_jax import cli
@@ -45,3 +46,75 @@ def test_small_run_writes_outputs(tmp_path, capsys):
         assert k in m
     assert m["n_particles"] == 400 and m["steps_total"] == 40
     assert (tmp_path / "trajectory.h5").exists() and (tmp_path / "snapshots.png").exists()
+
+
+USER_CASE = '''
+import jax.numpy as jnp
+import isph_jax as ij
+
+def shear(x, t):  # a periodic shear flow u = (sin 2 pi y, 0)
+    return jnp.stack([jnp.sin(2 * jnp.pi * x[:, 1]), 0.0 * x[:, 0]], axis=1)
+
+case = ij.Case(
+    name="my-shear",
+    box=ij.Box(lo=(0.0, 0.0), hi=(1.0, 1.0), periodic=True),
+    dx=1 / 16,
+    phases=[ij.Phase(), ij.Phase(region=ij.sdf.rectangle((0.3, 0.3), (0.7, 0.6)))],
+    solver=ij.Prescribed(velocity=shear, reverse_at=0.1),
+    numerics=ij.Numerics(dt=0.01),
+    t_end=0.2,
+    save_every=10,
+)
+'''
+
+
+def test_user_case_from_a_python_file_and_its_saved_configuration(tmp_path, capsys):
+    path = tmp_path / "my_case.py"
+    path.write_text(USER_CASE)
+    out1, out2 = tmp_path / "a", tmp_path / "b"
+    rc = cli.main(["run", str(path), "--set", "solver.shifting.c=0.02", "--quiet",
+                   "--no-figures", "--out", str(out1)])
+    assert rc == 0, capsys.readouterr().err
+    m1 = json.loads((out1 / "metrics.json").read_text())
+    assert m1["scene"] == "my-shear" and m1["steps_total"] == 20 and m1["n_phase1"] > 0
+    assert m1["config"]["case"] == f"{path}:case"
+    assert m1["config"]["solver.shifting.c"] == 0.02  # the override, recorded
+    toml = (out1 / "config.toml").read_text()
+    assert "solver.shifting.c = 0.02" in toml
+    from isph_jax.io import read_trajectory
+    attrs = read_trajectory(out1 / "trajectory.h5")["attrs"]
+    assert json.loads(attrs["config"])["solver.shifting.c"] == 0.02
+    # the saved configuration alone reproduces the run, to the bit
+    assert cli.main(["run", "--config", str(out1 / "config.toml"), "--quiet", "--no-figures",
+                     "--out", str(out2)]) == 0
+    m2 = json.loads((out2 / "metrics.json").read_text())
+    assert m2["config"] == m1["config"]
+    t1, t2 = (read_trajectory(o / "trajectory.h5") for o in (out1, out2))
+    for k in ("x", "v", "phi"):
+        np.testing.assert_array_equal(t1[k], t2[k])
+    assert np.any(t1["x"][-1] != t1["x"][0])  # something moved (the test can fail)
+    # a bad setting path is refused with its name
+    assert cli.main(["run", f"{path}:case", "--set", "solver.shifting.cc=1", "--out",
+                     str(tmp_path / "c")]) == 2
+    assert "solver.shifting.cc" in capsys.readouterr().err
+
+
+def test_scene_from_a_toml_config_with_set_overriding_it(tmp_path, capsys):
+    cfg = tmp_path / "run.toml"
+    cfg.write_text('scene = "tg-transport"\nnx = 20\nsteps = 10\ndt = 0.01\nshift_c = 0.08\n'
+                   'save_every = 10\n')
+    out = tmp_path / "o"
+    rc = cli.main(["run", "--config", str(cfg), "--set", "steps=5", "--quiet", "--no-figures",
+                   "--out", str(out)])
+    assert rc == 0, capsys.readouterr().err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["steps_total"] == 10 and m["n_fluid"] == 400  # steps=5 each way: --set won
+    assert m["config"]["shift_c"] == 0.08 and m["config"]["scene"] == "tg-transport"
+    again = tmp_path / "again"
+    assert cli.main(["run", "--config", str(out / "metrics.json"), "--quiet", "--no-figures",
+                     "--out", str(again)]) == 0
+    m2 = json.loads((again / "metrics.json").read_text())
+    assert m2["misclassified"] == m["misclassified"] and m2["E_V_final"] == m["E_V_final"]
+    cfg.write_text('scene = "tg-transport"\nshift_c = 7.0\n')
+    assert cli.main(["run", "--config", str(cfg), "--out", str(tmp_path / "x")]) == 2
+    assert "shift_c: must be a number in (0, 1]" in capsys.readouterr().err
