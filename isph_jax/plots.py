@@ -178,3 +178,22 @@ def final_frame(frame, *, setup, path):
     ax.set_title(setup.case.name, fontsize=9)
     fig.savefig(path, dpi=150)
     return [path]
+
+
+def couette_profile(y, u, u_exact, offset, *, dt, dx, path, title=""):
+    """Left: the row-averaged u(y) against the exact profile; right: the height of Φ's
+    zero level above its start (in dx) against time."""
+    fig, (a, b) = _subplots(1, 2, figsize=(9, 3.8))
+    a.plot(u_exact, y, "k-", lw=1, label="exact")
+    a.plot(u, y, "b.", ms=3, label="isph-jax (row means)")
+    a.axhline(0.5, color="gray", ls=":", lw=1)
+    a.set_xlabel("u")
+    a.set_ylabel("y")
+    a.legend(fontsize=8)
+    off = np.asarray(offset) / dx
+    b.plot(np.arange(off.size) * dt, off, "k-", lw=1)
+    b.set_xlabel("t")
+    b.set_ylabel("zero level of Φ above y = 0.5 [dx]")
+    fig.suptitle(title, fontsize=9)
+    fig.savefig(path, dpi=150)
+    return path

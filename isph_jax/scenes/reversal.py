@@ -22,7 +22,8 @@ from ..params import Param
 from ..stages import advance_clock, advect_rk4, chain
 from ..state import State
 
-__all__ = ["reversal_case", "reversal_params", "reversal_summary", "interface_markers"]
+__all__ = ["reversal_case", "reversal_params", "reversal_summary", "interface_markers",
+           "error_area"]
 
 
 def reversal_params(*, steps: int, dt: float, nx: int = 100) -> list[Param]:
@@ -93,7 +94,9 @@ def reversal_figures(frames, res, setup, out, *, region, label, zoom):
     rev = setup.case.solver.reverse_at
     k_rev = total if rev is None else int(round(rev / setup.dt))
     have = sorted(frames)
-    picks = [min(have, key=lambda k: abs(k - w)) for w in (0, k_rev // 2, k_rev, total)]
+    want = (0, k_rev // 2, k_rev, total) if rev is not None else (0, total // 3,
+                                                                    2 * total // 3, total)
+    picks = [min(have, key=lambda k: abs(k - w)) for w in want]
     markers = interface_markers(region, setup.case.box)
     curves = advect_markers(markers, setup, picks)
     titles = [f"step {k}" + (" (reversal)" if rev is not None and k == k_rev else "")
@@ -112,7 +115,7 @@ def reversal_figures(frames, res, setup, out, *, region, label, zoom):
 
 def reversal_case(*, name: str, velocity, region, box: Box, nx: int, steps: int, dt: float,
                   shifting, interface, numerics: Numerics, save_every, zoom, reverse=True,
-                  solids=(), extra_summary=None) -> Case:
+                  extra_summary=None) -> Case:
     """A transport case on the box: phase 1 in ``region``, carried by ``velocity`` for
     ``steps`` steps of ``dt`` and, with ``reverse``, as many back."""
     n = 2 * steps if reverse else steps
@@ -124,10 +127,33 @@ def reversal_case(*, name: str, velocity, region, box: Box, nx: int, steps: int,
         return out if extra_summary is None else {**out, **extra_summary(res, setup)}
 
     return Case(name=name, box=box, dx=1.0 / nx, phases=[Phase(), Phase(region=region)],
-                solids=solids,
                 solver=Prescribed(velocity=velocity, reverse_at=steps * dt if reverse else None,
                                   shifting=shifting, interface=interface),
                 numerics=numerics.replace(dt=dt),
                 t_end=n * dt, save_every=save_every, summarize=summarize,
                 figures=lambda fr, res, setup, out: reversal_figures(
                     fr, res, setup, out, region=region, label=label, zoom=zoom))
+
+
+def error_area(res, setup, region, *, refine: int = 4) -> dict:
+    """The area where the particles' phase and the exact shape disagree: the box on a
+    grid ``refine`` times finer than the particles, each point taking the phase of its
+    nearest fluid particle, against ``region`` there; in absolute terms and relative to
+    the exact shape's area (on the same grid)."""
+    from scipy.spatial import cKDTree
+
+    nf = setup.n_fluid
+    xf = np.asarray(res.state.x[:nf], np.float64)
+    one = np.asarray(res.state.phi[:nf]) < 0
+    h = setup.dx / refine
+    box = setup.case.box
+    axes = [np.arange(l + 0.5 * h, u, h) for l, u in zip(box.lo, box.hi)]
+    g = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(axes))
+    dist, k = cKDTree(xf).query(g)
+    inside_fluid = dist < setup.dx  # grid points in the fluid (not in a solid)
+    exact = host_sdf(region, g) < 0
+    wrong = inside_fluid & (one[k] != exact)
+    area = float(np.sum(wrong)) * h ** len(axes)
+    return {"error_area": area,
+            "error_area_relative": area / max(float(np.sum(exact & inside_fluid)) * h ** len(axes),
+                                             1e-300)}

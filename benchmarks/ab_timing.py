@@ -1,0 +1,82 @@
+"""A/B timing of this checkout against an earlier commit, interleaved in one run.
+
+    python benchmarks/ab_timing.py --before REV [--rounds 5] [--quick]
+
+Checks out ``REV`` into a temporary git worktree and runs each case in a fresh process
+per run, alternating before/after (and swapping which goes first every round), so
+both see the same machine.  The measure is the run's ``wall_s`` (execution after
+compilation, from ``run_scene``'s metrics); the result is the median over rounds of
+the after/before ratio of each case.  Cases: ``tgv`` nx = 50 to t = 1 and
+``tg-transport`` nx = 100 (the paper's 800 steps), at their defaults.
+Writes ``benchmarks/results/ab_timing.json``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+from common import RESULTS, write_json
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CASES = {"tgv nx=50 t=1": ("tgv", dict(nx=50, t_end=1.0)),
+         "tg-transport nx=100": ("tg-transport", dict(nx=100))}
+QUICK = {"tgv nx=50 t=1": ("tgv", dict(nx=20, t_end=0.2)),
+         "tg-transport nx=100": ("tg-transport", dict(nx=30, steps=40, dt=0.005))}
+RUN = ("import json, sys; from isph_jax import run_scene; "
+       "m = run_scene(sys.argv[1], figures=False, **json.loads(sys.argv[2]))[1]; "
+       "print(json.dumps({k: m[k] for k in ('wall_s', 'compile_s', 'steps_total')}))")
+
+
+def one(path, scene, prm):
+    env = dict(os.environ, PYTHONPATH=path)
+    out = subprocess.run([sys.executable, "-c", RUN, scene, json.dumps(prm)], env=env,
+                         capture_output=True, text=True, check=True, cwd=tempfile.gettempdir())
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--before", required=True, help="the commit to compare against")
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", default=RESULTS)
+    a = ap.parse_args(argv)
+    cases = QUICK if a.quick else CASES
+    with tempfile.TemporaryDirectory() as tmp:
+        before = os.path.join(tmp, "before")
+        subprocess.run(["git", "worktree", "add", "--detach", before, a.before], cwd=ROOT,
+                       check=True, capture_output=True)
+        try:
+            runs = {name: {"before": [], "after": []} for name in cases}
+            for r in range(a.rounds):
+                for name, (scene, prm) in cases.items():
+                    order = ("before", "after") if r % 2 == 0 else ("after", "before")
+                    for which in order:
+                        res = one(before if which == "before" else ROOT, scene, prm)
+                        runs[name][which].append(res)
+                        print(r, name, which, res, flush=True)
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", before], cwd=ROOT,
+                           capture_output=True)
+    rows = []
+    for name, rr in runs.items():
+        b = np.array([x["wall_s"] for x in rr["before"]])
+        f = np.array([x["wall_s"] for x in rr["after"]])
+        rows.append({"case": name, "before_wall_s": b.tolist(), "after_wall_s": f.tolist(),
+                     "steps": rr["after"][0]["steps_total"],
+                     "median_ratio_after_over_before": float(np.median(f / b)),
+                     "ratio_of_medians": float(np.median(f) / np.median(b)),
+                     "ratio_of_minima": float(f.min() / b.min())})
+        print(rows[-1], flush=True)
+    write_json("ab_timing.json", {"before": a.before, "rounds": a.rounds, "quick": a.quick,
+                                  "rows": rows}, a.out)
+
+
+if __name__ == "__main__":
+    main()
