@@ -9,10 +9,10 @@ from nbclient import NotebookClient
 NOTEBOOKS = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "notebooks", "*.ipynb")))
 
 
-def test_there_are_the_three_notebooks():
+def test_there_are_the_four_notebooks():
     names = [os.path.basename(p) for p in NOTEBOOKS]
     assert names == ["01_quick_tour.ipynb", "02_interface_correction.ipynb",
-                     "03_gradient_study.ipynb"]
+                     "03_gradient_study.ipynb", "04_your_own_case.ipynb"]
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=os.path.basename)

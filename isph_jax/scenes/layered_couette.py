@@ -5,8 +5,10 @@ layers: ``tau = U / (0.5 / mu_0 + 0.5 / mu_1)``, ``u = tau y / mu_0`` below the
 interface and ``U - tau (1 - y) / mu_1`` above.  ``viscosity_ratio = mu_1 / mu_0``
 (upper / lower, as in the two-phase cavity, whose solver options are the defaults).
 
-It checks the per-phase viscosity of the paper's two-phase cavity against an exact
-solution, and the Φ correction on an interface that must not move at all: measured
+``re = 10`` in the lower fluid: the slowest viscous mode then decays on a time scale
+``1 / (pi^2 nu_0) = 1``, so t = 20 is well past the steady state (at ``re = 100`` it
+is 10 and the profile at t = 20 is still 6 % off).  It checks the per-phase viscosity of
+the paper's two-phase cavity against an exact solution, and the Φ correction on an interface that must not move at all: measured
 are the L2 and max error of the row-averaged profile u(y), how many particles changed
 phase, and how far the zero level of Φ has moved from y = 0.5.
 """
@@ -53,12 +55,12 @@ def interface_offset(s, dx):
 OWN = [
     Param("nx", int, 40, "particles per unit length", 8, 1000),
     Param("viscosity_ratio", float, 200.0, "mu_1 / mu_0 (upper / lower)", 1e-4, 1e4),
-    Param("re", float, 100.0, "Reynolds number U L / nu_0 of the lower fluid", 1.0, 1e4),
+    Param("re", float, 10.0, "Reynolds number U L / nu_0 of the lower fluid", 1.0, 1e4),
     Param("t_end", float, 20.0, "end time", 0.0, 1000.0, low_open=True),
 ]
 
 
-def case(*, nx=40, viscosity_ratio=200.0, re=100.0, t_end=20.0,
+def case(*, nx=40, viscosity_ratio=200.0, re=10.0, t_end=20.0,
          solver=ISPH(viscous=Implicit(), density_relaxation=0.05, viscosity_mean="harmonic"),
          numerics=Numerics(), save_every=None) -> Case:
     dx, mu0 = 1.0 / nx, 1.0 / re
