@@ -162,7 +162,7 @@ def smoothed_phase_volume(state: State, *, eps: float):
     """Smoothed volume of phase 1 (``Phi < 0``): ``sum_i V_i H_eps(-Phi_i)`` over fluid
     particles.  ``eps`` about one particle spacing makes it differentiable in the
     parameters while staying within a fraction of a particle of the count ``V``
-    (SPEC §5)."""
+    (the paper's §5)."""
     ind = smoothed_heaviside(-state.phi, eps)
     return jnp.sum(jnp.where(state.fluid, state.volume * ind, 0.0))
 

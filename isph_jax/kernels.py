@@ -1,4 +1,4 @@
-"""SPH smoothing kernels (SPEC.md §1).
+"""SPH smoothing kernels (the paper's §2: its "fifth-order" kernel is the quintic spline).
 
 A kernel is a small frozen value object with ``w(r)``, ``dw_dr(r)``, ``grad_w(rij, r)``
 and ``support`` (radius of compact support, in length units).  All functions are
@@ -92,7 +92,7 @@ class QuinticSpline(Kernel):
 
     ``W(q) = a_d [(3-q)^5 - 6(2-q)^5 + 15(1-q)^5]`` for ``0 <= q < 1``, dropping the last
     term for ``1 <= q < 2`` and keeping only ``(3-q)^5`` for ``2 <= q < 3``;
-    ``a_1 = 1/(120h)``, ``a_2 = 7/(478 pi h^2)``, ``a_3 = 1/(120 pi h^3)`` (SPEC §1).
+    ``a_1 = 1/(120h)``, ``a_2 = 7/(478 pi h^2)``, ``a_3 = 1/(120 pi h^3)``.
     """
 
     radius = 3.0

@@ -1,4 +1,4 @@
-"""Matrix-free conjugate gradients for the pressure Poisson equation (SPEC §2 step 3).
+"""Matrix-free conjugate gradients for the pressure Poisson equation (3.3).
 
 The operator is never assembled: ``matvec`` is a pair sum over the neighbour list with
 per-pair coefficients computed once per step.  CG runs in a ``lax.while_loop`` and stops

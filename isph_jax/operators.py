@@ -2,7 +2,7 @@
 
 Every operator is a sum over the dense neighbour slots ``(N, K)`` of a precomputed pair
 geometry, so the kernel and the displacements are evaluated once per configuration.
-Equation numbers are the paper's (SPEC.md §1).  ``volume`` is ``V_j = m_j / rho_j``,
+Equation numbers are the paper's (§2).  ``volume`` is ``V_j = m_j / rho_j``,
 shape (N,).
 """
 from __future__ import annotations
@@ -25,7 +25,7 @@ __all__ = [
     "laplacian_coefficients",
 ]
 
-ETA2 = 0.01  # eta^2 = 0.01 h^2 regularisation of 1/r^2 (SPEC §1)
+ETA2 = 0.01  # eta^2 = 0.01 h^2 regularisation of 1/r^2 in (2.7), (2.8)
 
 
 def pair_geometry(x, idx, *, domain: Domain, kernel: Kernel) -> Pairs:
@@ -65,7 +65,7 @@ def correction_matrix(pairs: Pairs, *, volume):
     """Kernel-gradient renormalisation ``B_i = sum_j V_j grad_i W_ij (x) (x_j - x_i)``.
 
     Returns (N, d, d); :func:`gradient` with ``correction=B`` solves ``B g = raw``, which
-    makes the gradient of any linear field exact (SPEC §1).
+    makes the gradient of any linear field exact.
     """
     vj = volume[pairs.j]
     return -jnp.einsum("nk,nka,nkb->nab", vj, pairs.gw, pairs.xij)
@@ -124,7 +124,7 @@ def _inv_r2(pairs: Pairs, h):
 
 
 def viscous_morris(v, pairs: Pairs, *, volume, rho, mu, h, harmonic: bool = False):
-    """Morris viscous term (2.7), dimensionally corrected (SPEC §1).
+    """Morris viscous term (2.7), dimensionally corrected (the paper's formula omits ``1/rho_i``).
 
     ``sum_j m_j mu_ij (x_ij . grad_i W_ij) / (rho_i rho_j (r_ij^2 + eta^2)) v_ij`` with
     ``mu_ij = mu_i + mu_j`` or, if ``harmonic``, ``4 mu_i mu_j / (mu_i + mu_j)``.

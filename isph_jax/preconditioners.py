@@ -1,4 +1,4 @@
-"""Preconditioners for the matrix-free CG of :mod:`isph_jax.linalg` (SPEC §2 step 3).
+"""Preconditioners for the matrix-free CG of :mod:`isph_jax.linalg` (the solve of (3.3)).
 
 A preconditioner is a function ``z = M^{-1} r`` (N,) -> (N,), symmetric positive
 definite, built once per step and applied at every CG iteration.  The operator is given

@@ -1,4 +1,4 @@
-"""jax-md neighbour lists: completeness, skin, and overflow handling (SPEC §3)."""
+"""jax-md neighbour lists: completeness, skin, and overflow handling."""
 import jax.numpy as jnp
 import numpy as np
 

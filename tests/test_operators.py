@@ -1,4 +1,4 @@
-"""Operators on randomly perturbed lattices (SPEC §1)."""
+"""Operators on randomly perturbed lattices (the paper's §2)."""
 import jax.numpy as jnp
 import numpy as np
 

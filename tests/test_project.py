@@ -14,3 +14,22 @@ def test_quick_start_has_two_commands_and_ci_runs_the_test_one():
     assert "isph-jax run" in run_cmd and "pytest" in test_cmd
     ci = (ROOT / ".ci" / "run").read_text()
     assert test_cmd in ci
+
+
+def test_the_readme_own_case_is_the_shipped_scene():
+    """The README's "Your own case" code runs, and builds the shipped layered-couette
+    (its settings, path by path, and its particles)."""
+    import numpy as np
+
+    from isph_jax import build_scene, settings
+
+    readme = (ROOT / "README.md").read_text()
+    part = readme.split("## Your own case", 1)[1].split("\n## ", 1)[0]
+    (code,) = re.findall(r"```python\n(.*?)```", part, flags=re.S)
+    env = {}
+    exec(code, env)
+    mine = env["case"]
+    shipped, _ = build_scene("layered-couette")
+    ours, theirs = settings(mine), settings(shipped.case)
+    assert ours == theirs
+    np.testing.assert_array_equal(np.asarray(mine.build().state.x), np.asarray(shipped.state.x))

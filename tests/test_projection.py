@@ -1,5 +1,5 @@
 """The ISPH pressure solve: operator properties, CG on a manufactured problem, walls,
-and the stability stops (SPEC §2)."""
+and the stability stops (the paper's §3)."""
 import jax
 import jax.numpy as jnp
 import numpy as np

@@ -10,20 +10,16 @@ defect); Xu shifting with the Φ correction (5.3).
 """
 from __future__ import annotations
 
-import jax
 import numpy as np
 
-from .. import compilation, plots
+from .. import plots
 from ..case import Box, Case, Phase
-from ..domain import Domain
+from ..markers import advect_markers, interface_markers
 from ..metrics import host_sdf, misclassification
 from ..options import Numerics, Prescribed
 from ..params import Param
-from ..stages import advance_clock, advect_rk4, chain
-from ..state import State
 
-__all__ = ["reversal_case", "reversal_params", "reversal_summary", "interface_markers",
-           "error_area"]
+__all__ = ["reversal_case", "reversal_params", "reversal_summary", "error_area"]
 
 
 def reversal_params(*, steps: int, dt: float, nx: int = 100) -> list[Param]:
@@ -33,42 +29,6 @@ def reversal_params(*, steps: int, dt: float, nx: int = 100) -> list[Param]:
         Param("steps", int, steps, "steps before the reversal (as many after)", 1, 10**6),
         Param("dt", float, dt, "time step", 0.0, 1.0, low_open=True),
     ]
-
-
-def interface_markers(region, box: Box, *, n: int = 1200) -> list[np.ndarray]:
-    """The zero level of ``region`` on an ``n x n`` grid of the box: closed polylines
-    (M, 2), the exact interface to draw."""
-    from contourpy import contour_generator
-
-    g = [np.linspace(l, h, n) for l, h in zip(box.lo, box.hi)]
-    xx, yy = np.meshgrid(*g, indexing="xy")
-    z = host_sdf(region, np.stack([xx.ravel(), yy.ravel()], 1)).reshape(xx.shape)
-    return [np.asarray(line) for line in contour_generator(xx, yy, z).lines(0.0)]
-
-
-def advect_markers(markers, setup, frame_steps) -> dict:
-    """Marker polylines advected by the same RK4 in the same field, no shifting:
-    ``{step: [polylines]}`` at each of ``frame_steps``."""
-    solver, dt = setup.case.solver, setup.dt
-    dom = Domain(setup.case.box.lo, setup.case.box.hi, periodic=setup.domain.periodic)
-    step = chain(advect_rk4(velocity=solver.velocity, dt=dt, domain=dom,
-                            t_reverse=solver.reverse_at), advance_clock(dt=dt))
-    sizes = [len(m) for m in markers]
-    x = np.concatenate(markers)
-    dtype = setup.state.x.dtype
-    import jax.numpy as jnp
-
-    ms = State(x=jnp.asarray(x, dtype), v=jnp.zeros(x.shape, dtype), phi=None,
-               kind=jnp.zeros(len(x), jnp.int8), volume=jnp.zeros(len(x), dtype),
-               t=jnp.asarray(0.0, dtype), step=jnp.asarray(0, jnp.int32), nbrs=None)
-    run = compilation.jit(lambda s, n: jax.lax.fori_loop(
-        0, n, lambda i, c: step.apply(c, step.init(c))[0], s))
-    out, done = {0: markers}, 0
-    for k in sorted(set(int(k) for k in frame_steps if k > 0)):
-        ms = run(ms, k - done)
-        done = k
-        out[k] = np.split(np.asarray(ms.x), np.cumsum(sizes)[:-1])
-    return out
 
 
 def reversal_summary(res, setup, region) -> dict:

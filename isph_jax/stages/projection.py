@@ -115,7 +115,7 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
     from over- to under-populated regions.  ``alpha = 0`` is the paper's method.
 
     ``gradient_form = "symmetric"``: the momentum-conserving
-    ``sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad_i W_ij`` (SPEC §2 option), evaluated
+    ``sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad_i W_ij`` (an option), evaluated
     with the pressure offset to a zero minimum: the sum is not invariant to the
     arbitrary constant of the ISPH pressure, and with ``p >= 0`` every pair term is
     repulsive (no tensile clumping); the offset adds the regularising
