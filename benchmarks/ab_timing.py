@@ -3,10 +3,11 @@
     python benchmarks/ab_timing.py --before REV [--rounds 5] [--quick]
 
 Checks out ``REV`` into a temporary git worktree and runs each case in a fresh process
-per run, alternating before/after (and swapping which goes first every round), so
-both see the same machine.  The measure is the run's ``wall_s`` (execution after
-compilation, from ``run_scene``'s metrics); the result is the median over rounds of
-the after/before ratio of each case.  Cases: ``tgv`` nx = 50 to t = 1 and
+per round, alternating before/after (and swapping which goes first every round), so
+both see the same machine.  In each process the case is built once and run ``--runs``
+times through ``simulate`` (the call both versions share); the measure is the fastest
+run's ``wall_s`` (execution after compilation).  The result is the median over rounds
+of the after/before ratio of each case.  Cases: ``tgv`` nx = 50 to t = 1 and
 ``tg-transport`` nx = 100 (the paper's 800 steps), at their defaults.
 Writes ``benchmarks/results/ab_timing.json``.
 """
@@ -28,14 +29,23 @@ CASES = {"tgv nx=50 t=1": ("tgv", dict(nx=50, t_end=1.0)),
          "tg-transport nx=100": ("tg-transport", dict(nx=100))}
 QUICK = {"tgv nx=50 t=1": ("tgv", dict(nx=20, t_end=0.2)),
          "tg-transport nx=100": ("tg-transport", dict(nx=30, steps=40, dt=0.005))}
-RUN = ("import json, sys; from isph_jax import run_scene; "
-       "m = run_scene(sys.argv[1], figures=False, **json.loads(sys.argv[2]))[1]; "
-       "print(json.dumps({k: m[k] for k in ('wall_s', 'compile_s', 'steps_total')}))")
+RUN = """
+import json, sys
+from isph_jax import build_scene, simulate
+setup, _ = build_scene(sys.argv[1], **json.loads(sys.argv[2]))
+walls = []
+for _ in range(int(sys.argv[3])):
+    r = simulate(setup.state, setup.step, n_steps=setup.n_steps, neighbors=setup.neighbors,
+                 observe=setup.observe, save_every=setup.n_steps)
+    walls.append(r.wall_s)
+print(json.dumps({"wall_s": min(walls), "runs": walls, "compile_s": r.compile_s,
+                  "steps_total": int(r.state.step)}))
+"""
 
 
-def one(path, scene, prm):
+def one(path, scene, prm, runs):
     env = dict(os.environ, PYTHONPATH=path)
-    out = subprocess.run([sys.executable, "-c", RUN, scene, json.dumps(prm)], env=env,
+    out = subprocess.run([sys.executable, "-c", RUN, scene, json.dumps(prm), str(runs)], env=env,
                          capture_output=True, text=True, check=True, cwd=tempfile.gettempdir())
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -44,6 +54,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--before", required=True, help="the commit to compare against")
     ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--runs", type=int, default=3, help="runs per process (the fastest counts)")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=RESULTS)
     a = ap.parse_args(argv)
@@ -58,7 +69,7 @@ def main(argv=None):
                 for name, (scene, prm) in cases.items():
                     order = ("before", "after") if r % 2 == 0 else ("after", "before")
                     for which in order:
-                        res = one(before if which == "before" else ROOT, scene, prm)
+                        res = one(before if which == "before" else ROOT, scene, prm, a.runs)
                         runs[name][which].append(res)
                         print(r, name, which, res, flush=True)
         finally:
@@ -74,7 +85,8 @@ def main(argv=None):
                      "ratio_of_medians": float(np.median(f) / np.median(b)),
                      "ratio_of_minima": float(f.min() / b.min())})
         print(rows[-1], flush=True)
-    write_json("ab_timing.json", {"before": a.before, "rounds": a.rounds, "quick": a.quick,
+    write_json("ab_timing.json", {"before": a.before, "rounds": a.rounds, "runs": a.runs,
+                                  "quick": a.quick,
                                   "rows": rows}, a.out)
 
 

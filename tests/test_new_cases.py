@@ -31,7 +31,7 @@ def test_zalesak_phi_correction_keeps_the_corners(zalesak_50, tmp_path):
     assert 3 * phi["misclassified"] <= xu["misclassified"]
     assert phi["misclassified_deep"] == 0
     assert xu["volume_error_max"] == 0.0  # colours carried: the count cannot change
-    # 3.3 % measured with the correction (302 particles in the disc: 10 of them)
+    # 3.3 % measured with the correction (151 particles in the disc: 5 of them)
     assert phi["volume_error_max"] < 0.05
     # error area against the exact shape: 0.0081 (carried) and 0.0075; the floor of the
     # particle representation itself (no shifting) is 0.0076 at this resolution
