@@ -64,6 +64,6 @@ def test_layered_couette_interface_measures(couette_20):
     assert off["changed_phase"] == 0 and off["misplaced"] == 0
     assert abs(off["interface_offset_dx"]) < 0.01
     assert abs(off["mean_height_drift"]) < 1e-3
-    # with it the zero level drifts (0.036 dx by t = 5 here; 1.5 dx by t = 20 in the
-    # benchmark at nx = 40, an open defect): the measure sees it
+    # with it the zero level drifts (0.036 dx by t = 5 here; 0.68 / 1.53 dx by t = 20 at
+    # nx = 40 / 80 in the benchmark, an open defect): the measure sees it
     assert np.isfinite(on["interface_offset_dx"]) and on["interface_offset_max_dx"] > 0.01
