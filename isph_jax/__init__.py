@@ -4,29 +4,47 @@ A flow is a :class:`Case` (box, phases, fields, solver options); building it giv
 :class:`Setup` (particles, a chain of stages, a time step) that :func:`simulate`,
 :func:`run_scene`, :func:`scene_function` and the CLI run.  Registered scenes are cases
 too, by name (``run_scene("tgv", nx=50)``).
+
+The names below are imported on first use, so ``import isph_jax`` (and the command
+line's listing and help) do not pay for JAX and jax-md until something needs them.
 """
 __version__ = "0.2.0"
 
-from . import sdf  # noqa: E402
-from .api import build_scene, run_scene  # noqa: E402
-from .case import Box, Case, NoSlip, Phase, Solid, settings, with_settings  # noqa: E402
-from .differentiable import (ensemble, fit, neighbor_overflow, rollout,  # noqa: E402
-                             scene_function, smoothed_phase_volume)
-from .options import (CG, ISPH, Explicit, Implicit, Jacobi, Numerics, Prescribed,  # noqa: E402
-                      TaylorPhi, TwoLevel, Xu)
-from .params import ParameterError  # noqa: E402
-from .run import RunResult, SimulationError, simulate  # noqa: E402
-from .setup import Setup, build  # noqa: E402
-from .stages import Chain, Stage, chain, named_chain, stage  # noqa: E402
-from .state import State  # noqa: E402
+import importlib
 
-__all__ = [
-    "__version__", "sdf",
-    "Case", "Box", "NoSlip", "Phase", "Solid", "settings", "with_settings",
-    "ISPH", "Prescribed", "Xu", "TaylorPhi", "CG", "Jacobi", "TwoLevel", "Explicit",
-    "Implicit", "Numerics",
-    "Setup", "build", "build_scene", "run_scene", "simulate", "RunResult", "SimulationError",
-    "ParameterError", "State", "Stage", "Chain", "chain", "named_chain", "stage",
-    "scene_function", "rollout", "ensemble", "fit", "neighbor_overflow",
-    "smoothed_phase_volume",
-]
+_WHERE = {
+    "sdf": None, "io": None, "plots": None, "scenes": None, "operators": None,
+    "stages": None, "metrics": None, "compilation": None, "checkpoint": None,
+    "build_scene": "api", "run_scene": "api", "resume": "api",
+    "Box": "case", "Case": "case", "NoSlip": "case", "Phase": "case", "Solid": "case",
+    "settings": "case", "with_settings": "case",
+    "ensemble": "differentiable", "fit": "differentiable", "neighbor_overflow": "differentiable",
+    "rollout": "differentiable", "scene_function": "differentiable",
+    "smoothed_phase_volume": "differentiable",
+    "CG": "options", "ISPH": "options", "Explicit": "options", "Implicit": "options",
+    "Jacobi": "options", "Numerics": "options", "Prescribed": "options", "TaylorPhi": "options",
+    "TwoLevel": "options", "Xu": "options",
+    "ParameterError": "params",
+    "RunResult": "run", "SimulationError": "run", "NonFiniteError": "run", "BoundError": "run",
+    "SolverError": "run", "NeighborListError": "run", "RunInterrupted": "run", "simulate": "run",
+    "CheckpointError": "checkpoint",
+    "Setup": "setup", "build": "setup",
+    "Chain": "stages", "Stage": "stages", "chain": "stages", "named_chain": "stages",
+    "stage": "stages",
+    "State": "state",
+}
+
+__all__ = ["__version__", *_WHERE]
+
+
+def __getattr__(name):
+    if name not in _WHERE:
+        raise AttributeError(f"module 'isph_jax' has no attribute {name!r}")
+    mod = importlib.import_module(f".{_WHERE[name] or name}", __name__)
+    value = mod if _WHERE[name] is None else getattr(mod, name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(__all__)

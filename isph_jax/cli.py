@@ -6,7 +6,11 @@
     isph-jax run path/to/case.py[:NAME] [--set PATH=VALUE]   a case of your own
     isph-jax run package.module:NAME ...                     (or importable)
     isph-jax run [TARGET] --config run.toml [--set ...]      settings from a file
-    isph-jax scenes                                           scenes and parameters
+    isph-jax run ... --checkpoint-every N                    checkpoints to resume from
+    isph-jax resume DIR                                      continue a stopped run
+    isph-jax animate DIR [--field phase] [--out movie.gif]   a GIF or MP4 of a run
+    isph-jax scenes                                          scenes and parameters
+    isph-jax run SCENE --help                                one scene's parameters
 
 ``--set`` overrides the file.  A scene takes its flat parameters (``nx=50``,
 ``shift_c=0.02``); a case its setting paths (``solver.shifting.c=0.02``,
@@ -14,26 +18,34 @@
 configuration to ``DIR/config.toml`` (and into ``trajectory.h5`` and ``metrics.json``):
 ``isph-jax run --config DIR/config.toml --out DIR2`` runs it again.
 
-Bad input exits with code 2 and a one-line message naming the parameter and what is
-allowed, before anything is compiled; an unstable run exits with code 1 and names the
-step and the quantity.
+Exit codes: 0 done; 2 bad input (one line naming the parameter and what is allowed,
+before anything is compiled); 1 an unstable run (one line naming the step and the
+quantity; ``DIR/failure.json`` has the rest); 130 / 143 stopped by SIGINT / SIGTERM
+(with a checkpoint: ``isph-jax resume DIR`` continues).  Nothing heavy is imported
+until a run needs it, so listing and help answer at once.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import logging
+import os
 import sys
+
+from . import __version__
+
+
+def _scene_lines(s) -> list[str]:
+    lines = [f"{s.name}: {s.doc}"]
+    for p in s.params:
+        lines.append(f"  {p.name:<19} default {str(p.default):<9} {p.allowed():<28} {p.doc}")
+    return lines
 
 
 def _scenes_text() -> str:
     from .scenes import SCENES
 
-    lines = []
-    for s in SCENES.values():
-        lines.append(f"{s.name}: {s.doc}")
-        for p in s.params:
-            lines.append(f"  {p.name:<19} default {str(p.default):<9} {p.allowed():<28} {p.doc}")
-    return "\n".join(lines)
+    return "\n".join(line for s in SCENES.values() for line in _scene_lines(s))
 
 
 def _resolve(args):
@@ -46,7 +58,7 @@ def _resolve(args):
     from .setup import build
 
     given = load_config(args.config) if args.config else {}
-    target = args.target or given.pop("scene", None) or given.pop("case", None)
+    target = args.target or given.get("scene") or given.get("case")
     given.pop("scene", None)
     given.pop("case", None)
     if target is None:
@@ -56,16 +68,19 @@ def _resolve(args):
     spec = None
     if target not in SCENES and (target.endswith(".py") or ":" in target):
         obj, spec = load_object(target)
-        if isinstance(obj, Scene):
-            target = obj
-        elif not isinstance(obj, Case):
+        if not isinstance(obj, (Scene, Case)):
             raise ParameterError(f"case: {spec} is a {type(obj).__name__}, not a Case")
-        else:
-            target = obj
+        target = obj
+        if isinstance(obj, Case):
             sets = {k: parse_value(v) for k, v in sets.items()}
-    if isinstance(target, Scene):
-        prm = target.resolve({**given, **sets})
-        case, config = target.make_case(prm), {"scene": target.name, **prm}
+    elif target not in SCENES:
+        from .scenes import get_scene
+
+        get_scene(target)  # the error lists the scenes
+    if isinstance(target, Scene) or isinstance(target, str):
+        scene = SCENES[target] if isinstance(target, str) else target
+        prm = scene.resolve({**given, **sets})
+        case, config = scene.make_case(prm), {"scene": scene.name, **prm}
     else:
         case, config = resolve_case(target, {**given, **sets})
     if spec is not None and "case" in config:
@@ -73,40 +88,120 @@ def _resolve(args):
     return build(case, config=config), config
 
 
-def main(argv=None) -> int:
+def _check_out(out):
+    from .params import ParameterError
+
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise ParameterError(f"out: {out} exists and is not a folder")
+
+
+def _logging(args):
+    """The package's own messages on stderr (other libraries' logging is left alone)."""
+    level = logging.WARNING if args.quiet else (logging.DEBUG if args.verbose else logging.INFO)
+    log = logging.getLogger("isph_jax")
+    for old in [h for h in log.handlers if getattr(h, "isph_jax_cli", False)]:
+        log.removeHandler(old)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.isph_jax_cli = True
+    handler.setFormatter(logging.Formatter("isph-jax: %(message)s"))
+    log.addHandler(handler)
+    log.setLevel(level)
+    log.propagate = False
+
+
+def _parser():
     ap = argparse.ArgumentParser(prog="isph-jax", description="Incompressible SPH in JAX")
+    ap.add_argument("--version", action="version", version=f"isph-jax {__version__}")
     sub = ap.add_subparsers(dest="cmd", required=True)
-    r = sub.add_parser("run", help="run a scene or a case of your own")
+    r = sub.add_parser("run", help="run a scene or a case of your own", add_help=False)
     r.add_argument("target", nargs="?", default=None,
                    help="a scene name, path/to/case.py[:NAME] or module:NAME")
+    r.add_argument("-h", "--help", action="store_true", help="this help, or a scene's parameters")
     r.add_argument("--config", default=None, metavar="FILE",
                    help="TOML (or a run's metrics.json) with the settings")
     r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a parameter or setting path (repeatable)")
-    r.add_argument("--out", required=True, help="output folder")
+    r.add_argument("--out", default=None, help="output folder (required to run)")
+    r.add_argument("--checkpoint-every", type=int, default=None, metavar="N",
+                   help="write DIR/checkpoint.h5 every N steps (a multiple of save_every)")
     r.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    for p in (r, sub.add_parser("resume", help="continue a run from its checkpoint")):
+        p.add_argument("--quiet", action="store_true", help="no progress bar, warnings only")
+        p.add_argument("--verbose", action="store_true", help="debug messages")
+    rs = sub.choices["resume"]
+    rs.add_argument("dir", help="the run's output folder")
+    rs.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    rs.add_argument("--checkpoint-every", type=int, default=None, metavar="N")
+    an = sub.add_parser("animate", help="a GIF or MP4 of a run's frames")
+    an.add_argument("dir", help="the run's output folder")
+    an.add_argument("--field", default="phase", help="phase|speed|p|phi|kind")
+    an.add_argument("--out", default=None, help="file (.gif or .mp4; default DIR/FIELD.gif)")
+    an.add_argument("--fps", type=int, default=10)
     sub.add_parser("scenes", help="list scenes with their parameters")
-    args = ap.parse_args(argv)
+    return ap, r
 
+
+def main(argv=None) -> int:
+    ap, run_parser = _parser()
+    args = ap.parse_args(argv)
     if args.cmd == "scenes":
         print(_scenes_text())
         return 0
-
-    from . import api
     from .params import ParameterError
-    from .run import SimulationError
 
+    if args.cmd == "run" and args.help:
+        if args.target is None:
+            run_parser.print_help()
+            return 0
+        from .scenes import SCENES
+
+        if args.target in SCENES:
+            print("\n".join(_scene_lines(SCENES[args.target])))
+            return 0
+        run_parser.print_help()
+        return 0
+    if args.cmd == "animate":
+        from .plots import animate
+
+        try:
+            path = animate(args.dir, field=args.field, path=args.out, fps=args.fps)
+        except (ParameterError, OSError) as err:
+            print(f"isph-jax: error: {err}", file=sys.stderr)
+            return 2
+        print(path)
+        return 0
+    _logging(args)
+    from . import api
+    from .run import RunInterrupted, SimulationError
+
+    out = args.dir if args.cmd == "resume" else args.out
     try:
-        setup, _ = _resolve(args)  # validated (and built) before any compilation
+        if args.cmd == "run":
+            if out is None:
+                raise ParameterError("--out: an output folder is required")
+            _check_out(out)
+            setup, _ = _resolve(args)  # validated (and built) before any compilation
     except ParameterError as err:
         print(f"isph-jax: error: {err}", file=sys.stderr)
         return 2
+    progress = not args.quiet
     try:
-        _, metrics = api.run_scene(setup, out=args.out, progress=not args.quiet,
-                                   figures=not args.no_figures)
+        if args.cmd == "run":
+            _, metrics = api.run_scene(setup, out=out, progress=progress,
+                                       figures=not args.no_figures,
+                                       checkpoint_every=args.checkpoint_every)
+        else:
+            _, metrics = api.resume(out, progress=progress, figures=not args.no_figures,
+                                    checkpoint_every=args.checkpoint_every)
+    except ParameterError as err:
+        print(f"isph-jax: error: {err}", file=sys.stderr)
+        return 2
+    except RunInterrupted as err:
+        print(f"isph-jax: {err}; isph-jax resume {out} continues", file=sys.stderr)
+        return 130 if err.quantity == "sigint" else 143
     except SimulationError as err:
-        print(f"isph-jax: run stopped: {err} (output so far in {args.out})", file=sys.stderr)
+        print(f"isph-jax: run stopped: {err} (output so far in {out}; failure.json has the "
+              "details)", file=sys.stderr)
         return 1
     keys = [k for k in metrics if not isinstance(metrics[k], (dict, list))]
     print(json.dumps({k: metrics[k] for k in keys}, indent=1))

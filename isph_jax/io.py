@@ -1,22 +1,33 @@
-"""HDF5 trajectories through h5py.
+"""Trajectories that survive: one HDF5 file per frame, an index, and XDMF for ParaView.
 
-Layout of ``trajectory.h5``::
+Layout of a run's output folder::
 
-    /           attrs: scene, package version, every scene parameter
-    /kind       (N,) int8, FLUID = 0, WALL = 1
-    /volume     (N,) particle volumes
-    /step       (F,) int64, /t (F,)
-    /x          (F, N, d) positions          /v (F, N, d) velocities
-    /phi        (F, N) Φ (two-phase scenes)  /phase (F, N) int8, 1 where Φ < 0
-    /p          (F, N) pressure (solver scenes)
-    /history/*  per-step series (written when the run ends)
+    frames/particles.h5   /kind (N,) int8 (FLUID = 0, WALL = 1), /volume (N,),
+                          /connectivity (N, 1) (the Polyvertex topology)
+    frames/f0000050.h5    one frame: /x (N, d), /v (N, d), /p (N,), /phi (N,),
+                          /phase (N,) int8 (1 where Φ < 0), /t (1,), /step (1,), and
+                          /history/<name> (the per-step observations since the
+                          previous frame; the first frame holds step 0's)
+    trajectory.h5         the index: attributes (configuration, package version,
+                          ``complete``), /kind, /volume, and virtual datasets that stack
+                          the frames: /x (F, N, d), /v, /p, /phi, /phase, /t (F,),
+                          /step (F,), /history/<name> (steps,)
+    trajectory.xdmf       the same frames for ParaView, VisIt or meshio: a temporal
+                          collection of Polyvertex grids, every field an attribute
 
-Every frame is flushed when written, so a run that stops early leaves a readable file
-holding every frame up to the last good one.
+Every frame file is written under a temporary name, flushed, synced and renamed, and
+the index and the XDMF are rewritten the same way after it: at any moment, a kill
+included, every file in the folder is complete, and a reader (this module, h5py,
+ParaView) can open the run while it is being written, with no file locking between
+them.  ``read_trajectory`` gives the frames back stacked.
 """
 from __future__ import annotations
 
+import glob
 import json
+import os
+import re
+from xml.sax.saxutils import quoteattr
 
 import h5py
 import numpy as np
@@ -24,7 +35,11 @@ import numpy as np
 from . import __version__
 from .state import State
 
-__all__ = ["TrajectoryWriter", "read_trajectory"]
+__all__ = ["TrajectoryWriter", "read_trajectory", "atomic_write", "FRAMES"]
+
+FRAMES = "frames"
+_FRAME_RE = re.compile(r"f(\d{8})\.h5$")
+_FIELDS = ("x", "v", "p", "phi", "phase")
 
 
 def _attr(value):
@@ -33,70 +48,240 @@ def _attr(value):
     return json.dumps(value)
 
 
+def _fsync_dir(path):
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def atomic_write(path, write):
+    """Write a file atomically: ``write(tmp_path)`` writes it under a temporary name in
+    the same folder, which is then synced to disk and renamed over ``path`` (and the
+    folder synced), so ``path`` is always either the old file or the whole new one."""
+    path = os.fspath(path)
+    tmp = f"{path}.tmp{os.getpid()}"
+    try:
+        write(tmp)
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    _fsync_dir(os.path.dirname(os.path.abspath(path)))
+
+
+def frame_steps(out_dir) -> list[int]:
+    """The steps of the complete frame files in a run's folder, in order."""
+    steps = []
+    for p in glob.glob(os.path.join(out_dir, FRAMES, "f*.h5")):
+        m = _FRAME_RE.search(os.path.basename(p))
+        if m:
+            steps.append(int(m.group(1)))
+    return sorted(steps)
+
+
+def _frame_name(step: int) -> str:
+    return f"f{step:08d}.h5"
+
+
 class TrajectoryWriter:
-    """Append frames of a run to an HDF5 file (a context manager)."""
+    """Append frames of a run to ``out_dir`` (see the module docstring; a context
+    manager).  ``attrs``: written on the index (the configuration, the scene...).
+    ``resume_at``: continue a run whose frames up to that step are kept (later ones,
+    written after its last checkpoint, are dropped: the resumed run writes them again)."""
 
-    def __init__(self, path, *, attrs: dict | None = None):
-        self.path = str(path)
-        self._f = h5py.File(self.path, "w")
-        self._f.attrs["isph_jax_version"] = __version__
-        for k, v in (attrs or {}).items():
-            if v is not None:
-                self._f.attrs[k] = _attr(v)
-        self._n = 0
+    def __init__(self, out_dir, *, attrs: dict | None = None, resume_at: int | None = None):
+        self.dir = os.fspath(out_dir)
+        os.makedirs(os.path.join(self.dir, FRAMES), exist_ok=True)
+        self.attrs = {"isph_jax_version": __version__,
+                      **{k: _attr(v) for k, v in (attrs or {}).items() if v is not None}}
+        self.frames: dict[int, dict] = {}  # step -> {"t": time, "rows": {name: count}}
+        self.meta: dict | None = None  # shapes and dtypes of the frame datasets
+        if resume_at is None:  # a new run in this folder: no frame of an earlier one stays
+            for s in frame_steps(self.dir):
+                os.remove(os.path.join(self.dir, FRAMES, _frame_name(s)))
+            for name in ("particles.h5",):
+                if os.path.exists(os.path.join(self.dir, FRAMES, name)):
+                    os.remove(os.path.join(self.dir, FRAMES, name))
+        else:
+            for s in frame_steps(self.dir):
+                path = os.path.join(self.dir, FRAMES, _frame_name(s))
+                if s <= resume_at:
+                    self.frames[s] = self._info_of(path)
+                    if self.meta is None:
+                        self.meta = self._meta_of(path)
+                else:
+                    os.remove(path)
 
-    def _append(self, name, value):
-        value = np.asarray(value)
-        if name not in self._f:
-            self._f.create_dataset(
-                name, shape=(0,) + value.shape, maxshape=(None,) + value.shape,
-                dtype=value.dtype, chunks=(1,) + value.shape,
-            )
-        ds = self._f[name]
-        ds.resize(self._n + 1, axis=0)
-        ds[self._n] = value
+    @property
+    def index_path(self) -> str:
+        return os.path.join(self.dir, "trajectory.h5")
 
-    def write_frame(self, state: State):
-        """Append the state's positions, velocities, Φ/phase and pressure."""
-        if self._n == 0:
-            self._f["kind"] = np.asarray(state.kind, np.int8)
-            self._f["volume"] = np.asarray(state.volume)
-        self._append("step", np.int64(state.step))
-        self._append("t", np.float64(state.t))
-        self._append("x", state.x)
-        self._append("v", state.v)
-        if state.phi is not None:
-            self._append("phi", state.phi)
-            self._append("phase", (np.asarray(state.phi) < 0).astype(np.int8))
-        if state.p is not None:
-            self._append("p", state.p)
-        self._n += 1
-        self._f.flush()
+    @property
+    def steps(self) -> list[int]:
+        return sorted(self.frames)
 
-    def write_history(self, history: dict):
-        g = self._f.require_group("history")
-        for k, v in history.items():
-            if k in g:
-                del g[k]
-            g[k] = np.asarray(v)
-        self._f.flush()
+    @staticmethod
+    def _info_of(path) -> dict:
+        with h5py.File(path, "r") as f:
+            return {"t": float(f["t"][0]), "rows": {k: f["history"][k].shape[0]
+                                                    for k in f.get("history", {})}}
 
-    def close(self):
-        if self._f.id.valid:
-            self._f.close()
+    @staticmethod
+    def _meta_of(path) -> dict:
+        meta = {}
+        with h5py.File(path, "r") as f:
+            for k in (*_FIELDS, "t", "step"):
+                if k in f:
+                    meta[k] = (f[k].shape, f[k].dtype)
+            meta["history"] = {k: f["history"][k].dtype for k in f.get("history", {})}
+        return meta
+
+    def write_frame(self, state: State, rows: dict | None = None):
+        """One frame: the state's fields, and ``rows`` (the per-step observations since
+        the previous frame, 1-D arrays), then the index and the XDMF again."""
+        step = int(state.step)
+        particles = os.path.join(self.dir, FRAMES, "particles.h5")
+        if not os.path.exists(particles):
+            def write_particles(tmp):
+                with h5py.File(tmp, "w") as f:
+                    f["kind"] = np.asarray(state.kind, np.int8)
+                    f["volume"] = np.asarray(state.volume)
+                    # the Polyvertex topology, explicit (some readers want it)
+                    f["connectivity"] = np.arange(state.n, dtype=np.int64)[:, None]
+            atomic_write(particles, write_particles)
+        fields = {"x": state.x, "v": state.v, "p": state.p, "phi": state.phi}
+
+        def write(tmp):
+            with h5py.File(tmp, "w") as f:
+                for k, val in fields.items():
+                    if val is not None:
+                        f[k] = np.asarray(val)
+                if state.phi is not None:
+                    f["phase"] = (np.asarray(state.phi) < 0).astype(np.int8)
+                f["t"] = np.asarray([float(state.t)], np.float64)
+                f["step"] = np.asarray([step], np.int64)
+                g = f.create_group("history")
+                for k, val in (rows or {}).items():
+                    g[k] = np.atleast_1d(np.asarray(val))
+                f.attrs["step"] = step
+
+        path = os.path.join(self.dir, FRAMES, _frame_name(step))
+        atomic_write(path, write)
+        if self.meta is None:
+            self.meta = self._meta_of(path)
+        self.frames = {s: v for s, v in self.frames.items() if s < step}
+        self.frames[step] = {"t": float(state.t), "rows": {
+            k: int(np.atleast_1d(np.asarray(v)).shape[0]) for k, v in (rows or {}).items()}}
+        self._write_index(complete=False)
+
+    def _write_index(self, *, complete: bool):
+        steps, meta = self.steps, self.meta
+        if meta is None:
+            return
+        names = [f"{FRAMES}/{_frame_name(s)}" for s in steps]
+        n_frames = len(steps)
+        rows = [self.frames[s]["rows"] for s in steps]
+
+        def write(tmp):
+            with h5py.File(tmp, "w", libver="latest") as f:
+                for k, v in self.attrs.items():
+                    f.attrs[k] = v
+                f.attrs["complete"] = bool(complete)
+                f.attrs["frames"] = n_frames
+                with h5py.File(os.path.join(self.dir, FRAMES, "particles.h5"), "r") as pf:
+                    f["kind"] = pf["kind"][()]
+                    f["volume"] = pf["volume"][()]
+                for k in (*_FIELDS, "t", "step"):
+                    if k not in meta:
+                        continue
+                    shape, dtype = meta[k]
+                    one = shape[1:] if k in ("t", "step") else shape
+                    lay = h5py.VirtualLayout(shape=(n_frames, *one), dtype=dtype)
+                    for i, name in enumerate(names):
+                        src = h5py.VirtualSource(name, k, shape=shape)
+                        lay[i] = src[0] if k in ("t", "step") else src
+                    f.create_virtual_dataset(k, lay)
+                hist = f.create_group("history")
+                for k, dtype in meta["history"].items():
+                    counts = [r.get(k, 0) for r in rows]
+                    lay = h5py.VirtualLayout(shape=(sum(counts),), dtype=dtype)
+                    at = 0
+                    for name, c in zip(names, counts):
+                        if c:
+                            lay[at:at + c] = h5py.VirtualSource(name, f"history/{k}", shape=(c,))
+                        at += c
+                    hist.create_virtual_dataset(k, lay)
+
+        atomic_write(self.index_path, write)
+        xdmf = self._xdmf(names, [self.frames[s]["t"] for s in steps])
+
+        def write_xdmf(tmp):
+            with open(tmp, "w") as f:
+                f.write(xdmf)
+
+        atomic_write(os.path.join(self.dir, "trajectory.xdmf"), write_xdmf)
+
+    def _xdmf(self, names, times) -> str:
+        """XDMF 3 for the frames: a temporal collection of Polyvertex grids."""
+        meta = self.meta
+        n, d = meta["x"][0]
+
+        def item(src, shape, dtype):
+            kind = "Int" if np.issubdtype(dtype, np.integer) else "Float"
+            dims = " ".join(str(s) for s in shape)
+            return (f'<DataItem Dimensions="{dims}" NumberType="{kind}" '
+                    f'Precision="{np.dtype(dtype).itemsize}" Format="HDF">{src}</DataItem>')
+
+        attrs = [("velocity", "v", "Vector"), ("pressure", "p", "Scalar"),
+                 ("phi", "phi", "Scalar"), ("phase", "phase", "Scalar")]
+        out = ['<?xml version="1.0" ?>', '<Xdmf Version="3.0">', "<Domain>",
+               '<Grid Name="particles" GridType="Collection" CollectionType="Temporal">']
+        for name, t in zip(names, times):
+            out += [f'<Grid Name={quoteattr(name)} GridType="Uniform">',
+                    f'<Time Value="{t!r}"/>',
+                    f'<Topology TopologyType="Polyvertex" NumberOfElements="{n}" '
+                    'NodesPerElement="1">',
+                    item(f"{FRAMES}/particles.h5:/connectivity", (n, 1), np.int64),
+                    "</Topology>",
+                    f'<Geometry GeometryType="{"XY" if d == 2 else "XYZ"}">',
+                    item(f"{name}:/x", (n, d), meta["x"][1]), "</Geometry>"]
+            for label, key, kind in attrs:
+                if key in meta:
+                    shape, dtype = meta[key]
+                    out += [f'<Attribute Name="{label}" AttributeType="{kind}" Center="Node">',
+                            item(f"{name}:/{key}", shape, dtype), "</Attribute>"]
+            out += ['<Attribute Name="kind" AttributeType="Scalar" Center="Node">',
+                    item(f"{FRAMES}/particles.h5:/kind", (n,), np.int8), "</Attribute>",
+                    "</Grid>"]
+        out += ["</Grid>", "</Domain>", "</Xdmf>", ""]
+        return "\n".join(out)
+
+    def close(self, *, complete: bool = False):
+        """Finish: the index marks the run complete (or not: stopped, failed)."""
+        self._write_index(complete=complete)
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
-        self.close()
+        self.close(complete=exc[0] is None)
 
 
 def read_trajectory(path) -> dict:
-    """Read a trajectory back: a dict of numpy arrays plus ``"attrs"`` and
-    ``"history"`` (dicts)."""
+    """Read a run back (its folder or its ``trajectory.h5``): a dict of numpy arrays
+    (frames stacked) plus ``"attrs"`` and ``"history"`` (dicts).  Works while the run
+    is still writing, and on a run that was killed: it holds every complete frame."""
+    path = os.fspath(path)
+    index = os.path.join(path, "trajectory.h5") if os.path.isdir(path) else path
     out = {}
-    with h5py.File(path, "r") as f:
+    with h5py.File(index, "r") as f:
         out["attrs"] = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()}
         for k, v in f.items():
             if isinstance(v, h5py.Dataset):

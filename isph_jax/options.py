@@ -22,9 +22,8 @@ float setting can.
 from __future__ import annotations
 
 import dataclasses
+import sys
 from typing import Any, Callable
-
-import jax
 
 from .params import Param, ParameterError
 
@@ -36,7 +35,12 @@ DTYPES = ("float32", "float64")
 
 
 def is_traced(value) -> bool:
-    """True for a JAX tracer (a value traced by ``jax.grad`` or ``jax.jit``)."""
+    """True for a JAX tracer (a value traced by ``jax.grad`` or ``jax.jit``).  Nothing
+    is traced before JAX is imported, so this does not import it."""
+    if "jax" not in sys.modules:
+        return False
+    import jax
+
     return any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(value))
 
 

@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from .metrics import accumulated_volume_error
 
 
 def _subplots(*grid, figsize):
@@ -92,6 +91,8 @@ def interface_zoom(frame, *, curve, fluid, point, dx, path, title="", width=None
 
 def volume_history(volume1, *, dt, t_reverse, path, title=""):
     """V_n(t) (Fig. 7 left) and E_V(t) (5.6, Fig. 7 right) from the per-step volume."""
+    from .metrics import accumulated_volume_error
+
     vol = np.asarray(volume1, np.float64)
     vn = vol / vol[0]
     t = np.arange(vn.size) * dt
@@ -196,4 +197,62 @@ def couette_profile(y, u, u_exact, offset, *, dt, dx, path, title=""):
     b.set_ylabel("zero level of Φ above y = 0.5 [dx]")
     fig.suptitle(title, fontsize=9)
     fig.savefig(path, dpi=150)
+    return path
+
+
+ANIMATE_FIELDS = ("phase", "speed", "p", "phi", "kind")
+
+
+def animate(run_dir, *, field: str = "phase", path=None, fps: int = 10, size: float = 4.0):
+    """An MP4 or GIF of a run's frames (``run_dir``: a run's folder), particles coloured
+    by ``field`` (``phase``, ``speed``, ``p``, ``phi`` or ``kind``), written with
+    matplotlib's writers: ``.gif`` with Pillow, ``.mp4`` with ffmpeg (which must be
+    installed).  Returns the path."""
+    import os
+
+    from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
+
+    from .io import read_trajectory
+    from .params import ParameterError
+
+    if field not in ANIMATE_FIELDS:
+        raise ParameterError(f"field: must be one of {'|'.join(ANIMATE_FIELDS)}, got {field!r}")
+    tr = read_trajectory(run_dir)
+    path = os.path.join(run_dir, f"{field}.gif") if path is None else os.fspath(path)
+    if not path.endswith((".gif", ".mp4")):
+        raise ParameterError(f"out: must end in .gif or .mp4, got {path!r}")
+    if field in ("p", "phi", "phase") and field not in tr:
+        raise ParameterError(f"field: this run has no {field}")
+    x, kind = tr["x"], tr["kind"]
+
+    def values(k):
+        if field == "speed":
+            return np.linalg.norm(tr["v"][k], axis=1)
+        if field == "kind":
+            return kind.astype(float)
+        return tr[field][k].astype(float)
+
+    allv = np.concatenate([values(k) for k in range(len(x))])
+    lo, hi = np.nanmin(allv), np.nanmax(allv)
+    fig, ax = _subplots(figsize=(size * 1.15, size))
+    n_fluid = int(np.sum(kind == 0))
+    dot = max(0.3, 2.0e4 / max(n_fluid, 1) * 0.25)
+    sc = ax.scatter(x[0][:, 0], x[0][:, 1], c=values(0), s=dot, cmap="viridis", vmin=lo,
+                    vmax=hi if hi > lo else lo + 1, linewidths=0)
+    fig.colorbar(sc, ax=ax, label=field)
+    pad = 0.02 * float(np.ptp(x[0][:, 0]))
+    ax.set_xlim(x[..., 0].min() - pad, x[..., 0].max() + pad)
+    ax.set_ylim(x[..., 1].min() - pad, x[..., 1].max() + pad)
+    ax.set_aspect("equal")
+    title = ax.set_title("")
+
+    def update(k):
+        sc.set_offsets(x[k][:, :2])
+        sc.set_array(values(k))
+        title.set_text(f"{tr['attrs'].get('scene', '')}  t = {tr['t'][k]:.4g}")
+        return sc, title
+
+    anim = FuncAnimation(fig, update, frames=len(x), blit=False)
+    writer = PillowWriter(fps=fps) if path.endswith(".gif") else FFMpegWriter(fps=fps)
+    anim.save(path, writer=writer, dpi=100)
     return path

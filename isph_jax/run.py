@@ -19,6 +19,8 @@ scalars``) and the stages' (``Chain.observe``: CG iterations, neighbour rebuilds
 from __future__ import annotations
 
 import dataclasses
+import signal
+import threading
 import time
 from typing import Callable
 
@@ -32,19 +34,55 @@ from .neighbors import Neighbors
 from .stages.chain import Chain, Stage, chain
 from .state import State
 
-__all__ = ["simulate", "RunResult", "SimulationError"]
+__all__ = ["simulate", "RunResult", "SimulationError", "NonFiniteError", "BoundError",
+           "SolverError", "NeighborListError", "RunInterrupted"]
 
 _CHECKED = ("x", "v", "phi", "p")
 
 
 class SimulationError(RuntimeError):
-    """A run went unstable.  ``step``: the first bad step; ``quantity``: what failed."""
+    """A run went unstable or was stopped.  ``step``: the first bad step; ``quantity``:
+    what failed; ``value``: its value there (or None); ``state`` / ``carry``: the last
+    good state and the stages' carries (the start of the chunk that failed);
+    ``particles``: indices of the particles involved (may be empty); ``positions``: their
+    positions at the bad step (or the last good one); ``time``: the bad step's time.
+    Subclasses name the cause: :class:`NonFiniteError`, :class:`BoundError`,
+    :class:`SolverError`, :class:`NeighborListError`, :class:`RunInterrupted`."""
 
-    def __init__(self, message: str, *, step: int, quantity: str, state: State | None = None):
+    def __init__(self, message: str, *, step: int, quantity: str, state: State | None = None,
+                 carry=None, value=None, particles=(), positions=(), time=None):
         super().__init__(message)
         self.step = step
         self.quantity = quantity
         self.state = state
+        self.carry = carry
+        self.value = value
+        self.particles = [int(i) for i in particles]
+        self.positions = np.asarray(positions, np.float64).tolist()
+        self.time = time
+
+
+class NonFiniteError(SimulationError):
+    """A field (positions, velocities, pressure, Φ) became NaN or infinite."""
+
+
+class BoundError(SimulationError):
+    """A case's bound (an ``ok_<quantity>`` observation, e.g. the fluid speed) failed."""
+
+
+class SolverError(SimulationError):
+    """A linear solve failed: its residual stayed far above the tolerance."""
+
+
+class NeighborListError(SimulationError):
+    """The neighbour list overflowed and could not be grown (repeatedly, or no memory)."""
+
+
+class RunInterrupted(SimulationError):
+    """The run was stopped by SIGINT or SIGTERM after finishing its current chunk."""
+
+
+_CAUSES = {"cg_residual": SolverError}
 
 
 @dataclasses.dataclass
@@ -94,6 +132,96 @@ def as_chain(step) -> Chain:
     raise TypeError(f"step: must be a Chain, a Stage or a function, got {step!r}")
 
 
+def _chunk_with_room(get, state, carries, length, neighbors, max_reallocations, fail):
+    """Run one chunk; on a neighbour overflow grow the list (room for the worst
+    configuration seen) and re-run the chunk from its start.  Returns the new state and
+    carries, the observations, the run time, and (reallocations, start state)."""
+    tries, wall = 0, 0.0
+    while True:
+        fn = get(length, (state, carries))
+        t0 = time.perf_counter()
+        (new_state, new_carries), obs = fn((state, carries))
+        jax.block_until_ready(new_state)
+        wall += time.perf_counter() - t0
+        if new_state.nbrs is None or not bool(new_state.nbrs.did_buffer_overflow):
+            return new_state, new_carries, obs, wall, (tries, state)
+        tries += 1
+        first, last = int(state.step) + 1, int(state.step) + length
+        if tries > max_reallocations:
+            fail(NeighborListError,
+                 f"neighbour list overflow at step {first}...{last} persists after "
+                 f"{max_reallocations} reallocations (capacity {state.nbrs.max_occupancy})",
+                 at_step=first, quantity="neighbor_list", value=state.nbrs.max_occupancy)
+        try:
+            nbrs = neighbors.grow(new_state.nbrs, state.x, new_state.x)
+        except (MemoryError, RuntimeError) as err:  # XLA reports no memory as a RuntimeError
+            fail(NeighborListError,
+                 f"neighbour list overflow at step {first}...{last}: growing it beyond "
+                 f"{state.nbrs.max_occupancy} slots failed ({type(err).__name__}: "
+                 f"{str(err).splitlines()[0][:200]})",
+                 at_step=first, quantity="neighbor_list", value=state.nbrs.max_occupancy)
+        state = state.replace(nbrs=nbrs)
+
+
+def _check(obs, state, carries, length, get, fail, fluid):
+    """Raise the first failure in a chunk's observations: a non-finite field, then a
+    failed ``ok_`` guard, whichever came first; the chunk is re-run from ``state`` to the
+    bad step to find the particles involved."""
+    bad = {}
+    for key, flags in obs.items():
+        for prefix, what in (("finite_", "non-finite {}"), ("ok_", "{} out of bounds")):
+            if key.startswith(prefix) and not np.all(flags):
+                bad[key[len(prefix):]] = (int(np.argmin(flags)), what, prefix)
+    if not bad:
+        return
+    name = min(bad, key=lambda k: bad[k][0])  # the quantity that went bad first
+    first_bad, what, prefix = bad[name]
+    bad_step = int(state.step) + first_bad + 1
+    value = float(np.asarray(obs[name])[first_bad]) if name in obs else None
+    detail = "" if value is None else f" (value {value:.3g})"
+    (bad_state, _), _ = get(first_bad + 1, (state, carries))((state, carries))
+    cls = NonFiniteError if prefix == "finite_" else _CAUSES.get(name, BoundError)
+    fail(cls, f"{what.format(name)} at step {bad_step}{detail}; last good frame: step "
+         f"{int(state.step)}, t = {float(state.t):.6g}", at_step=bad_step, quantity=name,
+         value=value, particles=_involved(name, bad_state, fluid), bad=bad_state)
+
+
+class _Signals:
+    """SIGINT / SIGTERM turned into a flag the host loop reads between chunks (only in
+    the main thread; a second signal of the same kind acts at once)."""
+
+    def __init__(self, active: bool):
+        self.active = active and threading.current_thread() is threading.main_thread()
+        self.caught = None
+        self._old = {}
+
+    def _handler(self, signum, frame):
+        self.caught = signal.Signals(signum).name
+        signal.signal(signum, self._old.get(signum, signal.SIG_DFL))
+
+    def __enter__(self):
+        if self.active:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+def _involved(quantity: str, bad: State, fluid) -> np.ndarray:
+    """The particles a failure is about, at the bad step (at most 20)."""
+    if quantity in _CHECKED and getattr(bad, quantity) is not None:
+        val = np.asarray(getattr(bad, quantity))
+        flags = ~np.isfinite(val.reshape(val.shape[0], -1)).all(axis=1)
+        return np.flatnonzero(flags)[:20]
+    if quantity == "umax":
+        sp = np.linalg.norm(np.asarray(bad.v), axis=1) * np.asarray(fluid)
+        return np.argsort(sp)[::-1][:5]
+    return np.zeros(0, int)
+
+
 def simulate(
     state,
     step: Chain | Callable[[State], State] | None = None,
@@ -102,10 +230,15 @@ def simulate(
     neighbors: Neighbors | None = None,
     observe: Callable[[State], dict] | None = None,
     save_every: int | None = None,
-    on_frame: Callable[[State], None] | None = None,
+    on_frame: Callable | None = None,
     progress: bool = False,
     max_reallocations: int = 8,
     until: Callable[[dict], bool] | None = None,
+    carry: dict | None = None,
+    history: dict | None = None,
+    checkpoint_every: int | None = None,
+    on_checkpoint: Callable | None = None,
+    catch_signals: bool = False,
 ) -> RunResult:
     """Run ``n_steps`` of ``step`` in jit-compiled scanned chunks of ``save_every``.
 
@@ -115,10 +248,23 @@ def simulate(
     keywords given override them.  ``simulate(state, step, n_steps=...)`` is the same
     runner on a state and a chain of your own.
 
-    ``on_frame(state)`` is called for the initial state and after every chunk;
-    ``until(history)`` (host, the per-step history so far) ends the run early when true.  Raises
-    :class:`SimulationError` on non-finite values or on an overflow that persists after
-    ``max_reallocations`` reallocations; frames already handed out stay valid.
+    ``on_frame(state, rows)`` is called for the initial state and after every chunk,
+    with the per-step observations since the previous call (``rows``: name -> 1-D array);
+    ``until(history)`` (host, the per-step history so far) ends the run early when true.
+
+    Continuing a run: ``carry`` (the stages' carries, default ``step.init(state)``) and
+    ``history`` (the per-step history up to ``state``; then ``on_frame`` is not called
+    for the starting state, whose frame exists).  ``checkpoint_every = k``: after every
+    chunk that ends on a multiple of k steps, ``on_checkpoint(state, carry, info)``
+    (``info``: the history so far, wall and compile seconds, reallocations).
+    ``catch_signals``: SIGINT and SIGTERM end the run after the chunk under way, with a
+    checkpoint (if ``on_checkpoint``) and :class:`RunInterrupted`.
+
+    Raises a :class:`SimulationError` subclass on non-finite values, a failed bound or
+    solve, or an overflow that persists after ``max_reallocations`` reallocations; the
+    error carries the last good state and carries and the particles involved (the
+    chunk is re-run from its start to the bad step to find them); frames already handed
+    out stay valid.
     """
     if not isinstance(state, State):
         from .setup import as_setup
@@ -160,72 +306,62 @@ def simulate(
             compile_s += time.perf_counter() - t0
         return compiled[key]
 
-    carries = step.init(state)
-    first = jax.device_get(compilation.jit(
-        lambda s, c: _observe_all(observe, step, s, c))(state, carries))
-    hist = {k: [np.asarray(v)[None]] for k, v in first.items()}
-    if on_frame is not None:
-        on_frame(state)
+    carries = step.init(state) if carry is None else carry
+    if history is None:
+        first = jax.device_get(compilation.jit(
+            lambda s, c: _observe_all(observe, step, s, c))(state, carries))
+        hist = {k: [np.asarray(v)[None]] for k, v in first.items()}
+        if on_frame is not None:
+            on_frame(state, {k: v[0] for k, v in hist.items()})
+    else:
+        hist = {k: [np.asarray(v)] for k, v in history.items()}
+    fluid = np.asarray(state.fluid)
+
+    def fail(cls, message, *, at_step, quantity, value=None, particles=(), bad=None):
+        src = state if bad is None else bad
+        idx = np.asarray(particles, int)
+        raise cls(message, step=at_step, quantity=quantity, state=state, carry=carries,
+                  value=value, particles=idx, positions=np.asarray(src.x)[idx],
+                  time=float(src.t))
 
     wall_s = 0.0
     reallocations = 0
     done = 0
+    signals = _Signals(catch_signals)
     bar = tqdm(total=n_steps, disable=not progress, unit="step", leave=False)
     try:
-        while done < n_steps:
-            length = min(save_every, n_steps - done)
-            tries = 0
-            while True:
-                fn = get(length, (state, carries))
-                t0 = time.perf_counter()
-                (new_state, new_carries), obs = fn((state, carries))
-                jax.block_until_ready(new_state)
-                wall_s += time.perf_counter() - t0
-                if new_state.nbrs is None or not bool(new_state.nbrs.did_buffer_overflow):
+        with signals:
+            while done < n_steps:
+                length = min(save_every, n_steps - done)
+                new_state, new_carries, obs, t_run, grown = _chunk_with_room(
+                    get, state, carries, length, neighbors, max_reallocations, fail)
+                wall_s += t_run
+                reallocations += grown[0]
+                state = grown[1]  # the start state, with the grown list if it grew
+                obs = jax.device_get(obs)
+                _check(obs, state, carries, length, get, fail, fluid)
+                rows = {k: np.asarray(v) for k, v in obs.items()}
+                for k, v in rows.items():
+                    hist[k].append(v)
+                state, carries = new_state, new_carries
+                done += length
+                bar.update(length)
+                if on_frame is not None:
+                    on_frame(state, rows)
+                info = None
+                if on_checkpoint is not None and (signals.caught or (
+                        checkpoint_every and int(state.step) % checkpoint_every == 0)):
+                    info = {"history": {k: np.concatenate(v) for k, v in hist.items()},
+                            "wall_s": wall_s, "compile_s": compile_s,
+                            "reallocations": reallocations}
+                    on_checkpoint(state, carries, info)
+                if signals.caught:
+                    fail(RunInterrupted, f"stopped by {signals.caught} after step "
+                         f"{int(state.step)} (t = {float(state.t):.6g})"
+                         + ("; a checkpoint was written" if info is not None else ""),
+                         at_step=int(state.step), quantity=signals.caught.lower(), bad=state)
+                if until is not None and until({k: np.concatenate(v) for k, v in hist.items()}):
                     break
-                tries += 1
-                if tries > max_reallocations:
-                    raise SimulationError(
-                        f"neighbour list overflow at step {int(state.step) + 1}..."
-                        f"{int(state.step) + length} persists after {max_reallocations} "
-                        f"reallocations (capacity {state.nbrs.max_occupancy})",
-                        step=int(state.step) + 1,
-                        quantity="neighbor_list",
-                        state=state,
-                    )
-                # room for the worst configuration seen; the chunk re-runs from its start
-                nbrs = neighbors.grow(new_state.nbrs, state.x, new_state.x)
-                state = state.replace(nbrs=nbrs)
-                reallocations += 1
-            obs = jax.device_get(obs)
-            bad = {}
-            for key, flags in obs.items():
-                for prefix, what in (("finite_", "non-finite {}"), ("ok_", "{} out of bounds")):
-                    if key.startswith(prefix) and not np.all(flags):
-                        bad[key[len(prefix):]] = (int(np.argmin(flags)), what)
-            if bad:
-                name = min(bad, key=lambda k: bad[k][0])  # the quantity that went bad first
-                first_bad, what = bad[name]
-                bad_step = int(state.step) + first_bad + 1
-                detail = ""
-                if name in obs:
-                    detail = f" (value {float(np.asarray(obs[name])[first_bad]):.3g})"
-                raise SimulationError(
-                    f"{what.format(name)} at step {bad_step}{detail}; last good frame: step "
-                    f"{int(state.step)}, t = {float(state.t):.6g}",
-                    step=bad_step,
-                    quantity=name,
-                    state=state,
-                )
-            for k, v in obs.items():
-                hist[k].append(np.asarray(v))
-            state, carries = new_state, new_carries
-            done += length
-            bar.update(length)
-            if on_frame is not None:
-                on_frame(state)
-            if until is not None and until({k: np.concatenate(v) for k, v in hist.items()}):
-                break
     finally:
         bar.close()
     history = {k: np.concatenate(v) for k, v in hist.items()}

@@ -2,6 +2,8 @@
 negative inside (the paper's (5.2) for a circle).  Pure jnp, so they can be traced and
 differentiated (a solid's normal is ``grad f``).
 
+JAX is imported when a function is first evaluated, not when it is made.
+
 Combinations (:func:`union`, :func:`intersection`, :func:`difference`, :func:`complement`)
 are the usual min/max rules: exact outside the region for a union, a bound elsewhere
 near corners, and always a correct sign, which is what a phase needs; the Φ
@@ -10,8 +12,6 @@ correction (5.3) only uses Φ near its zero level.
 from __future__ import annotations
 
 from typing import Callable, Sequence
-
-import jax.numpy as jnp
 
 __all__ = ["circle", "rectangle", "half_plane", "union", "intersection", "difference",
            "complement", "periodic_offset"]
@@ -22,6 +22,8 @@ SDF = Callable
 def periodic_offset(x, center, period):
     """``x - center`` (N, d), wrapped to the minimum image where ``period`` (d,) is given
     (None entries: not periodic); the arithmetic of jax-md's periodic displacement."""
+    import jax.numpy as jnp
+
     d = x - jnp.asarray(center, dtype=x.dtype)
     if period is None:
         return d
@@ -35,6 +37,8 @@ def circle(center: Sequence[float], radius: float, *, period=None) -> SDF:
     axis (None for a walled one) for the minimum-image distance in a periodic box."""
 
     def f(x):
+        import jax.numpy as jnp
+
         d = periodic_offset(x, center, period)
         return jnp.sqrt(jnp.sum(d * d, axis=-1)) - radius
 
@@ -45,6 +49,8 @@ def rectangle(lo: Sequence[float], hi: Sequence[float]) -> SDF:
     """The exact signed distance to the box ``[lo, hi]`` (a rectangle in 2D)."""
 
     def f(x):
+        import jax.numpy as jnp
+
         lo_, hi_ = jnp.asarray(lo, x.dtype), jnp.asarray(hi, x.dtype)
         c, half = 0.5 * (lo_ + hi_), 0.5 * (hi_ - lo_)
         q = jnp.abs(x - c) - half
@@ -60,6 +66,8 @@ def half_plane(point: Sequence[float], normal: Sequence[float]) -> SDF:
     the unit square: ``half_plane((0, 0.5), (0, -1))``."""
 
     def f(x):
+        import jax.numpy as jnp
+
         n = jnp.asarray(normal, x.dtype)
         return (x - jnp.asarray(point, x.dtype)) @ (n / jnp.linalg.norm(n))
 
@@ -68,12 +76,20 @@ def half_plane(point: Sequence[float], normal: Sequence[float]) -> SDF:
 
 def union(*fs: SDF) -> SDF:
     """Inside any of them: ``min_k f_k``."""
-    return lambda x: jnp.min(jnp.stack([f(x) for f in fs]), axis=0)
+    def f(x):
+        import jax.numpy as jnp
+
+        return jnp.min(jnp.stack([g(x) for g in fs]), axis=0)
+    return f
 
 
 def intersection(*fs: SDF) -> SDF:
     """Inside all of them: ``max_k f_k``."""
-    return lambda x: jnp.max(jnp.stack([f(x) for f in fs]), axis=0)
+    def f(x):
+        import jax.numpy as jnp
+
+        return jnp.max(jnp.stack([g(x) for g in fs]), axis=0)
+    return f
 
 
 def complement(f: SDF) -> SDF:
@@ -83,4 +99,8 @@ def complement(f: SDF) -> SDF:
 
 def difference(a: SDF, b: SDF) -> SDF:
     """Inside ``a`` and outside ``b``: ``max(f_a, -f_b)``."""
-    return lambda x: jnp.maximum(a(x), -b(x))
+    def f(x):
+        import jax.numpy as jnp
+
+        return jnp.maximum(a(x), -b(x))
+    return f

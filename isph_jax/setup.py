@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from typing import Any, Callable
 
 import jax
@@ -176,6 +177,58 @@ class _Layout:
     kernel: Kernel
     neighbors: Neighbors
     dtype: Any
+
+
+MAX_STEPS = 10**7  # a run asking for more is refused (a time step far too small)
+BYTES_PER_SLOT = 16 * 8  # memory a step keeps per neighbour slot, in float64 (see memory_estimate)
+
+
+def memory_estimate(n: int, *, support: float, skin: float, dx: float, dim: int,
+                    capacity: float, itemsize: int) -> tuple[float, int]:
+    """Bytes a run's step keeps, and the neighbour slots per particle it will have:
+    ``n x slots x 16`` numbers of ``itemsize`` bytes.  The pair geometry alone is 8 numbers
+    a slot (index, mask, 2 displacements, distance, kernel value, 2 gradient components)
+    and the solves and the scan keep about as much again; measured: 965 MB of XLA
+    buffers for a 20-step chunk of the 160,000-particle tgv with 58 slots (104 bytes a
+    slot in float64; benchmarks/scaling.py)."""
+    r = (support + skin) / dx
+    per = (math.pi * r**2 if dim == 2 else 4.0 / 3.0 * math.pi * r**3)
+    slots = int(math.ceil(per * capacity))
+    return float(n) * slots * 16 * itemsize, slots
+
+
+def _size(b: float) -> str:
+    return f"{b / 2**30:.1f} GiB" if b >= 2**30 else f"{b / 2**20:.0f} MiB"
+
+
+def _machine_memory() -> int | None:
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _check_sizes(case: Case, kernel: Kernel, n: int):
+    """Contradictions a case can hold that no single setting shows: a kernel wider than
+    the box, a run of too many steps, more memory than the machine has."""
+    box, num = case.box, case.numerics
+    short = min(h - l for l, h in zip(box.lo, box.hi))
+    reach = kernel.support + num.skin * case.dx
+    if reach >= 0.5 * short:
+        raise ParameterError(
+            f"h_factor (Numerics.h_factor = {num.h_factor:g}): the kernel support plus the "
+            f"skin ({reach:.3g}) must be under half the box's shortest side ({short:g} / 2); "
+            "lower h_factor or skin, or refine dx (nx)")
+    itemsize = 8 if num.dtype == "float64" else 4
+    need, slots = memory_estimate(n, support=kernel.support, skin=num.skin * case.dx,
+                                  dx=case.dx, dim=box.dim, capacity=num.neighbor_capacity,
+                                  itemsize=itemsize)
+    have = _machine_memory()
+    if have is not None and need > 0.8 * have:
+        raise ParameterError(
+            f"memory: the run needs about {_size(need)} ({n} particles x {slots} "
+            f"neighbour slots x 16 numbers of {itemsize} bytes) and this machine has "
+            f"{_size(have)}; coarsen dx (nx) or use float32")
 
 
 def _layout(case: Case) -> _Layout:
@@ -360,16 +413,24 @@ def _chain(case: Case, lay: _Layout, *, dt: float, motion, coarse, consts) -> Ch
                       w0=consts[0], n0=consts[1], materials=materials)
 
 
+def _steps(case: Case, t_end: float, dt: float, rounding) -> int:
+    n = t_end / dt
+    if not n < MAX_STEPS:
+        raise ParameterError(f"dt: t_end = {t_end:g} at dt = {dt:.3g} would take {n:.3g} steps "
+                             f"(at most {MAX_STEPS:g}); give a larger dt or a shorter run")
+    return max(1, int(rounding(n)))
+
+
 def _time_step(case: Case, lay: _Layout, u_ref: float) -> tuple[float, int]:
     num = case.numerics
     if num.dt is not None:
-        return num.dt, max(1, int(round(case.t_end / num.dt)))
+        return num.dt, _steps(case, case.t_end, num.dt, round)
     nu_max = None
     if isinstance(case.solver, ISPH) and isinstance(case.solver.viscous, Explicit):
         nu_max = max(p.mu / p.rho for p in case.phases)
         nu_max = None if nu_max == 0 else nu_max
     dt_max = num.cfl * stable_dt(h=lay.kernel.h, u_ref=u_ref, nu_max=nu_max)
-    n = max(1, math.ceil(case.t_end / dt_max - 1e-9))
+    n = _steps(case, case.t_end, dt_max, lambda v: math.ceil(v - 1e-9))
     return case.t_end / n, n
 
 
@@ -402,6 +463,7 @@ def build(case: Case, *, config: dict | None = None) -> Setup:
         raise TypeError(f"build: expected a Case, got {case!r}")
     ensure_dtype(case.numerics.dtype)
     lay = _layout(case)
+    _check_sizes(case, lay.kernel, len(lay.x))  # before anything is allocated
     _check_wall_functions(case, lay)
     dtype = lay.dtype
     if len(case.phases) == 2:

@@ -189,3 +189,22 @@ def test_two_phase_cavity_is_differentiable_in_a_viscosity():
     # agreement: measured 6.7e-7
     assert abs(g - fd) <= 1e-4 * abs(fd), (g, fd)
     assert g != 0.0
+
+
+def test_contradictions_and_memory_are_refused_before_allocating(monkeypatch):
+    import isph_jax.setup as st
+
+    with pytest.raises(ParameterError, match="h_factor .* half the box's shortest side"):
+        ij.build_scene("tgv", nx=8, h_factor=3.0)
+    with pytest.raises(ParameterError, match="dt: .* would take 1e\\+300 steps"):
+        ij.build_scene("tgv", nx=16, dt=1e-300)
+    # the estimate against a machine of 16 MiB: tgv nx = 50 needs more (18 MiB)
+    monkeypatch.setattr(st, "_machine_memory", lambda: 16 * 2**20)
+    with pytest.raises(ParameterError, match=r"memory: the run needs about 18 MiB \(2500 "
+                                             r"particles x \d+ neighbour slots .* this machine "
+                                             r"has 16 MiB"):
+        ij.build_scene("tgv", nx=50)
+    need, slots = st.memory_estimate(160000, support=3 / 400, skin=0.5 / 400, dx=1 / 400, dim=2,
+                                     capacity=1.5, itemsize=8)
+    # benchmarks/scaling.py measured 965 MB of XLA buffers for this case (20-step chunk)
+    assert 0.965e9 < need < 3 * 0.965e9 and 50 < slots < 70

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from isph_jax.io import TrajectoryWriter, read_trajectory
-from isph_jax.run import SimulationError, simulate
+from isph_jax.run import NonFiniteError, simulate
 from isph_jax.stages import advance_clock, chain, stage
 from isph_jax.state import FLUID, State
 
@@ -22,33 +22,36 @@ def _poison_v_at(k):
 
 
 def test_nan_stops_with_step_and_quantity_and_keeps_frames(tmp_path):
-    path = tmp_path / "traj.h5"
+    path = tmp_path / "run"
     step = chain(_poison_v_at(13), advance_clock(dt=0.1))
-    with TrajectoryWriter(path, attrs={"scene": "test", "nx": 5}) as w:
-        with pytest.raises(SimulationError) as info:
-            simulate(_state(), step, n_steps=40, save_every=5, on_frame=w.write_frame)
+    w = TrajectoryWriter(path, attrs={"scene": "test", "nx": 5})
+    with pytest.raises(NonFiniteError) as info:
+        simulate(_state(), step, n_steps=40, save_every=5, on_frame=w.write_frame)
+    w.close(complete=False)
     assert info.value.step == 13 and info.value.quantity == "v"
     assert "step 13" in str(info.value) and "v" in str(info.value)
+    # the chunk is re-run to the bad step: every particle's v is NaN there
+    assert info.value.particles[:3] == [0, 1, 2] and len(info.value.positions) == 20
+    assert int(info.value.state.step) == 10  # the last good state
     tr = read_trajectory(path)
     # frames 0, 5, 10 were good and stay readable; nothing after the failure
     np.testing.assert_array_equal(tr["step"], [0, 5, 10])
     assert np.all(np.isfinite(tr["v"]))
     assert tr["attrs"]["scene"] == "test" and tr["attrs"]["nx"] == 5
-    assert "isph_jax_version" in tr["attrs"]
+    assert "isph_jax_version" in tr["attrs"] and not tr["attrs"]["complete"]
 
 
 def test_history_and_phase_round_trip(tmp_path):
-    path = tmp_path / "t.h5"
+    path = tmp_path / "t"
     s = _state()
-    res = simulate(s, chain(advance_clock(dt=0.5)), n_steps=6, save_every=3,
-                   observe=lambda st: {"tt": st.t})
-    np.testing.assert_allclose(res.history["tt"], np.arange(7) * 0.5)
     with TrajectoryWriter(path) as w:
-        w.write_frame(res.state)
-        w.write_history(res.history)
-    tr = read_trajectory(path)
+        res = simulate(s, chain(advance_clock(dt=0.5)), n_steps=6, save_every=3,
+                       observe=lambda st: {"tt": st.t}, on_frame=w.write_frame)
+    np.testing.assert_allclose(res.history["tt"], np.arange(7) * 0.5)
+    tr = read_trajectory(path / "trajectory.h5")
     np.testing.assert_array_equal(tr["phase"][0], (np.asarray(s.phi) < 0).astype(np.int8))
-    np.testing.assert_allclose(tr["history"]["tt"], res.history["tt"])
+    np.testing.assert_allclose(tr["history"]["tt"], res.history["tt"])  # written as it ran
+    np.testing.assert_array_equal(tr["step"], [0, 3, 6]) and tr["attrs"]["complete"]
 
 
 def test_compiler_options_turn_off_ynn_fusions_on_cpu():

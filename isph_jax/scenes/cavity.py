@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 import os
 
-import jax.numpy as jnp
+from ..lazy import jnp
 import numpy as np
 
 from .. import plots

@@ -14,7 +14,7 @@ phase, and how far the zero level of Φ has moved from y = 0.5.
 """
 from __future__ import annotations
 
-import jax.numpy as jnp
+from ..lazy import jnp
 import numpy as np
 
 from .. import plots, sdf

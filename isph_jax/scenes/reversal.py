@@ -14,8 +14,6 @@ import numpy as np
 
 from .. import plots
 from ..case import Box, Case, Phase
-from ..markers import advect_markers, interface_markers
-from ..metrics import host_sdf, misclassification
 from ..options import Numerics, Prescribed
 from ..params import Param
 
@@ -35,6 +33,8 @@ def reversal_summary(res, setup, region) -> dict:
     """Misclassified particles against the exact answer (``region`` at each particle's
     final position, ties within round-off not counted), the largest distance of a
     particle from its start (in dx), and the reversal time."""
+    from ..metrics import host_sdf, misclassification
+
     nf = setup.n_fluid
     xf = np.asarray(res.state.x[:nf], np.float64)
     mis = misclassification(np.asarray(res.state.phi[:nf]) < 0, host_sdf(region, xf),
@@ -50,6 +50,8 @@ def reversal_figures(frames, res, setup, out, *, region, label, zoom):
     """Phase snapshots at the start, half-way, the reversal and the end with the exact
     interface over them, a zoom on the final interface around ``zoom`` (a point), and
     V_n(t) / E_V(t) (the paper's Fig. 2-7)."""
+    from ..markers import advect_markers, interface_markers
+
     total = setup.n_steps
     rev = setup.case.solver.reverse_at
     k_rev = total if rev is None else int(round(rev / setup.dt))
@@ -101,6 +103,8 @@ def error_area(res, setup, region, *, refine: int = 4) -> dict:
     nearest fluid particle, against ``region`` there; in absolute terms and relative to
     the exact shape's area (on the same grid)."""
     from scipy.spatial import cKDTree
+
+    from ..metrics import host_sdf
 
     nf = setup.n_fluid
     xf = np.asarray(res.state.x[:nf], np.float64)

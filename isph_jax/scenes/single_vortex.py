@@ -3,7 +3,7 @@ of radius 0.15 at (0.5, 0.75) (the paper's "1.5" cannot fit in the unit square: 
 the standard disc of radius 0.15), 1000 steps of 0.001, reversed, 1000 more."""
 from __future__ import annotations
 
-import jax.numpy as jnp
+from ..lazy import jnp
 
 from .. import sdf
 from ..case import Box

@@ -4,7 +4,7 @@ the fixed field (5.1) carries a disc of radius 0.4 at (0.5, 0.5) for 400 steps o
 vanish on the square's sides, so the box is periodic."""
 from __future__ import annotations
 
-import jax.numpy as jnp
+from ..lazy import jnp
 
 from .. import sdf
 from ..case import Box

@@ -7,7 +7,7 @@ cos(2 pi y)``, ``p = -(rho U^2 / 4) e^{-16 pi^2 nu t} (cos 4 pi x + cos 4 pi y)`
 """
 from __future__ import annotations
 
-import jax.numpy as jnp
+from ..lazy import jnp
 import numpy as np
 
 from .. import plots

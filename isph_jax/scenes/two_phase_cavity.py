@@ -25,7 +25,6 @@ import numpy as np
 from .. import plots, sdf
 from ..case import Case, Phase
 from ..config import FLOW_FLAGS, TWO_PHASE_FLAGS
-from ..operators import pair_geometry
 from ..options import ISPH, Implicit, Numerics
 from ..params import Param
 from .base import Scene
@@ -36,6 +35,8 @@ def interface_sharpness(x, phi, fluid, neighbors, kernel):
     """Fraction of fluid particles whose phase differs from the majority of their fluid
     neighbours inside the kernel support (0 for a sharp interface; isolated particles of
     one phase inside the other count)."""
+    from ..operators import pair_geometry
+
     nbrs = neighbors.allocate(x)
     p = pair_geometry(x, nbrs.idx, domain=neighbors.domain, kernel=kernel)
     one = np.asarray(phi) < 0

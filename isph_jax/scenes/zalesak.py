@@ -14,7 +14,9 @@ the Xu shift, which goes as 1/r^2, throws it out.)  Measures against the exact s
 """
 from __future__ import annotations
 
-import jax.numpy as jnp
+import math
+
+from ..lazy import jnp
 
 from .. import sdf
 from ..case import Box
@@ -24,7 +26,7 @@ from ..params import Param
 from .base import Scene
 from .reversal import error_area, reversal_case, reversal_params
 
-OMEGA = 2.0 * jnp.pi
+OMEGA = 2.0 * math.pi
 R_TAPER = (0.45, 0.5)  # the rotation goes to rest between these distances from the centre
 
 
