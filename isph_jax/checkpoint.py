@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import os
 
 import h5py
@@ -114,6 +115,10 @@ def read_checkpoint(path) -> dict:
                 raise CheckpointError(
                     f"checkpoint: {path} has format {int(fmt)} (written by isph-jax "
                     f"{version}); this isph-jax {__version__} reads format {FORMAT}")
+            if str(version) != __version__:
+                logging.getLogger("isph_jax").warning(
+                    "%s was written by isph-jax %s, this is %s: the resumed run may not "
+                    "match an uninterrupted one to the bit", path, version, __version__)
             out = {"config": json.loads(f.attrs["config"]),
                    "progress": json.loads(f.attrs["progress"]),
                    "step": int(f.attrs["step"]), "t": float(f.attrs["t"]),

@@ -190,6 +190,8 @@ def test_sigint_on_the_command_line_is_a_message_and_a_checkpoint(tmp_path):
              "--set", "save_every=20", "--quiet", "--no-figures", "--out", str(out))
     while p.poll() is None and len(frame_steps(out)) < 3:
         time.sleep(0.01)
+    tr = read_trajectory(out)  # read while the run writes: no lock, whole frames
+    assert len(tr["step"]) >= 3 and not tr["attrs"]["complete"]
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=300)
     assert p.returncode == 130, err
