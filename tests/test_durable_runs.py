@@ -188,9 +188,11 @@ def test_sigint_on_the_command_line_is_a_message_and_a_checkpoint(tmp_path):
     out = tmp_path / "run"
     p = _cli("run", "tg-transport", "--set", "nx=30", "--set", "steps=300", "--set", "dt=0.003",
              "--set", "save_every=20", "--quiet", "--no-figures", "--out", str(out))
-    while p.poll() is None and len(frame_steps(out)) < 3:
+    while p.poll() is None and len(frame_steps(out)) < 4:
         time.sleep(0.01)
-    tr = read_trajectory(out)  # read while the run writes: no lock, whole frames
+    # read while the run writes: no lock, whole frames.  The index is rewritten just
+    # after each frame file, so with four frame files it lists at least three.
+    tr = read_trajectory(out)
     assert len(tr["step"]) >= 3 and not tr["attrs"]["complete"]
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=300)
