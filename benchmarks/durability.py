@@ -2,7 +2,7 @@
 
     python benchmarks/durability.py [--quick] [--rounds 2]
 
-``tgv`` at nx = 100 to t = 2.5 (1,000 steps, a frame every 50), in one process, three
+``tgv`` at nx = 100 to t = 2.5 (2,000 steps, a frame every 50), in one process, three
 ways interleaved over ``--rounds``: no output folder (``out=None``: nothing written),
 an output folder (a frame file, the index and the XDMF every 50 steps), and an output
 folder with ``checkpoint_every=500``.  The measure is the run's ``wall_s`` (the time

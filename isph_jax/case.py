@@ -180,7 +180,9 @@ class Case(Options):
     Geometry: ``box`` (:class:`Box`), lattice spacing ``dx``, ``fluid`` (a region the
     fluid lattice is kept in: sdf or mask; default the whole box), ``solids`` (wall
     regions, :class:`Solid`), ``jitter`` (a random displacement of the lattice, in units
-    of ``dx``, uniform per coordinate, fixed by ``seed``).
+    of ``dx``, uniform per coordinate, fixed by ``seed``), ``displacement`` (a
+    deterministic displacement ``d(x) -> (N, d)`` of the fluid lattice, added after the
+    jitter: e.g. an eigenmode that carries a perturbation smaller than ``dx``).
     Fluids: ``phases`` (one or two :class:`Phase`).
     Initial fields: ``velocity(x) -> (N, d)`` and ``pressure(x) -> (N,)`` (jnp; default
     rest and zero; a :class:`~isph_jax.options.Prescribed` flow starts at its field).
@@ -215,6 +217,7 @@ class Case(Options):
                             high=0.5, kind=float, static=True)
     seed: int = setting(0, "seed of the lattice displacement", low=0, high=2**31 - 1,
                         kind=int, static=True)
+    displacement: Callable | None = setting(None, "displacement d(x) of the fluid lattice")
     u_ref: float | None = setting(None, "velocity scale of the time-step rule", low=0.0,
                                   low_open=True, kind=float, static=True)
     save_every: int | None = setting(None, "steps between saved frames", low=1, high=10**7,
@@ -248,7 +251,7 @@ class Case(Options):
         if not all(isinstance(s, Solid) for s in self.solids):
             raise ParameterError(f"Case.solids: must be Solid(...) objects, got {self.solids!r}")
         for name in ("fluid", "velocity", "pressure", "observe", "summarize", "figures",
-                     "until"):
+                     "until", "displacement"):
             value = getattr(self, name)
             if value is not None and not callable(value):
                 raise ParameterError(f"Case.{name}: must be a function or None, got {value!r}")

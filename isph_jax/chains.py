@@ -52,12 +52,14 @@ def shifting_stages(shifting: Xu | None, *, interface, dt: float, dx: float, dom
 def flow_chain(solver: ISPH, *, dt: float, dx: float, kernel: Kernel, domain: Domain,
                neighbors: Neighbors, boundaries: Boundaries | None, motion: WallMotion | None,
                gravity, n: int, coarse, w0: float, n0: float, phi: bool,
-               materials: Stage | None) -> Chain:
+               materials: Stage | None, variable_density: bool = False) -> Chain:
     """The ISPH step of the paper's §3: (3.1) ``begin_step``, the neighbour refresh, the
     wall velocities, the viscous predictor (3.2), the projection (3.3)-(3.4), (3.5)
     ``update_positions``, confinement in the box, then :func:`shifting_stages` and the
     clock.  ``motion``: the walls' prescribed velocities (None: no wall particles);
-    ``phi``: the case carries Φ (two phases), so the interface option applies."""
+    ``phi``: the case carries Φ (two phases), so the interface option applies;
+    ``variable_density``: its phases differ in density (the projection's pair-density
+    gradient, :func:`~isph_jax.stages.projection.pressure_project`)."""
     h = kernel.h
     refresh = refresh_neighbors(neighbors=neighbors, kernel=kernel)
     walls = [] if motion is None else [wall_velocity(motion=motion, dt=dt)]
@@ -78,7 +80,8 @@ def flow_chain(solver: ISPH, *, dt: float, dx: float, kernel: Kernel, domain: Do
         *walls,
         pressure_project(dt=dt, h=h, tol=cg.tol, maxiter=cg.maxiter,
                          density_relaxation=solver.density_relaxation, w0=w0, n0=n0,
-                         gradient_form=solver.pressure_gradient, coarse=coarse),
+                         gradient_form=solver.pressure_gradient, coarse=coarse,
+                         variable_density=variable_density, gravity=gravity),
         update_positions(dt=dt, domain=domain),
         confinement,
         *shifting_stages(solver.shifting, interface=solver.interface if phi else None, dt=dt,

@@ -44,25 +44,28 @@ def _phase_scatter(ax, frame, fluid, size):
     ax.scatter(x[:, 0], x[:, 1], s=size, c=col, linewidths=0, rasterized=True)
 
 
-def snapshots(frames, *, curves, titles, fluid, path, suptitle="", periodic=True):
+def snapshots(frames, *, curves, titles, fluid, path, suptitle="", periodic=True,
+              extent=((0.0, 0.0), (1.0, 1.0))):
     """Panels of particles coloured by phase with the exact interface (red) over them.
 
     frames: list of dicts with ``x`` (N, 2) and ``phi`` (N,); curves: per frame, one
-    closed polyline (M, 2) or a list of them."""
+    closed polyline (M, 2) or a list of them; extent: the box ``(lo, hi)`` shown."""
     n = len(frames)
-    fig, axes = _subplots(1, n, figsize=(3.3 * n, 3.6))
+    (x0, y0), (x1, y1) = extent
+    aspect = (y1 - y0) / (x1 - x0)
+    fig, axes = _subplots(1, n, figsize=(3.3 * n, 0.3 + 3.3 * aspect))
     size = max(0.3, 2.0e4 / max(int(np.sum(fluid)), 1) * 0.25)
     curves = [None] * n if curves is None else curves
     for ax, fr, cu, ti in zip(np.atleast_1d(axes), frames, curves, titles):
         _phase_scatter(ax, fr, fluid, size)
         for seg in ([] if cu is None else _curve_segments(cu, periodic)):
             ax.plot(seg[:, 0], seg[:, 1], "r-", lw=0.6)
-        ax.set_xlim(0, 1)
-        ax.set_ylim(0, 1)
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
         ax.set_aspect("equal")
         ax.set_title(ti, fontsize=9)
-        ax.set_xticks([0, 0.5, 1])
-        ax.set_yticks([0, 0.5, 1])
+        ax.set_xticks(np.linspace(x0, x1, 3))
+        ax.set_yticks(np.linspace(y0, y1, 3 if aspect <= 1.5 else 5))
     fig.suptitle(suptitle, fontsize=9)
     fig.savefig(path, dpi=150)
     return path

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from typing import Callable, Sequence
 
-__all__ = ["circle", "rectangle", "half_plane", "union", "intersection", "difference",
+__all__ = ["circle", "rectangle", "half_plane", "above", "union", "intersection", "difference",
            "complement", "periodic_offset"]
 
 SDF = Callable
@@ -70,6 +70,40 @@ def half_plane(point: Sequence[float], normal: Sequence[float]) -> SDF:
 
         n = jnp.asarray(normal, x.dtype)
         return (x - jnp.asarray(point, x.dtype)) @ (n / jnp.linalg.norm(n))
+
+    return f
+
+
+def above(height: Callable, *, x_range: Sequence[float], samples: int = 512,
+          chunk: int = 4096) -> SDF:
+    """The region above the graph ``y = height(x)`` (2D), e.g. the Rayleigh–Taylor
+    interface ``lambda x: 1 - 0.15 * jnp.sin(2 * pi * x)``: the distance to the graph,
+    sampled as a polyline of ``samples`` segments over ``x_range`` (exact for the
+    polyline, so within the graph's curvature times the segment length squared of the
+    true distance), negative above it (the sign from ``y - height(x)``).  The particles
+    are taken ``chunk`` at a time to bound the (chunk, samples) distance table."""
+    if not callable(height):
+        raise TypeError(f"sdf.above: height must be a function of x, got {height!r}")
+    if len(x_range) != 2 or not x_range[1] > x_range[0]:
+        raise ValueError(f"sdf.above: x_range must be (lo, hi) with hi > lo, got {x_range!r}")
+
+    def f(x):
+        import jax.numpy as jnp
+
+        xs = jnp.linspace(x_range[0], x_range[1], samples + 1, dtype=x.dtype)
+        a = jnp.stack([xs, height(xs)], axis=-1)  # (M + 1, 2) polyline vertices
+        seg = a[1:] - a[:-1]
+        seg2 = jnp.sum(seg * seg, axis=-1)
+
+        def dist(xc):
+            d = xc[:, None, :] - a[None, :-1]
+            t = jnp.clip(jnp.sum(d * seg, -1) / seg2, 0.0, 1.0)
+            e = d - t[..., None] * seg
+            return jnp.sqrt(jnp.min(jnp.sum(e * e, axis=-1), axis=1))
+
+        parts = [dist(x[i:i + chunk]) for i in range(0, x.shape[0], chunk)]
+        unsigned = jnp.concatenate(parts) if len(parts) > 1 else parts[0]
+        return jnp.where(x[:, 1] > height(x[:, 0]), -unsigned, unsigned)
 
     return f
 

@@ -33,7 +33,7 @@ from .domain import Domain
 from .kernels import Kernel, make_kernel
 from .neighbors import Neighbors
 from .operators import pair_geometry
-from .options import ISPH, Explicit, Jacobi
+from .options import ISPH, Explicit, Jacobi, is_traced
 from .params import ParameterError
 from .preconditioners import CoarseCorrection, CoarseGrid
 from .stages.chain import Chain
@@ -231,6 +231,27 @@ def _check_sizes(case: Case, kernel: Kernel, n: int):
             f"{_size(have)}; coarsen dx (nx) or use float32")
 
 
+def _displaced(case: Case, xl: np.ndarray, per) -> np.ndarray:
+    """The lattice moved by ``Case.displacement`` (checked: shape, finite, in the box;
+    wrapped on periodic axes)."""
+    box = case.box
+    try:
+        d = np.asarray(case.displacement(jnp.asarray(xl)), dtype=np.float64)
+    except Exception as err:  # a user function: say whose it is
+        raise ParameterError(f"Case.displacement: calling it on the lattice (N, {box.dim}) "
+                             f"failed: {type(err).__name__}: {err}") from err
+    if d.shape != xl.shape or not np.all(np.isfinite(d)):
+        raise ParameterError(f"Case.displacement: must return finite (N, {box.dim}) "
+                             f"displacements, got shape {d.shape}")
+    x = xl + d
+    blo, bhi = np.asarray(box.lo), np.asarray(box.hi)
+    outside = ~np.asarray(per) & ((x <= blo) | (x >= bhi))
+    if outside.any():
+        raise ParameterError(f"Case.displacement: moves {int(outside.any(axis=1).sum())} "
+                             "lattice points out of the box; keep it inside the walls")
+    return np.where(per, blo + np.mod(x - blo, bhi - blo), x)
+
+
 def _layout(case: Case) -> _Layout:
     num = case.numerics
     box = case.box
@@ -252,6 +273,8 @@ def _layout(case: Case) -> _Layout:
         xl = xl + case.jitter * dx * rng.uniform(-1.0, 1.0, xl.shape)
         blo, side = np.asarray(box.lo), np.asarray(box.hi) - np.asarray(box.lo)
         xl = np.where(per, blo + np.mod(xl - blo, side), xl)
+    if case.displacement is not None:
+        xl = _displaced(case, xl, per)
     fluid = np.ones(len(xl), bool)
     if case.fluid is not None:
         fluid = _inside(_region(case.fluid, xl, "Case.fluid"))
@@ -405,12 +428,14 @@ def _chain(case: Case, lay: _Layout, *, dt: float, motion, coarse, consts) -> Ch
                   phi=len(case.phases) == 2)
     if not isinstance(solver, ISPH):
         return transport_chain(solver, **common)
-    materials = None
+    materials, variable = None, False
     if len(case.phases) == 2:
         ph0, ph1 = case.phases
         materials = assign_materials(rho=(ph1.rho, ph0.rho), mu=(ph1.mu, ph0.mu))
+        variable = is_traced(ph0.rho) or is_traced(ph1.rho) or ph0.rho != ph1.rho
     return flow_chain(solver, **common, motion=motion, gravity=case.body_force, coarse=coarse,
-                      w0=consts[0], n0=consts[1], materials=materials)
+                      w0=consts[0], n0=consts[1], materials=materials,
+                      variable_density=variable)
 
 
 def _steps(case: Case, t_end: float, dt: float, rounding) -> int:
@@ -428,6 +453,11 @@ def _time_step(case: Case, lay: _Layout, u_ref: float) -> tuple[float, int]:
     nu_max = None
     if isinstance(case.solver, ISPH) and isinstance(case.solver.viscous, Explicit):
         nu_max = max(p.mu / p.rho for p in case.phases)
+        if len(case.phases) == 2 and case.solver.viscosity_mean == "arithmetic":
+            # a pair across the interface: mu_ij / 2 = (mu_a + mu_b) / 2 over the lighter
+            # density (a light particle next to a heavy, viscous one)
+            a, b = case.phases
+            nu_max = max(nu_max, 0.5 * (a.mu + b.mu) / min(a.rho, b.rho))
         nu_max = None if nu_max == 0 else nu_max
     dt_max = num.cfl * stable_dt(h=lay.kernel.h, u_ref=u_ref, nu_max=nu_max)
     n = _steps(case, case.t_end, dt_max, lambda v: math.ceil(v - 1e-9))

@@ -51,22 +51,24 @@ OWN = [
     Param("nx", int, 50, "particles per side of the unit square", 8, 1000),
     Param("re", float, 200.0, "Reynolds number U L / nu_2 of the lower, less viscous fluid", 1.0, 1e4),
     Param("viscosity_ratio", float, 200.0, "mu_1 / mu_2 (upper / lower)", 1.0, 1e4),
+    Param("density_ratio", float, 1.0, "rho_1 / rho_2 (upper / lower; no gravity)", 1e-3, 1e3),
     Param("t_end", float, 8.0, "end time", 0.0, 1000.0, low_open=True),
 ]
 
 
-def case(*, nx=50, re=200.0, viscosity_ratio=200.0, t_end=8.0,
+def case(*, nx=50, re=200.0, viscosity_ratio=200.0, density_ratio=1.0, t_end=8.0,
          solver=ISPH(viscous=Implicit(), density_relaxation=0.05, viscosity_mean="harmonic"),
          numerics=Numerics(), save_every=None) -> Case:
     """Frames every quarter of the run (every 2 time units to t = 8) unless
-    ``save_every`` is given."""
+    ``save_every`` is given.  ``density_ratio``: the upper fluid's density over the
+    lower one's (1, the paper's case; ``re`` stays the lower fluid's)."""
     mu2 = 1.0 / re
     label = (f"two-phase cavity, mu1/mu2={viscosity_ratio:g}, Re2={re:g}, Φ correction="
              f"{'off' if solver.interface is None else 'on'}, nx={nx}")
 
     def summarize(res, setup):
         s = res.state
-        return {"re_lower": re, "re_upper": re / viscosity_ratio,
+        return {"re_lower": re, "re_upper": re * density_ratio / viscosity_ratio,
                 "interface_outliers": interface_sharpness(s.x, s.phi, s.fluid, setup.neighbors,
                                                           setup.kernel)}
 
@@ -80,8 +82,8 @@ def case(*, nx=50, re=200.0, viscosity_ratio=200.0, t_end=8.0,
 
     upper = sdf.half_plane((0.0, 0.5), (0.0, -1.0))  # Phi = 0.5 - y: phase 1 above y = 1/2
     return Case(name="two-phase-cavity", box=lid_cavity(), dx=1.0 / nx,
-                phases=[Phase(rho=1.0, mu=mu2), Phase(rho=1.0, mu=mu2 * viscosity_ratio,
-                                                      region=upper)],
+                phases=[Phase(rho=1.0, mu=mu2), Phase(rho=density_ratio,
+                                                      mu=mu2 * viscosity_ratio, region=upper)],
                 solver=solver, numerics=numerics, t_end=t_end, u_ref=1.0,
                 save_every=save_every, frames=4, summarize=summarize, figures=figures)
 

@@ -25,6 +25,7 @@ from ..operators import divergence, interpolate, laplacian_coefficients
 from ..preconditioners import CoarseCorrection, jacobi, two_level
 from ..state import State
 from .chain import Stage
+from .viscosity import body_acceleration
 
 GRADIENT_FORMS = ("difference", "symmetric")
 
@@ -92,6 +93,7 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
                      density_relaxation: float = 0.0, w0: float | None = None,
                      n0: float = 1.0, gradient_form: str = "difference",
                      coarse: CoarseCorrection | None = None, fail_factor: float = 100.0,
+                     variable_density: bool = False, gravity=None,
                      name: str = "project") -> Stage:
     """Solve ``div((1/rho) grad p) = div(v*) / dt`` (3.3) by preconditioned,
     matrix-free CG warm-started from the previous pressure, then
@@ -114,6 +116,31 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
     accumulate (voids, fluid packed against walls); the extra source pushes particles
     from over- to under-populated regions.  ``alpha = 0`` is the paper's method.
 
+    ``gravity``: the body force of the viscous predictor (None, a (d,) vector or
+    ``g(x, t)``).  The walls then carry the hydrostatic Neumann condition ``(1/rho)
+    dp/dn = g . n``: in the divergence of ``v*`` wall particles count as falling with
+    the fluid, ``v_w + 2 dt g`` (their velocity mirrors the fluid's, ``v_w = 2 u_w -
+    v~``, :func:`~isph_jax.stages.walls.wall_velocity`, so the gravity-free part of the
+    mirror is ``v_w + dt g``; plus the fluid's own ``dt g``): a fluid at rest sees no
+    velocity jump at a wall, and a non-uniform ``g`` keeps its divergence; and
+    wall rows carry ``b_w = sum_j c_wj (rho_w + rho_j)/2 g . (x_w - x_j)`` (``c_wj >= 0``
+    the operator's pair weights), the operator applied to a pressure of slope
+    ``rho g`` in the pair density, so the solution continues the hydrostatic pressure
+    into the wall layers.  Without it the wall layers' truncated supports hold the
+    pressure flat (``dp/dn = 0``) and the fluid next to a wall sinks into it: a column
+    at rest (scene ``hydrostatic-column``, nx = 20) compressed at 0.03 per unit time.
+    (A moving wall's own acceleration is not included.)
+
+    ``variable_density``: the case has two phases of different density (or a traced
+    one).  The pressure acceleration is then the difference form with the pair density
+    of the Laplacian (2.8), ``(1/rho grad p)_i = sum_j V_j 2/(rho_i + rho_j)
+    (p_j - p_i) grad_i W_ij``: the PPE's operator is the divergence of exactly this
+    gradient's pair weights (Cummins & Rudman 1999's multiphase form), so the projected
+    velocity is divergence-free across the jump and a hydrostatic pressure, whose slope
+    jumps with rho, balances gravity on both sides (``1/rho_i`` of the one-density form
+    would apply the average slope near the interface with one side's density).  With
+    one density it is that form exactly, so it is used only where the density varies.
+
     ``gradient_form = "symmetric"``: the momentum-conserving
     ``sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad_i W_ij`` (an option), evaluated
     with the pressure offset to a zero minimum: the sum is not invariant to the
@@ -127,14 +154,24 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
 
     def apply(s: State, carry, links):
         fluid = s.fluid
-        div = divergence(s.v, s.pairs, volume=s.volume)
+        g = body_acceleration(gravity, s, s.x.dtype)
+        v = s.v
+        if g is not None:
+            g = jnp.broadcast_to(g, s.x.shape)
+            v = jnp.where(fluid[:, None], s.v, s.v + 2.0 * dt * g)
+        div = divergence(v, s.pairs, volume=s.volume)
         b = -div / dt
         if relax:
             n_i = interpolate(jnp.ones_like(s.volume), s.pairs, volume=s.volume, w0=w0)
             b = b + density_relaxation * (n_i / n0 - 1.0) / dt**2
-        b = jnp.where(fluid, b, 0.0)
-        b = b - jnp.mean(b)
         op = pressure_operator(s, h=h)
+        if g is None:
+            b = jnp.where(fluid, b, 0.0)
+        else:
+            rho_ij = 0.5 * (s.rho[:, None] + s.rho[s.pairs.j])
+            gx = jnp.einsum("nkd,nd->nk", s.pairs.xij, g)
+            b = jnp.where(fluid, b, jnp.sum(-op.offdiag * rho_ij * gx, axis=1))
+        b = b - jnp.mean(b)
         precond = jacobi(op.diag) if coarse is None else two_level(op.diag, coarse, s.x)
         p, info = solve_spd(op.matvec, b, x0=s.p, tol=tol, maxiter=maxiter, precond=precond)
         p = p - jnp.mean(p)
@@ -145,6 +182,9 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
             q = (p - jnp.min(p)) / s.rho**2
             mj = (s.volume * s.rho)[s.pairs.j]
             acc = jnp.einsum("nk,nk,nkd->nd", mj, q[:, None] + q[s.pairs.j], s.pairs.gw)
+        elif variable_density:
+            w = s.volume[s.pairs.j] * 2.0 / (s.rho[:, None] + s.rho[s.pairs.j])
+            acc = jnp.einsum("nk,nk,nkd->nd", w, p[s.pairs.j] - p[:, None], s.pairs.gw)
         else:
             gp = jnp.einsum("nk,nk,nkd->nd", s.volume[s.pairs.j], p[s.pairs.j] - p[:, None],
                             s.pairs.gw)

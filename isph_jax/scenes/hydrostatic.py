@@ -1,0 +1,86 @@
+"""``hydrostatic-column``: two fluids at rest under gravity, the heavy one below (written
+with the public API only).  Periodic in x, walls at y = 0 and 1, the interface at
+y = 0.5, ``g = 1`` downward, the lower fluid ``density_ratio`` times as dense as the
+upper one (density 1), both of kinematic viscosity ``nu``, averaged harmonically across the interface (the
+arithmetic mean makes a light particle next to a heavy one feel ``(mu_l + mu_h) /
+(2 rho_l)``, ``density_ratio / 2`` times its own viscosity).
+
+Nothing should move: the pressure is piecewise linear, ``p = p_0 + g rho_l (0.5 - y)``
+above the interface and ``p_0 + g rho_h (0.5 - y)`` below it, and the velocity stays
+zero.  The test of a variable-density projection (issue 16's first item): the PPE's
+pair density and the pressure gradient must agree across the jump, or the interface
+rows accelerate.  Measured: the largest fluid speed over the run and at its end, the
+pressure's L2 error against the exact one (the constant ``p_0`` fitted; relative to
+``g rho_h / 2``, the pressure range of the lower layer), particles that changed phase,
+and the drift of Φ's zero level from y = 0.5.
+"""
+from __future__ import annotations
+
+from ..lazy import jnp
+import numpy as np
+
+from .. import sdf
+from ..case import Box, Case, NoSlip, Phase
+from ..config import FLOW_FLAGS, TWO_PHASE_FLAGS
+from ..options import ISPH, Numerics
+from ..params import Param
+from .base import Scene
+
+
+def interface_offset(s, dx):
+    """Mean of ``y - Phi - 0.5`` over fluid particles within 1.5 dx of Φ's zero level:
+    the height of the zero level above y = 0.5 (Φ is the signed distance y - 0.5)."""
+    near = s.fluid & (jnp.abs(s.phi) < 1.5 * dx)
+    return jnp.sum(jnp.where(near, s.x[:, 1] - s.phi - 0.5, 0.0)) / jnp.maximum(jnp.sum(near), 1)
+
+
+def exact_pressure(y, *, rho_heavy: float, rho_light: float = 1.0, g: float = 1.0):
+    """The hydrostatic pressure with the interface at y = 0.5, zero there."""
+    return g * np.where(y > 0.5, rho_light, rho_heavy) * (0.5 - y)
+
+
+OWN = [
+    Param("nx", int, 40, "particles per unit length", 8, 1000),
+    Param("density_ratio", float, 10.0, "rho_heavy / rho_light (lower / upper)", 1.0, 1e4),
+    Param("nu", float, 0.01, "kinematic viscosity of both fluids", 1e-6, 10.0),
+    Param("t_end", float, 1.0, "end time", 0.0, 1000.0, low_open=True),
+]
+
+
+def case(*, nx=40, density_ratio=10.0, nu=0.01, t_end=1.0,
+         solver=ISPH(viscosity_mean="harmonic"),
+         numerics=Numerics(), save_every=None) -> Case:
+    dx, rho_h = 1.0 / nx, density_ratio
+
+    def observe(s):
+        return {"interface_offset": interface_offset(s, dx)}
+
+    def summarize(res, setup):
+        s, s0, f = res.state, setup.state, setup.fluid
+        y, p = np.asarray(s.x)[f, 1], np.asarray(s.p)[f]
+        exact = exact_pressure(y, rho_heavy=rho_h)
+        err = p - exact
+        err -= err.mean()  # the ISPH pressure is defined up to a constant
+        changed = (np.asarray(s.phi) < 0) != (np.asarray(s0.phi) < 0)
+        off = np.asarray(res.history["interface_offset"])
+        umax = np.asarray(res.history["umax"])
+        return {"density_ratio": density_ratio,
+                "umax_end": float(umax[-1]), "umax_max": float(np.max(umax)),
+                "pressure_l2_error": float(np.sqrt(np.mean(err**2)) / (0.5 * rho_h)),
+                "changed_phase": int(np.sum(changed & f)),
+                "interface_offset_dx": float(off[-1] / dx),
+                "interface_offset_max_dx": float(np.max(np.abs(off)) / dx)}
+
+    return Case(name="hydrostatic-column", dx=dx,
+                box=Box(lo=(0.0, 0.0), hi=(1.0, 1.0), periodic=(True, False),
+                        walls={"top": NoSlip(), "bottom": NoSlip()}),
+                phases=[Phase(rho=1.0, mu=nu),
+                        Phase(rho=rho_h, mu=nu * rho_h,
+                              region=sdf.half_plane((0.0, 0.5), (0.0, 1.0)))],
+                body_force=(0.0, -1.0), solver=solver, numerics=numerics, t_end=t_end,
+                save_every=save_every, frames=4, observe=observe, summarize=summarize)
+
+
+SCENE = Scene(name="hydrostatic-column",
+              doc="two fluids at rest under gravity, heavy below: the density jump's test",
+              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS)

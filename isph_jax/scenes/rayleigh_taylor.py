@@ -1,0 +1,160 @@
+"""``rayleigh-taylor``: a heavy fluid above a light one in a walled 1 x 2 box (written
+with the public API only).  Density 1.8 above the interface ``y = 1 - a sin(2 pi x)``
+(``a = amplitude``, 0.15 by default), 1 below, ``g = 1`` downward, no-slip walls; both
+fluids have the kinematic viscosity ``nu = V L_y / Re`` with ``V = sqrt(0.5 L_y g) = 1``
+and ``Re = 420``, as PySPH's ``rayleigh_taylor.py`` example defines them.  Φ starts as
+the signed distance to the interface (:func:`isph_jax.sdf.above`).
+
+Measured per step: the fronts (``heavy_front``: the lowest heavy fluid particle;
+``light_front``: the highest light one) and ``amplitude``, the least-squares
+coefficient ``b`` of ``eta(x) = c + b sin(2 pi x)`` (``cos`` for a small amplitude) fitted to the interface heights
+``eta_i = y_i + Phi_i`` of the particles within 1.5 dx of Φ's zero level (Φ is
+negative above the interface, so ``Phi = eta - y`` there).  Summarised: the fronts at
+t = 1, ..., 5, the phase volume error and the interface sharpness measure; with a
+small amplitude (``amplitude <= 0.05``) the growth rate ``sigma`` fitted to
+``b(t) = b_0 cosh(sigma t)`` (the inviscid growth of a displacement released from
+rest) over the steps before ``k |b|`` first reaches 0.3 (the linear regime), against
+the viscous linear rate ``sqrt(A k g + nu^2 k^4) - nu k^2``.
+
+A small amplitude (``<= 0.05``) is the linear test: the interface is ``y = 1 - a cos(k
+x)``, the walled box's own mode (a sine would need fluid to cross the side walls), and
+the lattice starts displaced by that mode (the stream function ``psi = (a / k) sin(k x)
+f(y)``, ``f = sinh(k y) / sinh(k)`` below the interface and ``sinh(k (2 - y)) / sinh(k)``
+above: divergence-free, no normal displacement at any wall, ``eta = 1 - a cos(k x)`` at
+y = 1); ``amplitude`` then fits the cosine.  On the plain lattice an amplitude below the
+spacing moves no particle across the interface: every particle's phase, so the density
+field, is flat, and the mode does not grow (measured at nx = 50, a = 0.01: |b| grew
+1.4-fold by t = 2.5 where theory gives 9-fold).
+"""
+from __future__ import annotations
+
+import math
+
+from ..lazy import jnp
+import numpy as np
+
+from .. import plots, sdf
+from ..case import Box, Case, Phase
+from ..config import FLOW_FLAGS, TWO_PHASE_FLAGS
+from ..options import ISPH, Numerics
+from ..params import Param
+from .base import Scene
+from .two_phase_cavity import interface_sharpness
+
+K = 2.0 * math.pi  # the wavenumber of the perturbation (one wavelength across the box)
+LINEAR_LIMIT = 0.3  # k |b| below which the growth is fitted as linear
+SMALL = 0.05  # amplitudes up to this start from the displaced lattice and are fitted
+
+
+def linear_growth_rate(*, atwood: float, nu: float, g: float = 1.0, k: float = K) -> float:
+    """The viscous linear growth rate ``sqrt(A k g + nu^2 k^4) - nu k^2``."""
+    return math.sqrt(atwood * k * g + nu**2 * k**4) - nu * k**2
+
+
+def fit_growth(t, b, *, limit: float = LINEAR_LIMIT):
+    """``sigma`` of ``b = b_0 cosh(sigma t)`` by least squares on ``log |b|`` over the
+    samples before ``K |b|`` first reaches ``limit`` (a grid refined three times);
+    returns (sigma, b_0, number of samples used)."""
+    t, b = np.asarray(t, float), np.abs(np.asarray(b, float))
+    over = np.nonzero(K * b >= limit)[0]
+    n = int(over[0]) if len(over) else len(b)
+    t, lb = t[:n], np.log(np.maximum(b[:n], 1e-300))
+
+    def misfit(sig):
+        lc = np.log(np.cosh(sig * t))
+        c = np.mean(lb - lc)
+        return np.sum((lb - lc - c) ** 2), math.exp(c)
+
+    lo, hi = 0.0, 5.0
+    for _ in range(4):
+        grid = np.linspace(lo, hi, 201)
+        best = grid[int(np.argmin([misfit(s)[0] for s in grid]))]
+        step = grid[1] - grid[0]
+        lo, hi = max(0.0, best - step), best + step
+    return float(best), misfit(best)[1], n
+
+
+OWN = [
+    Param("nx", int, 50, "particles per unit length", 8, 1000),
+    Param("amplitude", float, 0.15, "amplitude a of the interface y = 1 - a sin(2 pi x)",
+          0.0, 0.5),
+    Param("density_ratio", float, 1.8, "rho_heavy / rho_light (upper / lower)", 1.0, 1e4),
+    Param("re", float, 420.0, "Reynolds number V L_y / nu", 1.0, 1e5),
+    Param("t_end", float, 5.0, "end time", 0.0, 1000.0, low_open=True),
+]
+
+
+def case(*, nx=50, amplitude=0.15, density_ratio=1.8, re=420.0, t_end=5.0, solver=ISPH(),
+         numerics=Numerics(), save_every=None) -> Case:
+    """Frames every time unit (t = 1, ..., 5 at the default ``t_end``) unless
+    ``save_every`` is given."""
+    dx, nu = 1.0 / nx, 1.0 * 2.0 / re
+    rho_h = density_ratio
+    atwood = (rho_h - 1.0) / (rho_h + 1.0)
+
+    small = amplitude <= SMALL
+    shape = jnp.cos if small else jnp.sin  # the walled box's eigenmode when it is linear
+
+    def height(x):
+        return 1.0 - amplitude * shape(K * x)
+
+    def mode(x):  # the linear mode's displacement, eta = 1 - amplitude cos(k x) at y = 1
+        y = x[:, 1]
+        f = jnp.where(y < 1.0, jnp.sinh(K * y), jnp.sinh(K * (2.0 - y))) / math.sinh(K)
+        df = jnp.where(y < 1.0, jnp.cosh(K * y), -jnp.cosh(K * (2.0 - y))) * K / math.sinh(K)
+        return jnp.stack([(amplitude / K) * jnp.sin(K * x[:, 0]) * df,
+                          -amplitude * jnp.cos(K * x[:, 0]) * f], axis=1)
+
+    def observe(s):
+        heavy, light = s.fluid & (s.phi < 0), s.fluid & (s.phi >= 0)
+        y = s.x[:, 1]
+        near = s.fluid & (jnp.abs(s.phi) < 1.5 * dx)
+        eta, sn = y + s.phi, shape(K * s.x[:, 0])
+        m = jnp.maximum(jnp.sum(near), 1)
+        eta_c = eta - jnp.sum(jnp.where(near, eta, 0.0)) / m
+        sn_c = sn - jnp.sum(jnp.where(near, sn, 0.0)) / m
+        b = jnp.sum(jnp.where(near, eta_c * sn_c, 0.0)) / jnp.sum(jnp.where(near, sn_c**2, 1e-30))
+        return {"heavy_front": jnp.min(jnp.where(heavy, y, jnp.inf)),
+                "light_front": jnp.max(jnp.where(light, y, -jnp.inf)),
+                "amplitude": b}
+
+    def summarize(res, setup):
+        h, dt = res.history, setup.dt
+        t = dt * np.arange(1, len(h["amplitude"]) + 1)
+        out = {"atwood": atwood, "nu": nu,
+               "interface_outliers": interface_sharpness(res.state.x, res.state.phi,
+                                                         res.state.fluid, setup.neighbors,
+                                                         setup.kernel)}
+        for tk in range(1, int(t[-1] + 1e-9) + 1):
+            i = int(round(tk / dt)) - 1
+            out[f"heavy_front_t{tk}"] = float(h["heavy_front"][i])
+            out[f"light_front_t{tk}"] = float(h["light_front"][i])
+        if small:
+            sigma, b0, n = fit_growth(t, h["amplitude"])
+            theory = linear_growth_rate(atwood=atwood, nu=nu)
+            out.update(growth_rate=sigma, growth_rate_linear_theory=theory,
+                       growth_rate_error=sigma / theory - 1.0, growth_fit_b0=b0,
+                       growth_fit_until_t=float(t[n - 1]))
+        return out
+
+    def figures(frames, res, setup, out):
+        ks = sorted(frames)
+        return [plots.snapshots([frames[k] for k in ks], curves=None,
+                                titles=[f"t = {k * setup.dt:.2f}" for k in ks],
+                                fluid=setup.fluid, path=f"{out}/snapshots.png",
+                                suptitle=f"Rayleigh-Taylor, nx={nx}", periodic=False,
+                                extent=((0.0, 0.0), (1.0, 2.0)))]
+
+    return Case(name="rayleigh-taylor", dx=dx, box=Box(lo=(0.0, 0.0), hi=(1.0, 2.0)),
+                phases=[Phase(rho=1.0, mu=nu),
+                        Phase(rho=rho_h, mu=nu * rho_h,
+                              region=sdf.above(height, x_range=(-0.5, 1.5), samples=1024))],
+                displacement=mode if small else None,
+                body_force=(0.0, -1.0), solver=solver, numerics=numerics, t_end=t_end,
+                u_ref=1.0, save_every=save_every, frames=max(1, int(round(t_end))),
+                observe=observe, summarize=summarize, figures=figures)
+
+
+SCENE = Scene(name="rayleigh-taylor",
+              doc="Rayleigh-Taylor instability, density 1.8 over 1 (PySPH's example)",
+              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS)

@@ -1,0 +1,119 @@
+"""Density jumps and gravity (issue 16) at reduced size: the pair-density projection, the
+hydrostatic wall condition, the column at rest, a short Rayleigh–Taylor run, the growth
+fit, ``sdf.above`` and ``Case.displacement``.  The full-size runs are
+``benchmarks/two_phase_flows.py`` (benchmarks/RESULTS.md)."""
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import isph_jax as ij
+from isph_jax import build_scene, run_scene, sdf
+from isph_jax.params import ParameterError
+from isph_jax.scenes.hydrostatic import exact_pressure
+from isph_jax.scenes.rayleigh_taylor import fit_growth, linear_growth_rate
+
+
+@pytest.mark.parametrize("ratio", [10.0, 1000.0])
+def test_column_at_rest_stays_at_rest(ratio):
+    # hydrostatic-column at nx = 16 to t = 0.5 (40 steps).  Measured at nx = 20, t = 1
+    # (benchmarks/two_phase_flows.py --only hydrostatic): max |u| 1.6e-3 (ratio 10),
+    # 2.4e-3 (1000), pressure error 0.09 % / 0.13 %; with the one-density gradient
+    # 0.30 (ratio 10) and a blow-up at step 2 (1000).  The bounds sit 4x above the
+    # pair-density figures and far below the one-density ones.
+    _, m = run_scene("hydrostatic-column", nx=16, density_ratio=ratio, t_end=0.5,
+                     figures=False)
+    assert m["status"] == "ok"
+    assert m["umax_max"] < 1e-2, m["umax_max"]
+    assert m["pressure_l2_error"] < 1e-2, m["pressure_l2_error"]
+    assert m["changed_phase"] == 0 and abs(m["interface_offset_max_dx"]) < 0.05
+
+
+def test_one_density_gradient_fails_the_column():
+    """The reason for the pair-density gradient: with ``1/rho_i`` the same column at
+    density ratio 10 moves (measured 0.30 at nx = 20, t = 1)."""
+    import isph_jax.setup as S
+
+    orig = S.flow_chain
+    S.flow_chain = lambda *a, **k: orig(*a, **{**k, "variable_density": False})
+    try:
+        _, m = run_scene("hydrostatic-column", nx=16, density_ratio=10.0, t_end=0.5,
+                         figures=False)
+    finally:
+        S.flow_chain = orig
+    assert m["umax_max"] > 0.05
+
+
+def test_single_density_column_is_exact_to_the_lattice():
+    # one density: the first step's pressure is the exact hydrostatic one (to the CG
+    # tolerance 1e-6) and the speed after it is dt g times the lattice's gradient
+    # normalisation error (8e-4 for the quintic at h = dx), 1e-5 here; before the
+    # hydrostatic wall condition the column sank at 6e-3 per step.
+    setup, _ = build_scene("hydrostatic-column", nx=20, density_ratio=1.0, t_end=0.0125)
+    res = ij.simulate(setup)
+    f = np.asarray(setup.fluid)
+    y, p = np.asarray(res.state.x)[f, 1], np.asarray(res.state.p)[f]
+    err = p - exact_pressure(y, rho_heavy=1.0)
+    assert np.std(err) < 1e-5
+    assert np.max(np.abs(np.asarray(res.state.v)[f])) < 2e-5
+
+
+def test_rayleigh_taylor_keeps_its_phases_early():
+    # nx = 20 to t = 0.4 (32 steps): the heavy fluid starts above y = 0.85, the light
+    # one below 1.15.  By t = 0.4 the interface has moved by a cosh(sigma t) - a ~ 0.02
+    # (linear theory); the fronts may move about a spacing (0.05) and no more, and the
+    # phase volume is conserved to the particle (no particle changes phase this early).
+    setup, _ = build_scene("rayleigh-taylor", nx=20, t_end=0.4)
+    res = ij.simulate(setup)
+    h0, l0 = 1.0 - 0.15, 1.0 + 0.15
+    vol = np.asarray(res.history["volume1"])
+    assert np.all(vol == vol[0])
+    hf, lf = np.asarray(res.history["heavy_front"]), np.asarray(res.history["light_front"])
+    assert hf[-1] < hf[0] and lf[-1] > lf[0]  # heavy falls, light rises
+    assert hf.min() > h0 - 0.1 and lf.max() < l0 + 0.1
+
+
+def test_growth_fit_recovers_a_known_rate():
+    t = np.linspace(0.0, 3.0, 301)
+    b = -0.01 * np.cosh(1.2 * t)
+    sigma, b0, n = fit_growth(t, b)
+    assert abs(sigma - 1.2) < 1e-3 and abs(b0 - 0.01) < 1e-4
+    assert n < len(t) and 2 * math.pi * abs(b[n]) >= 0.3  # stops at k |b| = 0.3
+    assert abs(linear_growth_rate(atwood=0.8 / 2.8, nu=2.0 / 420.0) - 1.1650) < 1e-3
+
+
+def test_sdf_above_is_the_distance_to_the_graph():
+    f = sdf.above(lambda x: 1.0 - 0.15 * jnp.sin(2 * math.pi * x), x_range=(-0.5, 1.5))
+    rng = np.random.default_rng(0)
+    x = jnp.asarray(rng.uniform([0.0, 0.5], [1.0, 1.5], (200, 2)))
+    xs = np.linspace(-0.5, 1.5, 200001)
+    curve = np.stack([xs, 1.0 - 0.15 * np.sin(2 * math.pi * xs)], 1)
+    brute = np.array([np.min(np.linalg.norm(curve - p, axis=1)) for p in np.asarray(x)])
+    sign = np.where(np.asarray(x)[:, 1] > 1.0 - 0.15 * np.sin(2 * math.pi * np.asarray(x)[:, 0]),
+                    -1.0, 1.0)
+    # 512 segments over a length 2 graph of curvature <= 6: chord error ~ 1e-5
+    assert np.max(np.abs(np.asarray(f(x)) - sign * brute)) < 5e-5
+
+
+def test_displacement_moves_the_lattice_and_is_checked():
+    base = dict(box=ij.Box(lo=(0.0, 0.0), hi=(1.0, 1.0)), dx=0.1, t_end=0.1, u_ref=1.0,
+                phases=[ij.Phase(mu=0.01)])
+    plain = ij.Case(**base).build()
+    moved = ij.Case(**base, displacement=lambda x: 0.01 * jnp.ones_like(x)).build()
+    f = np.asarray(plain.fluid)
+    assert np.allclose(np.asarray(moved.state.x)[f] - np.asarray(plain.state.x)[f], 0.01)
+    with pytest.raises(ParameterError, match="Case.displacement: moves"):
+        ij.Case(**base, displacement=lambda x: 0.2 * jnp.ones_like(x)).build()
+    with pytest.raises(ParameterError, match="Case.displacement: must return"):
+        ij.Case(**base, displacement=lambda x: x[:, 0]).build()
+
+
+def test_two_phase_cavity_takes_a_density_ratio():
+    setup, _ = build_scene("two-phase-cavity", nx=10, density_ratio=10.0, t_end=0.02)
+    rho = np.asarray(setup.state.rho)
+    assert set(np.unique(rho)) == {1.0, 10.0}
+    res = ij.simulate(setup)
+    assert np.all(np.isfinite(np.asarray(res.state.v)))
+    with pytest.raises(ParameterError, match="density_ratio"):
+        build_scene("two-phase-cavity", density_ratio=0.0)
