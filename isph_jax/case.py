@@ -186,7 +186,9 @@ class Case(Options):
     Fluids: ``phases`` (one or two :class:`Phase`).
     Initial fields: ``velocity(x) -> (N, d)`` and ``pressure(x) -> (N,)`` (jnp; default
     rest and zero; a :class:`~isph_jax.options.Prescribed` flow starts at its field).
-    Forcing: ``body_force``, a vector or ``g(x, t) -> (N, d)``.
+    Forcing: ``body_force``, a vector or ``g(x, t) -> (N, d)``; ``surface_tension``, the
+    coefficient sigma of the interface between two phases (the continuum surface force
+    with Φ's normal and curvature, :mod:`isph_jax.stages.surface_tension`).
     Solver: ``solver`` (:class:`~isph_jax.options.ISPH` or
     :class:`~isph_jax.options.Prescribed`), ``numerics``
     (:class:`~isph_jax.options.Numerics`), ``u_ref`` (the velocity scale of the
@@ -211,6 +213,8 @@ class Case(Options):
     velocity: Callable | None = setting(None, "initial velocity v(x)")
     pressure: Callable | None = setting(None, "initial pressure p(x)")
     body_force: Any = setting(None, "body force per unit mass: a vector or g(x, t)")
+    surface_tension: float = setting(0.0, "surface tension coefficient sigma of the interface",
+                                     low=0.0, kind=float)
     numerics: Numerics = setting(default_factory=Numerics, doc="Numerics(...)",
                                  types=(Numerics,))
     jitter: float = setting(0.0, "random lattice displacement in units of dx", low=0.0,
@@ -248,6 +252,10 @@ class Case(Options):
                 if ph.mu is None:
                     raise ParameterError(f"Case.phases[{i}].mu: the ISPH solver needs each "
                                          "phase's viscosity (a number >= 0)")
+        if (is_traced(self.surface_tension) or self.surface_tension > 0) and (
+                len(self.phases) != 2 or not isinstance(self.solver, ISPH)):
+            raise ParameterError("Case.surface_tension: needs two phases (an interface) and "
+                                 "the ISPH solver")
         if not all(isinstance(s, Solid) for s in self.solids):
             raise ParameterError(f"Case.solids: must be Solid(...) objects, got {self.solids!r}")
         for name in ("fluid", "velocity", "pressure", "observe", "summarize", "figures",

@@ -52,14 +52,17 @@ def shifting_stages(shifting: Xu | None, *, interface, dt: float, dx: float, dom
 def flow_chain(solver: ISPH, *, dt: float, dx: float, kernel: Kernel, domain: Domain,
                neighbors: Neighbors, boundaries: Boundaries | None, motion: WallMotion | None,
                gravity, n: int, coarse, w0: float, n0: float, phi: bool,
-               materials: Stage | None, variable_density: bool = False) -> Chain:
+               materials: Stage | None, variable_density: bool = False,
+               surface_tension: Stage | None = None) -> Chain:
     """The ISPH step of the paper's §3: (3.1) ``begin_step``, the neighbour refresh, the
     wall velocities, the viscous predictor (3.2), the projection (3.3)-(3.4), (3.5)
     ``update_positions``, confinement in the box, then :func:`shifting_stages` and the
     clock.  ``motion``: the walls' prescribed velocities (None: no wall particles);
     ``phi``: the case carries Φ (two phases), so the interface option applies;
     ``variable_density``: its phases differ in density (the projection's pair-density
-    gradient, :func:`~isph_jax.stages.projection.pressure_project`)."""
+    gradient, :func:`~isph_jax.stages.projection.pressure_project`);
+    ``surface_tension``: the CSF stage, after the viscous predictor (None: no surface
+    tension)."""
     h = kernel.h
     refresh = refresh_neighbors(neighbors=neighbors, kernel=kernel)
     walls = [] if motion is None else [wall_velocity(motion=motion, dt=dt)]
@@ -77,6 +80,7 @@ def flow_chain(solver: ISPH, *, dt: float, dx: float, kernel: Kernel, domain: Do
         refresh,
         *walls,
         viscous,
+        surface_tension,
         *walls,
         pressure_project(dt=dt, h=h, tol=cg.tol, maxiter=cg.maxiter,
                          density_relaxation=solver.density_relaxation, w0=w0, n0=n0,

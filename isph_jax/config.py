@@ -105,6 +105,7 @@ FLOW_FLAGS = [
 TWO_PHASE_FLAGS = [
     dataclasses.replace(_PHI, path="solver.interface"),
     Flag("viscosity_mean", "solver.viscosity_mean", "mu_ij across the interface"),
+    Flag("csf_width", "solver.csf_width"),
 ]
 TRANSPORT_FLAGS = [*_SHIFT, _PHI, Flag("renormalise", "interface.renormalise"), *_NUMERICS]
 SAVE_EVERY = Param("save_every", int, None, "steps between saved frames (default: the "

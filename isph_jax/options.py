@@ -190,7 +190,9 @@ class ISPH(Options):
     source of stabilised ISPH (0: the paper's divergence-only PPE);
     ``velocity_correction``: Taylor-correct velocity and pressure after shifting (4.3);
     ``viscosity_mean``: ``mu_ij`` of the Morris term, arithmetic ``mu_i + mu_j`` or
-    harmonic ``4 mu_i mu_j / (mu_i + mu_j)``."""
+    harmonic ``4 mu_i mu_j / (mu_i + mu_j)``; ``csf_width``: the half-width of the smoothed
+    delta of the surface-tension force (:mod:`isph_jax.stages.surface_tension`), in
+    units of ``dx``."""
 
     shifting: Any = setting(default_factory=Xu, doc="Xu() or None", types=(Xu, type(None)))
     interface: Any = setting(default_factory=TaylorPhi, doc="TaylorPhi() or None",
@@ -206,6 +208,8 @@ class ISPH(Options):
     velocity_correction: bool = setting(False, "Taylor-correct v and p after shifting (4.3)",
                                         kind=bool, static=True)
     cg: Any = setting(default_factory=CG, doc="CG(...)", types=(CG,))
+    csf_width: float = setting(3.0, "half-width eps of the surface-tension delta, in dx",
+                               low=0.5, high=5.0, kind=float, static=True)
 
 
 @options
@@ -235,9 +239,10 @@ class Numerics(Options):
 
     The time step is ``dt`` if given (the run takes ``round(t_end / dt)`` steps of
     exactly that size), else the stable one: ``cfl x min(0.25 h / u_ref,
-    0.125 h^2 / nu_max)`` (the viscous limit only with the explicit viscous step; no
-    sound speed: this is ISPH), shortened so that a whole number of steps lands on
-    ``t_end``."""
+    0.125 h^2 / nu_max, sqrt(rho_mean h^3 / (2 pi sigma)))`` (the viscous limit only with
+    the explicit viscous step, ``nu_max`` including a pair across the interface under the
+    arithmetic mean; the capillary limit only with surface tension; no sound speed:
+    this is ISPH), shortened so that a whole number of steps lands on ``t_end``."""
 
     kernel: str = setting("quintic", "smoothing kernel", choices=KERNELS, kind=str, static=True)
     h_factor: float = setting(1.0, "smoothing length h in units of dx", low=0.5, high=3.0,

@@ -38,6 +38,7 @@ from .params import ParameterError
 from .preconditioners import CoarseCorrection, CoarseGrid
 from .stages.chain import Chain
 from .stages.interface import assign_materials
+from .stages.surface_tension import surface_tension
 from .stages.projection import pressure_operator
 from .state import FLUID, WALL, State
 from .walls import Boundaries, BoxWalls, WallMotion, lattice
@@ -428,14 +429,18 @@ def _chain(case: Case, lay: _Layout, *, dt: float, motion, coarse, consts) -> Ch
                   phi=len(case.phases) == 2)
     if not isinstance(solver, ISPH):
         return transport_chain(solver, **common)
-    materials, variable = None, False
+    materials, variable, tension = None, False, None
     if len(case.phases) == 2:
         ph0, ph1 = case.phases
         materials = assign_materials(rho=(ph1.rho, ph0.rho), mu=(ph1.mu, ph0.mu))
         variable = is_traced(ph0.rho) or is_traced(ph1.rho) or ph0.rho != ph1.rho
+        sigma = case.surface_tension
+        if is_traced(sigma) or sigma > 0:
+            tension = surface_tension(sigma=sigma, dt=dt, width=solver.csf_width * case.dx,
+                                      rho_mean=0.5 * (ph0.rho + ph1.rho))
     return flow_chain(solver, **common, motion=motion, gravity=case.body_force, coarse=coarse,
                       w0=consts[0], n0=consts[1], materials=materials,
-                      variable_density=variable)
+                      variable_density=variable, surface_tension=tension)
 
 
 def _steps(case: Case, t_end: float, dt: float, rounding) -> int:
@@ -460,6 +465,10 @@ def _time_step(case: Case, lay: _Layout, u_ref: float) -> tuple[float, int]:
             nu_max = max(nu_max, 0.5 * (a.mu + b.mu) / min(a.rho, b.rho))
         nu_max = None if nu_max == 0 else nu_max
     dt_max = num.cfl * stable_dt(h=lay.kernel.h, u_ref=u_ref, nu_max=nu_max)
+    sigma = case.surface_tension
+    if not is_traced(sigma) and sigma > 0:  # the capillary limit (Brackbill et al. 1992)
+        rho_mean = 0.5 * sum(p.rho for p in case.phases)
+        dt_max = min(dt_max, num.cfl * math.sqrt(rho_mean * lay.kernel.h**3 / (2 * math.pi * sigma)))
     n = _steps(case, case.t_end, dt_max, lambda v: math.ceil(v - 1e-9))
     return case.t_end / n, n
 

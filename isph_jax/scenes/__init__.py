@@ -9,6 +9,7 @@ from .cavity import SCENE as _cavity
 from .single_vortex import SCENE as _single_vortex
 from .tg_transport import SCENE as _tg_transport
 from .tgv import SCENE as _tgv
+from .droplet import SCENE as _droplet
 from .hydrostatic import SCENE as _hydrostatic
 from .layered_couette import SCENE as _layered_couette
 from .rayleigh_taylor import SCENE as _rayleigh_taylor
@@ -17,7 +18,8 @@ from .zalesak import SCENE as _zalesak
 
 SCENES: dict[str, Scene] = {s.name: s for s in (_tg_transport, _single_vortex, _tgv, _cavity,
                                                _two_phase_cavity, _zalesak, _layered_couette,
-                                               _hydrostatic, _rayleigh_taylor)}
+                                               _hydrostatic, _rayleigh_taylor,
+                                               _droplet)}
 
 __all__ = ["SCENES", "Scene", "get_scene"]
 

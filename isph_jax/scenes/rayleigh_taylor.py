@@ -16,15 +16,16 @@ small amplitude (``amplitude <= 0.05``) the growth rate ``sigma`` fitted to
 rest) over the steps before ``k |b|`` first reaches 0.3 (the linear regime), against
 the viscous linear rate ``sqrt(A k g + nu^2 k^4) - nu k^2``.
 
-A small amplitude (``<= 0.05``) is the linear test: the interface is ``y = 1 - a cos(k
-x)``, the walled box's own mode (a sine would need fluid to cross the side walls), and
-the lattice starts displaced by that mode (the stream function ``psi = (a / k) sin(k x)
-f(y)``, ``f = sinh(k y) / sinh(k)`` below the interface and ``sinh(k (2 - y)) / sinh(k)``
-above: divergence-free, no normal displacement at any wall, ``eta = 1 - a cos(k x)`` at
-y = 1); ``amplitude`` then fits the cosine.  On the plain lattice an amplitude below the
-spacing moves no particle across the interface: every particle's phase, so the density
-field, is flat, and the mode does not grow (measured at nx = 50, a = 0.01: |b| grew
-1.4-fold by t = 2.5 where theory gives 9-fold).
+A small amplitude (``<= 0.05``) is the linear test, in the linear theory's setting:
+periodic in x (side walls are no eigenmode boundary for the sine, and their no-slip
+layers, ``sqrt(nu t) ~ 0.1`` thick by t = 2, damp the mode: with walls the fitted rate
+was 21 % low at nx = 50 and 100 alike), and from a lattice displaced by the linear mode
+(the stream function ``psi = -(a / k) cos(k x) f(y)``, ``f = sinh(k y) / sinh(k)`` below
+the interface and ``sinh(k (2 - y)) / sinh(k)`` above: divergence-free, no normal
+displacement at the walls, ``eta = 1 - a sin(k x)`` at y = 1).  On the plain lattice
+an amplitude below the spacing moves no particle across the interface: every
+particle's phase, so the density field, is flat, and the mode does not grow (measured
+at nx = 50, a = 0.01: |b| grew 1.4-fold by t = 2.5 where theory gives 9-fold).
 """
 from __future__ import annotations
 
@@ -93,23 +94,22 @@ def case(*, nx=50, amplitude=0.15, density_ratio=1.8, re=420.0, t_end=5.0, solve
     atwood = (rho_h - 1.0) / (rho_h + 1.0)
 
     small = amplitude <= SMALL
-    shape = jnp.cos if small else jnp.sin  # the walled box's eigenmode when it is linear
 
     def height(x):
-        return 1.0 - amplitude * shape(K * x)
+        return 1.0 - amplitude * jnp.sin(K * x)
 
-    def mode(x):  # the linear mode's displacement, eta = 1 - amplitude cos(k x) at y = 1
+    def mode(x):  # the linear mode's displacement, eta = 1 - amplitude sin(k x) at y = 1
         y = x[:, 1]
         f = jnp.where(y < 1.0, jnp.sinh(K * y), jnp.sinh(K * (2.0 - y))) / math.sinh(K)
         df = jnp.where(y < 1.0, jnp.cosh(K * y), -jnp.cosh(K * (2.0 - y))) * K / math.sinh(K)
-        return jnp.stack([(amplitude / K) * jnp.sin(K * x[:, 0]) * df,
-                          -amplitude * jnp.cos(K * x[:, 0]) * f], axis=1)
+        return jnp.stack([-(amplitude / K) * jnp.cos(K * x[:, 0]) * df,
+                          -amplitude * jnp.sin(K * x[:, 0]) * f], axis=1)
 
     def observe(s):
         heavy, light = s.fluid & (s.phi < 0), s.fluid & (s.phi >= 0)
         y = s.x[:, 1]
         near = s.fluid & (jnp.abs(s.phi) < 1.5 * dx)
-        eta, sn = y + s.phi, shape(K * s.x[:, 0])
+        eta, sn = y + s.phi, jnp.sin(K * s.x[:, 0])
         m = jnp.maximum(jnp.sum(near), 1)
         eta_c = eta - jnp.sum(jnp.where(near, eta, 0.0)) / m
         sn_c = sn - jnp.sum(jnp.where(near, sn, 0.0)) / m
@@ -145,7 +145,8 @@ def case(*, nx=50, amplitude=0.15, density_ratio=1.8, re=420.0, t_end=5.0, solve
                                 suptitle=f"Rayleigh-Taylor, nx={nx}", periodic=False,
                                 extent=((0.0, 0.0), (1.0, 2.0)))]
 
-    return Case(name="rayleigh-taylor", dx=dx, box=Box(lo=(0.0, 0.0), hi=(1.0, 2.0)),
+    return Case(name="rayleigh-taylor", dx=dx,
+                box=Box(lo=(0.0, 0.0), hi=(1.0, 2.0), periodic=(small, False)),
                 phases=[Phase(rho=1.0, mu=nu),
                         Phase(rho=rho_h, mu=nu * rho_h,
                               region=sdf.above(height, x_range=(-0.5, 1.5), samples=1024))],

@@ -1,0 +1,76 @@
+"""``static-droplet``: a circular drop of radius 0.25 at rest in the periodic unit square,
+held by surface tension (written with the public API only).  No gravity; the drop
+(phase 1) is ``density_ratio`` times as dense as the fluid around it, both of kinematic
+viscosity ``nu``, ``sigma = 1``.
+
+The exact solution is rest with the Laplace jump ``p_in - p_out = sigma / R`` (= 4).
+Measured: the jump (mean pressure of the particles deeper than 3 dx inside the drop,
+minus that of those farther than 3 dx outside) against ``sigma / R``, and the spurious
+velocities (the largest fluid speed over the run and at its end), with the CSF normal
+and curvature from Φ (:mod:`isph_jax.stages.surface_tension`).
+
+The solver carries the density-invariance source (``density_relaxation = 0.05``, as the
+two-phase cavity does): without it the spurious currents disorder the particles, the
+divergence-only PPE's Laplacian loses accuracy on the disordered cloud and the jump
+drifts (measured at nx = 40, t = 1: 27 % high, max speed 0.017; with it 0.005 %,
+8e-4).  Viscosities are averaged harmonically.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import sdf
+from ..case import Box, Case, Phase
+from ..config import FLOW_FLAGS, TWO_PHASE_FLAGS
+from ..options import ISPH, Numerics
+from ..params import Param
+from .base import Scene
+
+RADIUS = 0.25
+CENTER = (0.5, 0.5)
+
+OWN = [
+    Param("nx", int, 40, "particles per unit length", 8, 1000),
+    Param("density_ratio", float, 1.0, "rho_drop / rho_outside", 1e-3, 1e3),
+    Param("sigma", float, 1.0, "surface tension coefficient", 0.0, 1e4, low_open=True),
+    Param("nu", float, 0.1, "kinematic viscosity of both fluids", 1e-6, 10.0),
+    Param("t_end", float, 1.0, "end time", 0.0, 1000.0, low_open=True),
+]
+
+
+def laplace_jump(x, p, fluid, *, dx: float) -> float:
+    """Mean pressure deeper than 3 dx inside the drop minus that farther than 3 dx out."""
+    x, p = np.asarray(x)[fluid], np.asarray(p)[fluid]
+    r = np.linalg.norm(x - np.asarray(CENTER), axis=1)
+    return float(p[r < RADIUS - 3 * dx].mean() - p[r > RADIUS + 3 * dx].mean())
+
+
+def case(*, nx=40, density_ratio=1.0, sigma=1.0, nu=0.1, t_end=1.0,
+         solver=ISPH(density_relaxation=0.05, viscosity_mean="harmonic"),
+         numerics=Numerics(), save_every=None) -> Case:
+    dx = 1.0 / nx
+    exact = sigma / RADIUS
+
+    def summarize(res, setup):
+        s = res.state
+        jump = laplace_jump(s.x, s.p, setup.fluid, dx=dx)
+        umax = np.asarray(res.history["umax"])
+        return {"laplace_jump": jump, "laplace_jump_exact": exact,
+                "laplace_jump_error": jump / exact - 1.0,
+                "umax_end": float(umax[-1]), "umax_max": float(np.max(umax)),
+                "capillary_velocity": math.sqrt(sigma / (min(1.0, density_ratio) * RADIUS))}
+
+    return Case(name="static-droplet", dx=dx, box=Box(lo=(0.0, 0.0), hi=(1.0, 1.0)),
+                phases=[Phase(rho=1.0, mu=nu),
+                        Phase(rho=density_ratio, mu=nu * density_ratio,
+                              region=sdf.circle(CENTER, RADIUS, period=(1.0, 1.0)))],
+                surface_tension=sigma, solver=solver, numerics=numerics, t_end=t_end,
+                u_ref=math.sqrt(sigma / (min(1.0, density_ratio) * RADIUS)),
+                save_every=save_every, frames=4, summarize=summarize)
+
+
+SCENE = Scene(name="static-droplet",
+              doc="a drop at rest held by surface tension: the Laplace jump",
+              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS)

@@ -1,0 +1,67 @@
+"""Surface tension by the continuum surface force (Brackbill, Kothe & Zemach 1992), with
+the interface's normal and curvature taken from the distance field Φ itself.
+
+Φ is a signed distance on *both* sides of the interface, so its gradient gives a normal
+at every particle near the interface, which a colour function does not (its gradient
+vanishes a kernel width away).  With ``n = grad Phi / |grad Phi|`` (outward from phase 1,
+``Phi < 0``) and ``k = div n`` (both with the renormalised kernel gradient,
+:func:`isph_jax.operators.correction_matrix`), a particle at distance Φ from the
+interface sees the curvature of the level set through it; the interface's own is
+``kappa = k / (1 - Phi k)`` in 2D (for a circle of radius R, ``k = 1 / (R + Phi)`` and
+``kappa = 1 / R`` exactly).  (Issue 16 writes ``kappa = -div n`` with the normal into
+phase 1; the curvature here is the same number, positive for a convex phase 1.)
+"""
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from ..operators import correction_matrix, divergence, gradient
+from ..state import State
+from .chain import Stage
+
+
+def smoothed_delta(phi, eps):
+    """``delta_eps(Phi) = (1 + cos(pi Phi / eps)) / (2 eps)`` for ``|Phi| < eps``, else 0:
+    integrates to 1 across the interface."""
+    inside = jnp.abs(phi) < eps
+    return jnp.where(inside, (1.0 + jnp.cos(jnp.pi * phi / eps)) / (2.0 * eps), 0.0)
+
+
+def interface_curvature(s: State):
+    """(grad Phi (N, d), n (N, d), kappa (N,)) at every particle from Φ: the gradient,
+    the unit normal ``grad Phi / |grad Phi|`` and the interface curvature
+    ``k / (1 - Phi k)``, ``k = div n``.  Needs ``state.pairs``."""
+    corr = correction_matrix(s.pairs, volume=s.volume)
+    g = gradient(s.phi, s.pairs, volume=s.volume, correction=corr)
+    n = g / jnp.maximum(jnp.linalg.norm(g, axis=1, keepdims=True), 1e-12)
+    k = divergence(n, s.pairs, volume=s.volume, correction=corr)
+    kappa = k / jnp.maximum(1.0 - s.phi * k, 0.5)
+    return g, n, kappa
+
+
+def surface_tension(*, sigma, dt: float, width: float, rho_mean,
+                    name: str = "surface_tension") -> Stage:
+    """``v* += dt a`` on fluid particles with the density-scaled CSF acceleration
+    ``a_i = -sigma kappa_i delta_eps(Phi_i) n_i / rho_mean``.
+
+    The force per volume ``-sigma kappa delta_eps(Phi) n`` integrates across the
+    interface to the Laplace jump ``p_1 - p_2 = sigma kappa`` (phase 1 inside a convex
+    interface has the higher pressure) while Φ stays a distance; dividing by the mean density ``(rho_1 + rho_2) / 2`` instead of
+    ``rho_i`` (Brackbill's density scaling) gives it the same pair density as the
+    projection's pressure gradient across the jump
+    (:func:`~isph_jax.stages.projection.pressure_project`), so a static interface is
+    balanced by the pressure jump alone.  ``width``: ``eps`` of the smoothed delta
+    (:func:`smoothed_delta`; ``ISPH.csf_width`` = 3 dx by default: at 1.5 dx a drop at
+    rest, nx = 20, reached spurious speeds of 0.13 in ten steps against 0.02 at 3 dx).
+    Runs after the viscous predictor, on the pairs of ``x*``.
+
+    ``grad Phi`` in place of ``n`` (exact for any ``|grad Phi|``) was measured too: on
+    the drop at rest (nx = 40, t = 1, density relaxation 0.05) the jump was 0.2 % low
+    against 0.005 % with ``n``, so the issue's unit normal stays."""
+
+    def apply(s: State, carry, links):
+        _, n, kappa = interface_curvature(s)
+        a = -(sigma / rho_mean) * (kappa * smoothed_delta(s.phi, width))[:, None] * n
+        return s.replace(v=jnp.where(s.fluid[:, None], s.v + dt * a, s.v)), carry
+
+    return Stage(name=name, apply=apply)
