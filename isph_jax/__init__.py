@@ -16,7 +16,7 @@ _WHERE = {
     "sdf": None, "io": None, "plots": None, "scenes": None, "operators": None,
     "stages": None, "metrics": None, "compilation": None, "checkpoint": None,
     "build_scene": "api", "run_scene": "api", "resume": "api",
-    "Box": "case", "Case": "case", "NoSlip": "case", "Phase": "case", "Solid": "case",
+    "Box": "case", "Case": "case", "NoSlip": "case", "FreeSlip": "case", "Phase": "case", "Solid": "case",
     "settings": "case", "with_settings": "case",
     "ensemble": "differentiable", "fit": "differentiable", "neighbor_overflow": "differentiable",
     "rollout": "differentiable", "scene_function": "differentiable",

@@ -39,7 +39,7 @@ from .options import (ISPH, Numerics, Options, Prescribed, check_field, is_trace
                       setting)
 from .params import ParameterError
 
-__all__ = ["Case", "Box", "NoSlip", "Phase", "Solid", "settings", "traceable",
+__all__ = ["Case", "Box", "NoSlip", "FreeSlip", "Phase", "Solid", "settings", "traceable",
            "with_settings", "parse_value", "SIDES"]
 
 SIDES = ("left", "right", "bottom", "top", "back", "front")  # (axis 0 lo, hi), (axis 1 ...), ...
@@ -76,6 +76,14 @@ class NoSlip(Options):
 
 
 @options
+class FreeSlip(Options):
+    """A free-slip box wall at rest: no flow through it and no shear stress on it (the
+    side walls of Hysing et al.'s rising bubble).  Its particles mirror the normal
+    component of the fluid velocity next to them and copy the tangential ones
+    (:func:`~isph_jax.stages.walls.wall_velocity`)."""
+
+
+@options
 class Solid(Options):
     """Wall particles filling ``region`` (sdf (N, d) -> (N,) < 0 inside, or a mask):
     an obstacle of any shape.  ``velocity`` as for :class:`NoSlip`."""
@@ -98,7 +106,8 @@ class Box(Options):
 
     ``periodic``: a bool, or one per axis.  ``walls``: the wall of each side of a
     non-periodic axis, by name (``left``/``right`` for axis 0, ``bottom``/``top`` for
-    axis 1, ``back``/``front`` for axis 2); sides left out get ``NoSlip()``.  Box
+    axis 1, ``back``/``front`` for axis 2), ``NoSlip(...)`` or ``FreeSlip()``; sides
+    left out get ``NoSlip()``.  Box
     walls are ``ceil(support / dx)`` layers of particles beyond each walled face."""
 
     lo: tuple = setting(doc="lower corner", static=True)
@@ -143,9 +152,10 @@ class Box(Options):
             if self.axes_periodic[sides.index(name) // 2]:
                 raise ParameterError(f"Box.walls[{name!r}]: the axis of side {name!r} is "
                                      "periodic; it has no wall")
-            if not isinstance(wall, NoSlip):
-                raise ParameterError(f"Box.walls[{name!r}]: must be NoSlip(...), got {wall!r}")
-            if not _velocity_ok(wall.velocity, self.dim):
+            if not isinstance(wall, (NoSlip, FreeSlip)):
+                raise ParameterError(f"Box.walls[{name!r}]: must be NoSlip(...) or "
+                                     f"FreeSlip(), got {wall!r}")
+            if isinstance(wall, NoSlip) and not _velocity_ok(wall.velocity, self.dim):
                 raise ParameterError(f"Box.walls[{name!r}].velocity: must be None, a vector of "
                                      f"{self.dim} numbers or a function of time t -> "
                                      f"({self.dim},), got {wall.velocity!r}")

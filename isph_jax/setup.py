@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .case import SIDES, Case, traceable, with_settings
+from .case import SIDES, Case, FreeSlip, traceable, with_settings
 from .chains import flow_chain, transport_chain
 from .domain import Domain
 from .kernels import Kernel, make_kernel
@@ -345,22 +345,28 @@ def _wall_motion(case: Case, lay: _Layout, dtype) -> WallMotion | None:
         return None
     dim = case.box.dim
     steady = jnp.zeros((len(lay.x), dim), dtype)
-    moving = []
+    moving, mirror = [], None
     for rows, where in lay.wall_rows:
-        vel = _wall_of(case, where).velocity
+        wall = _wall_of(case, where)
+        if isinstance(wall, FreeSlip):  # mirror the normal component, copy the others
+            mirror = np.ones((len(lay.x), dim)) if mirror is None else mirror
+            axis = SIDES.index(where[1]) // 2
+            mirror[rows] = np.eye(dim)[axis]
+            continue
+        vel = wall.velocity
         if vel is None:
             continue
         if callable(vel):
             moving.append((rows, vel))
         else:
             steady = jnp.where(jnp.asarray(rows)[:, None], jnp.asarray(vel, dtype), steady)
-    return WallMotion(steady=steady, moving=tuple(moving))
+    return WallMotion(steady=steady, moving=tuple(moving), mirror=mirror)
 
 
 def _check_wall_functions(case: Case, lay: _Layout):
     for rows, (kind, key) in lay.wall_rows:
         wall = _wall_of(case, (kind, key))
-        if callable(wall.velocity):
+        if callable(getattr(wall, "velocity", None)):
             where = f"Case.solids[{key}]" if kind == "solid" else f"Box.walls[{key!r}]"
             try:
                 out = np.shape(wall.velocity(0.0))

@@ -114,10 +114,14 @@ class Boundaries:
 class WallMotion:
     """The prescribed velocity of every particle (zero for fluid rows) as a function
     of time: ``steady`` (N, d) plus, for each time-dependent wall, its rows ``mask``
-    (N,) bool times its velocity ``fn(t) -> (d,)``."""
+    (N,) bool times its velocity ``fn(t) -> (d,)``.  ``mirror`` (N, d) float, or None
+    for all ones: 1 where a wall particle's velocity component mirrors the fluid's
+    (``2 u_w - v~``: no-slip, and the normal component of a free-slip wall), 0 where it
+    copies it (``v~``: the tangential components of a free-slip wall)."""
 
     steady: jax.Array
     moving: Sequence[tuple[np.ndarray, Callable]] = ()
+    mirror: np.ndarray | None = None
 
     @property
     def depends_on_time(self) -> bool:

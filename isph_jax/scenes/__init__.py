@@ -13,13 +13,14 @@ from .droplet import SCENE as _droplet
 from .hydrostatic import SCENE as _hydrostatic
 from .layered_couette import SCENE as _layered_couette
 from .rayleigh_taylor import SCENE as _rayleigh_taylor
+from .rising_bubble import SCENE as _rising_bubble
 from .two_phase_cavity import SCENE as _two_phase_cavity
 from .zalesak import SCENE as _zalesak
 
 SCENES: dict[str, Scene] = {s.name: s for s in (_tg_transport, _single_vortex, _tgv, _cavity,
                                                _two_phase_cavity, _zalesak, _layered_couette,
                                                _hydrostatic, _rayleigh_taylor,
-                                               _droplet)}
+                                               _droplet, _rising_bubble)}
 
 __all__ = ["SCENES", "Scene", "get_scene"]
 

@@ -93,7 +93,7 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
                      density_relaxation: float = 0.0, w0: float | None = None,
                      n0: float = 1.0, gradient_form: str = "difference",
                      coarse: CoarseCorrection | None = None, fail_factor: float = 100.0,
-                     variable_density: bool = False, gravity=None,
+                     variable_density: bool = False, gravity=None, mirror=None,
                      name: str = "project") -> Stage:
     """Solve ``div((1/rho) grad p) = div(v*) / dt`` (3.3) by preconditioned,
     matrix-free CG warm-started from the previous pressure, then
@@ -121,7 +121,9 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
     dp/dn = g . n``: in the divergence of ``v*`` wall particles count as falling with
     the fluid, ``v_w + 2 dt g`` (their velocity mirrors the fluid's, ``v_w = 2 u_w -
     v~``, :func:`~isph_jax.stages.walls.wall_velocity`, so the gravity-free part of the
-    mirror is ``v_w + dt g``; plus the fluid's own ``dt g``): a fluid at rest sees no
+    mirror is ``v_w + dt g``; plus the fluid's own ``dt g``; a component a free-slip
+    wall copies, ``mirror = 0`` of :class:`~isph_jax.walls.WallMotion`, already falls
+    with the fluid and is left as it is): a fluid at rest sees no
     velocity jump at a wall, and a non-uniform ``g`` keeps its divergence; and
     wall rows carry ``b_w = sum_j c_wj (rho_w + rho_j)/2 g . (x_w - x_j)`` (``c_wj >= 0``
     the operator's pair weights), the operator applied to a pressure of slope
@@ -158,7 +160,8 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
         v = s.v
         if g is not None:
             g = jnp.broadcast_to(g, s.x.shape)
-            v = jnp.where(fluid[:, None], s.v, s.v + 2.0 * dt * g)
+            gw = 2.0 * dt * g if mirror is None else 2.0 * dt * g * jnp.asarray(mirror, g.dtype)
+            v = jnp.where(fluid[:, None], s.v, s.v + gw)
         div = divergence(v, s.pairs, volume=s.volume)
         b = -div / dt
         if relax:

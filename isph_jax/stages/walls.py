@@ -36,7 +36,9 @@ def wall_velocity(*, motion: WallMotion, dt: float, name: str = "wall_velocity")
     """Wall particles take ``v_w = 2 v_prescribed - v~_w`` with ``v~_w`` the Shepard
     average of the fluid velocities around them (Adami, Hu & Adams 2012), so the
     no-slip, no-penetration condition holds on the wall surface rather than at the wall
-    particles; fluid particles are untouched.  The prescription is taken at the end of
+    particles; fluid particles are untouched.  Components that ``motion.mirror`` marks 0
+    (the tangential ones of a free-slip wall) copy ``v~_w`` instead: no shear stress,
+    no flow through the wall.  The prescription is taken at the end of
     the step, ``t^{n+1}``.  Needs ``state.pairs``."""
 
     def apply(s: State, carry, links):
@@ -45,7 +47,10 @@ def wall_velocity(*, motion: WallMotion, dt: float, name: str = "wall_velocity")
         w = jnp.where(p.mask & s.fluid[p.j], p.w, 0.0)
         wsum = jnp.sum(w, axis=1)
         vt = jnp.einsum("nk,nkd->nd", w, s.v[p.j]) / jnp.where(wsum > 0, wsum, 1.0)[:, None]
-        vw = jnp.where((wsum > 0)[:, None], 2.0 * prescribed - vt, prescribed)
+        mirrored = 2.0 * prescribed - vt
+        if motion.mirror is not None:
+            mirrored = jnp.where(jnp.asarray(motion.mirror) > 0, mirrored, vt)
+        vw = jnp.where((wsum > 0)[:, None], mirrored, prescribed)
         return s.replace(v=jnp.where(s.fluid[:, None], s.v, vw.astype(s.v.dtype))), carry
 
     return Stage(name=name, apply=apply)

@@ -1,0 +1,89 @@
+"""``rising-bubble``: Hysing et al. (2009), test case 1 (written with the public API only).
+A bubble of radius 0.25 at (0.5, 0.5) in the 1 x 2 box, density 100 inside and 1000
+outside, viscosity 1 and 10, ``g = 0.98`` downward, ``sigma = 24.5``; no-slip walls at
+the bottom and top, free-slip side walls; to t = 3.
+
+Measured per step, over the bubble's particles (phase 1): the centroid height
+``centroid_y``, the rise velocity ``rise_velocity`` (their mean vertical velocity) and
+the circularity ``2 sqrt(pi A) / P`` (the perimeter of the circle of the bubble's area
+``A`` over the bubble's perimeter ``P``), with ``A`` the phase-1 volume and ``P = sum_i
+V_i delta_eps(Phi_i)`` (the smoothed delta of the surface tension, which integrates to
+the interface's length while Φ is a distance; 1.00 of 2 pi R on the start lattice at
+nx = 20).  Summarised against the published reference (Hysing et al. 2009, Table 4, the
+finest grid): maximum rise velocity 0.2417 at t = 0.9213, minimum circularity 0.9013 at
+t = 1.9, centroid 1.0813 at t = 3.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..lazy import jnp
+
+from .. import plots, sdf
+from ..case import Box, Case, FreeSlip, NoSlip, Phase
+from ..config import FLOW_FLAGS, TWO_PHASE_FLAGS
+from ..options import ISPH, Numerics
+from ..params import Param
+from ..stages.surface_tension import smoothed_delta
+from .base import Scene
+
+REFERENCE = {"rise_velocity_max": 0.2417, "rise_velocity_max_t": 0.9213,
+             "circularity_min": 0.9013, "circularity_min_t": 1.9, "centroid_y_t3": 1.0813}
+
+OWN = [
+    Param("nx", int, 40, "particles per unit length", 8, 1000),
+    Param("t_end", float, 3.0, "end time", 0.0, 1000.0, low_open=True),
+]
+
+
+def case(*, nx=40, t_end=3.0,
+         solver=ISPH(density_relaxation=0.05, viscosity_mean="harmonic"),
+         numerics=Numerics(), save_every=None) -> Case:
+    """``u_ref = 0.5``, about twice the bubble's largest rise velocity."""
+    dx = 1.0 / nx
+    eps = solver.csf_width * dx
+
+    def observe(s):
+        b = s.fluid & (s.phi < 0)
+        nb = jnp.maximum(jnp.sum(b), 1)
+        area = jnp.sum(jnp.where(b, s.volume, 0.0))
+        perimeter = jnp.sum(jnp.where(s.fluid, s.volume * smoothed_delta(s.phi, eps), 0.0))
+        return {"centroid_y": jnp.sum(jnp.where(b, s.x[:, 1], 0.0)) / nb,
+                "rise_velocity": jnp.sum(jnp.where(b, s.v[:, 1], 0.0)) / nb,
+                "circularity": 2.0 * jnp.sqrt(jnp.pi * area) / perimeter}
+
+    def summarize(res, setup):
+        h, dt = res.history, setup.dt
+        t = dt * np.arange(1, len(h["rise_velocity"]) + 1)
+        u, c, y = (np.asarray(h[k]) for k in ("rise_velocity", "circularity", "centroid_y"))
+        iu, ic = int(np.argmax(u)), int(np.argmin(c))
+        out = {"rise_velocity_max": float(u[iu]), "rise_velocity_max_t": float(t[iu]),
+               "circularity_min": float(c[ic]), "circularity_min_t": float(t[ic]),
+               "centroid_y_end": float(y[-1])}
+        if t[-1] >= 3.0 - 1e-9:
+            out["centroid_y_t3"] = float(y[int(round(3.0 / dt)) - 1])
+        for k, ref in REFERENCE.items():
+            if k in out and not k.endswith("_t"):
+                out[f"{k}_error"] = out[k] / ref - 1.0
+        return out
+
+    def figures(frames, res, setup, out):
+        ks = sorted(frames)
+        return [plots.snapshots([frames[k] for k in ks], curves=None,
+                                titles=[f"t = {k * setup.dt:.2f}" for k in ks],
+                                fluid=setup.fluid, path=f"{out}/snapshots.png",
+                                suptitle=f"rising bubble (Hysing test 1), nx={nx}",
+                                periodic=False, extent=((0.0, 0.0), (1.0, 2.0)))]
+
+    walls = {"bottom": NoSlip(), "top": NoSlip(), "left": FreeSlip(), "right": FreeSlip()}
+    return Case(name="rising-bubble", dx=dx, box=Box(lo=(0.0, 0.0), hi=(1.0, 2.0), walls=walls),
+                phases=[Phase(rho=1000.0, mu=10.0),
+                        Phase(rho=100.0, mu=1.0, region=sdf.circle((0.5, 0.5), 0.25))],
+                body_force=(0.0, -0.98), surface_tension=24.5, solver=solver,
+                numerics=numerics, t_end=t_end, u_ref=0.5, save_every=save_every,
+                frames=max(1, int(round(t_end))), observe=observe, summarize=summarize,
+                figures=figures)
+
+
+SCENE = Scene(name="rising-bubble", doc="Hysing et al. (2009) rising bubble, test case 1",
+              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS)
