@@ -1,6 +1,7 @@
 """Two-phase flows with a density jump and gravity (issue 16), measured.
 
-    python benchmarks/two_phase_flows.py [--only hydrostatic|cg|rt|growth] [--quick]
+    python benchmarks/two_phase_flows.py [--only hydrostatic|cg|rt|growth|droplet|bubble]
+                                          [--quick]
 
 * ``hydrostatic``: ``hydrostatic-column`` (heavy below, density ratio 10 and 1000) to
   t = 1 at nx = 20, 40, 80: the largest fluid speed at t = 1 and over the run, the
@@ -16,6 +17,15 @@
   the Φ correction: the fronts at t = 1..5 and their history, the phase volume error,
   the interface sharpness measure, wall time; snapshots.  ``rayleigh_taylor.json/.png``,
   ``rayleigh_taylor/``.
+* ``droplet``: ``static-droplet`` (R = 0.25, sigma = 1) to t = 1 at nx = 20 and 40,
+  density ratio 1 and 10, with and without the Φ correction: the Laplace jump against
+  sigma / R and the spurious velocities.  ``droplet.json``.
+* ``bubble``: ``rising-bubble`` (Hysing et al. 2009, test 1) to t = 3 at nx = 20, 40,
+  80, with and without the Φ correction: the maximum rise velocity and its time, the
+  centroid at t = 3, the minimum circularity, against the reference; the circularity
+  also from the zero contour of Φ in 60 frames (the per-step one sums Φ's smoothed
+  delta, which reads the perimeter only while Φ stays a distance); wall time.
+  ``rising_bubble.json/.png``, ``rising_bubble/``.
 * ``growth``: the small-amplitude variant (0.01) at nx = 50 and 100 to t = 2.5: the
   growth rate fitted to the interface amplitude against the viscous linear rate.
   ``rt_growth.json/.png``.
@@ -37,7 +47,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import isph_jax.setup as _setup  # noqa: E402
-from isph_jax import SimulationError, run_scene  # noqa: E402
+from isph_jax import SimulationError, build_scene, run_scene  # noqa: E402
 from isph_jax.io import read_trajectory  # noqa: E402
 
 COLUMN_KEYS = ("n_fluid", "steps_total", "dt", "umax_end", "umax_max", "pressure_l2_error",
@@ -182,14 +192,116 @@ def growth(out_dir, quick):
     return rows
 
 
+DROPLET_KEYS = ("n_fluid", "steps_total", "dt", "laplace_jump", "laplace_jump_error",
+                "umax_end", "umax_max", "capillary_velocity", "volume_error_max", "wall_s")
+BUBBLE_KEYS = ("n_fluid", "steps_total", "dt", "rise_velocity_max", "rise_velocity_max_t",
+               "rise_velocity_max_error", "centroid_y_t3", "centroid_y_t3_error",
+               "circularity_min", "circularity_min_t", "volume_error_max", "volume_error_final",
+               "cg_iters_mean", "wall_s", "ms_per_step")
+
+
+def droplet(out_dir, quick):
+    nxs, t_end = ((16,), 0.2) if quick else ((20, 40), 1.0)
+    rows = []
+    for ratio in (1.0, 10.0):
+        for nx in nxs:
+            for pc in (True, False):
+                m, fail = _run("static-droplet", nx=nx, density_ratio=ratio, t_end=t_end,
+                               phi_correction=pc)
+                row = {"density_ratio": ratio, "nx": nx, "phi_correction": pc,
+                       **(fail or {"status": "ok", **{k: m[k] for k in DROPLET_KEYS}})}
+                rows.append(row)
+                print("droplet", row, flush=True)
+    write_json("droplet.json", {"scene": "static-droplet", "t_end": t_end, "rows": rows,
+                                "command": "python benchmarks/two_phase_flows.py --only droplet"},
+               out_dir)
+    return rows
+
+
+def contour_circularity(frame, fluid):
+    """``2 sqrt(pi A) / P`` of the zero contour of Φ over the fluid particles (a
+    Delaunay triangulation; A = the area inside the contour)."""
+    import matplotlib.tri as mtri
+
+    x, phi = np.asarray(frame["x"])[fluid], np.asarray(frame["phi"])[fluid]
+    fig, ax = plt.subplots()
+    cs = ax.tricontour(mtri.Triangulation(x[:, 0], x[:, 1]), phi, levels=[0.0])
+    per, area = 0.0, 0.0
+    for seg in cs.allsegs[0]:
+        d = np.diff(seg, axis=0)
+        per += float(np.sum(np.linalg.norm(d, axis=1)))
+        area += 0.5 * abs(float(np.sum(seg[:-1, 0] * seg[1:, 1] - seg[1:, 0] * seg[:-1, 1])))
+    plt.close(fig)
+    return 2.0 * np.sqrt(np.pi * area) / per if per > 0 else float("nan")
+
+
+def bubble(out_dir, quick):
+    from isph_jax.scenes.rising_bubble import REFERENCE
+
+    nxs, t_end = ((16,), 0.5) if quick else ((20, 40, 80), 3.0)
+    rows, hists = [], {}
+    for nx in nxs:
+        for pc in (True, False):
+            steps = build_scene("rising-bubble", nx=nx, t_end=t_end)[0].n_steps
+            with tempfile.TemporaryDirectory() as tmp:
+                try:
+                    _, m = run_scene("rising-bubble", nx=nx, t_end=t_end, phi_correction=pc,
+                                     out=tmp, figures=nx == nxs[-1] and pc,
+                                     save_every=max(1, steps // 60))
+                except SimulationError as e:
+                    rows.append({"nx": nx, "phi_correction": pc, "status": "failed",
+                                 "message": str(e).splitlines()[0]})
+                    continue
+                tr = read_trajectory(os.path.join(tmp, "trajectory.h5"))
+                h = tr["history"]
+                fluid = np.asarray(tr["kind"]) == 0 if "kind" in tr else None
+                if nx == nxs[-1] and pc:
+                    dest = os.path.join(out_dir, "rising_bubble", f"nx{nx}")
+                    os.makedirs(dest, exist_ok=True)
+                    for f in m.get("figures", []):
+                        shutil.copy(os.path.join(tmp, f), dest)
+            t = np.arange(1, len(h["rise_velocity"]) + 1) * m["dt"]
+            hists[(nx, pc)] = (t, h["rise_velocity"], h["centroid_y"], h["circularity"])
+            row = {"nx": nx, "phi_correction": pc, "status": "ok", **{k: m.get(k) for k in BUBBLE_KEYS}}
+            if fluid is not None:
+                frames = [{"x": tr["x"][i], "phi": tr["phi"][i]} for i in range(len(tr["step"]))]
+                circ = [contour_circularity(f, fluid) for f in frames]
+                i = int(np.nanargmin(circ))
+                row.update(contour_circularity_min=float(circ[i]),
+                           contour_circularity_min_t=float(tr["step"][i] * m["dt"]))
+            rows.append(row)
+            print("bubble", row, flush=True)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), constrained_layout=True)
+    for (nx, pc), (t, u, y, c) in hists.items():
+        style = "-" if pc else "--"
+        lab = f"nx = {nx}, Φ correction {'on' if pc else 'off'}"
+        for ax, v in zip(axes, (u, y, c)):
+            ax.plot(t, v, style, lw=1, label=lab)
+    axes[0].plot([REFERENCE["rise_velocity_max_t"]], [REFERENCE["rise_velocity_max"]], "k*",
+                 ms=10, label="Hysing et al. max")
+    axes[1].plot([3.0], [REFERENCE["centroid_y_t3"]], "k*", ms=10)
+    axes[2].plot([REFERENCE["circularity_min_t"]], [REFERENCE["circularity_min"]], "k*", ms=10)
+    for ax, lab in zip(axes, ("rise velocity", "centroid y", "circularity (delta sum)")):
+        ax.set_xlabel("t")
+        ax.set_ylabel(lab)
+    axes[0].legend(fontsize=6)
+    fig.savefig(os.path.join(out_dir, "rising_bubble.png"), dpi=150)
+    write_json("rising_bubble.json", {"scene": "rising-bubble", "t_end": t_end,
+                                      "reference": REFERENCE, "rows": rows,
+                                      "command": "python benchmarks/two_phase_flows.py --only bubble"},
+               out_dir)
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", choices=("hydrostatic", "cg", "rt", "growth"))
+    ap.add_argument("--only", choices=("hydrostatic", "cg", "rt", "growth", "droplet", "bubble"))
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=RESULTS)
     a = ap.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
-    for name, fn in (("hydrostatic", hydrostatic), ("cg", cg), ("rt", rt), ("growth", growth)):
+    for name, fn in (("hydrostatic", hydrostatic), ("cg", cg), ("rt", rt), ("growth", growth),
+                     ("droplet", droplet), ("bubble", bubble)):
         if a.only in (None, name):
             fn(a.out, a.quick)
 

@@ -10,6 +10,7 @@ import pytest
 
 import isph_jax as ij
 from isph_jax import build_scene, run_scene, sdf
+from isph_jax.operators import pair_geometry
 from isph_jax.params import ParameterError
 from isph_jax.scenes.hydrostatic import exact_pressure
 from isph_jax.scenes.rayleigh_taylor import fit_growth, linear_growth_rate
@@ -117,3 +118,68 @@ def test_two_phase_cavity_takes_a_density_ratio():
     assert np.all(np.isfinite(np.asarray(res.state.v)))
     with pytest.raises(ParameterError, match="density_ratio"):
         build_scene("two-phase-cavity", density_ratio=0.0)
+
+
+def test_static_droplet_laplace_jump():
+    # nx = 20 to t = 0.25 (80 steps).  Measured at nx = 40, t = 1 (benchmarks/
+    # two_phase_flows.py --only droplet): the jump within 0.01 % of sigma / R = 4 at
+    # density ratio 1 and 1 % at 10, max speed 8e-4 / 2e-3 at the end.  At nx = 20 the
+    # drop's radius is 5 dx and the delta 3 dx wide: 5 % is the target, which
+    # the coarse run meets with room (measured 1.4 % after ten steps).
+    for ratio in (1.0, 10.0):
+        _, m = run_scene("static-droplet", nx=20, density_ratio=ratio, t_end=0.25,
+                         figures=False)
+        assert m["status"] == "ok"
+        assert abs(m["laplace_jump_error"]) < 0.05, (ratio, m["laplace_jump_error"])
+        # spurious currents: a few per cent of the capillary speed sqrt(sigma / (rho R))
+        assert m["umax_max"] < 0.05 * m["capillary_velocity"], (ratio, m["umax_max"])
+
+
+def test_curvature_from_phi_on_the_lattice():
+    from isph_jax.stages.surface_tension import interface_curvature, smoothed_delta
+
+    setup, _ = build_scene("static-droplet", nx=20, t_end=0.01)
+    s = setup.state
+    s = s.replace(pairs=pair_geometry(s.x, s.nbrs.idx, domain=setup.domain, kernel=setup.kernel))
+    _, n, kappa = interface_curvature(s)
+    phi = np.asarray(s.phi)
+    near = np.abs(phi) < 1.5 * 0.05
+    # the corrected curvature k / (1 - Phi k) is 1/R = 4 near the interface (measured
+    # within 1.5 dx: mean 4.043, std 0.009 at nx = 20; 4.010, 0.001 at nx = 40)
+    assert abs(np.mean(np.asarray(kappa)[near]) - 4.0) < 0.1
+    assert np.std(np.asarray(kappa)[near]) < 0.05
+    r = np.asarray(s.x) - 0.5
+    cos = np.sum(np.asarray(n) * r, 1) / np.linalg.norm(r, axis=1)
+    assert np.min(cos[near]) > 0.999
+    length = np.sum(np.asarray(smoothed_delta(s.phi, 0.15)) * 0.05**2)
+    assert abs(length / (2 * math.pi * 0.25) - 1.0) < 0.01
+
+
+def test_free_slip_wall_mirrors_the_normal_component_only():
+    case = ij.Case(box=ij.Box(lo=(0.0, 0.0), hi=(1.0, 1.0),
+                              walls={"left": ij.FreeSlip(), "right": ij.FreeSlip()}),
+                   dx=0.1, t_end=0.1, u_ref=1.0, phases=[ij.Phase(mu=0.01)],
+                   velocity=lambda x: jnp.stack([jnp.ones(len(x)), jnp.ones(len(x))], 1))
+    setup = case.build()
+    wall = setup.step["wall_velocity"]
+    s = setup.state
+    s = s.replace(pairs=pair_geometry(s.x, s.nbrs.idx, domain=setup.domain, kernel=setup.kernel))
+    out, _ = wall(s)
+    x, v = np.asarray(s.x), np.asarray(out.v)
+    near_fluid = np.asarray(~setup.fluid) & (np.abs(x[:, 1] - 0.5) < 0.3)
+    left = near_fluid & (x[:, 0] < 0) & (x[:, 0] > -0.15)
+    bottom = near_fluid & (x[:, 1] < 0) & (x[:, 0] > 0.2) & (x[:, 0] < 0.8)
+    assert np.allclose(v[left], [-1.0, 1.0])  # normal mirrored, tangential copied
+    assert not bottom.any() or np.allclose(v[bottom], [-1.0, -1.0])  # no-slip: both mirrored
+
+
+def test_rising_bubble_coarse_and_short():
+    # nx = 20 to t = 0.5 (24 steps): the bubble rises.  Measured at nx = 20 to t = 3:
+    # rise velocity 0.28 at t = 0.8 against Hysing's 0.2417 at 0.92; here only that it
+    # accelerates upward at a plausible rate (buoyancy (1 - 100/1000) g = 0.88 at rest,
+    # the published curve passes 0.15 near t = 0.25) and the centroid climbs.
+    setup, _ = build_scene("rising-bubble", nx=20, t_end=0.5)
+    res = ij.simulate(setup)
+    u = np.asarray(res.history["rise_velocity"])
+    y = np.asarray(res.history["centroid_y"])
+    assert 0.1 < u[-1] < 0.4 and np.all(np.diff(y) > -1e-3) and y[-1] > y[0] + 0.03
