@@ -71,6 +71,20 @@ def snapshots(frames, *, curves, titles, fluid, path, suptitle="", periodic=True
     return path
 
 
+def phase_figures(title: str, extent=((0.0, 0.0), (1.0, 1.0))):
+    """A case's ``figures`` hook that draws its saved frames as :func:`snapshots`
+    (``snapshots.png``, titled with each frame's time) in a walled box of ``extent``."""
+
+    def figures(frames, res, setup, out):
+        ks = sorted(frames)
+        return [snapshots([frames[k] for k in ks], curves=None,
+                          titles=[f"t = {k * setup.dt:.2f}" for k in ks], fluid=setup.fluid,
+                          path=f"{out}/snapshots.png", suptitle=title, periodic=False,
+                          extent=extent)]
+
+    return figures
+
+
 def interface_zoom(frame, *, curve, fluid, point, dx, path, title="", width=None):
     """Zoom on the final interface around ``point`` (Fig. 3, 4, 6); ``curve``: the exact
     interface, one closed polyline or a list of them."""

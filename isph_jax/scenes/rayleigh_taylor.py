@@ -137,13 +137,7 @@ def case(*, nx=50, amplitude=0.15, density_ratio=1.8, re=420.0, t_end=5.0, solve
                        growth_fit_until_t=float(t[n - 1]))
         return out
 
-    def figures(frames, res, setup, out):
-        ks = sorted(frames)
-        return [plots.snapshots([frames[k] for k in ks], curves=None,
-                                titles=[f"t = {k * setup.dt:.2f}" for k in ks],
-                                fluid=setup.fluid, path=f"{out}/snapshots.png",
-                                suptitle=f"Rayleigh-Taylor, nx={nx}", periodic=False,
-                                extent=((0.0, 0.0), (1.0, 2.0)))]
+    figures = plots.phase_figures(f"Rayleigh-Taylor, nx={nx}", extent=((0.0, 0.0), (1.0, 2.0)))
 
     return Case(name="rayleigh-taylor", dx=dx,
                 box=Box(lo=(0.0, 0.0), hi=(1.0, 2.0), periodic=(small, False)),

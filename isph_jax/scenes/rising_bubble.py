@@ -67,13 +67,7 @@ def case(*, nx=40, t_end=3.0,
                 out[f"{k}_error"] = out[k] / ref - 1.0
         return out
 
-    def figures(frames, res, setup, out):
-        ks = sorted(frames)
-        return [plots.snapshots([frames[k] for k in ks], curves=None,
-                                titles=[f"t = {k * setup.dt:.2f}" for k in ks],
-                                fluid=setup.fluid, path=f"{out}/snapshots.png",
-                                suptitle=f"rising bubble (Hysing test 1), nx={nx}",
-                                periodic=False, extent=((0.0, 0.0), (1.0, 2.0)))]
+    figures = plots.phase_figures(f"rising bubble (Hysing test 1), nx={nx}", extent=((0.0, 0.0), (1.0, 2.0)))
 
     walls = {"bottom": NoSlip(), "top": NoSlip(), "left": FreeSlip(), "right": FreeSlip()}
     return Case(name="rising-bubble", dx=dx, box=Box(lo=(0.0, 0.0), hi=(1.0, 2.0), walls=walls),
