@@ -11,7 +11,8 @@
   the pair-density form the engine uses (why it uses it).  ``hydrostatic.json``.
 * ``cg``: CG iterations against the density ratio (1, 2, 10, 100, 1000):
   ``rayleigh-taylor`` at nx = 30 to t = 1 with that ratio (heavy over light: a flow
-  that moves), and the column at nx = 40: mean and max iterations, the run's status
+  that moves; harmonic viscosity mean, whose time step does not shrink with the
+  ratio), and the column at nx = 40: mean and max iterations, the run's status
   (where it fails: the step and quantity).  ``cg_density_ratio.json``.
 * ``rt``: ``rayleigh-taylor`` (amplitude 0.15) at nx = 50 to t = 5, with and without
   the Φ correction: the fronts at t = 1..5 and their history, the phase volume error,
@@ -106,7 +107,8 @@ def cg(out_dir, quick):
     ratios = (1.0, 10.0, 1000.0) if quick else (1.0, 2.0, 10.0, 100.0, 1000.0)
     rows = []
     for ratio in ratios:
-        for scene, kw in (("rayleigh-taylor", dict(nx=16 if quick else 30, t_end=0.5 if quick else 1.0)),
+        for scene, kw in (("rayleigh-taylor", dict(nx=16 if quick else 30, t_end=0.5 if quick else 1.0,
+                                                    viscosity_mean="harmonic")),
                           ("hydrostatic-column", dict(nx=16 if quick else 40, t_end=0.5 if quick else 1.0))):
             m, fail = _run(scene, density_ratio=ratio, **kw)
             row = {"scene": scene, "density_ratio": ratio, **kw,

@@ -19,10 +19,10 @@ from isph_jax.scenes.rayleigh_taylor import fit_growth, linear_growth_rate
 @pytest.mark.parametrize("ratio", [10.0, 1000.0])
 def test_column_at_rest_stays_at_rest(ratio):
     # hydrostatic-column at nx = 16 to t = 0.5 (40 steps).  Measured at nx = 20, t = 1
-    # (benchmarks/two_phase_flows.py --only hydrostatic): max |u| 1.6e-3 (ratio 10),
-    # 2.4e-3 (1000), pressure error 0.09 % / 0.13 %; with the one-density gradient
-    # 0.30 (ratio 10) and a blow-up at step 2 (1000).  The bounds sit 4x above the
-    # pair-density figures and far below the one-density ones.
+    # (benchmarks/two_phase_flows.py --only hydrostatic): max |u| over the run 2.5e-3
+    # (ratio 10), 3.1e-3 (1000), pressure error 0.11 % / 0.13 %; with the one-density
+    # gradient 0.96 (ratio 10) and a blow-up at step 2 (1000).  The bounds sit 3-4x
+    # above the pair-density figures and far below the one-density ones.
     _, m = run_scene("hydrostatic-column", nx=16, density_ratio=ratio, t_end=0.5,
                      figures=False)
     assert m["status"] == "ok"
@@ -33,7 +33,7 @@ def test_column_at_rest_stays_at_rest(ratio):
 
 def test_one_density_gradient_fails_the_column():
     """The reason for the pair-density gradient: with ``1/rho_i`` the same column at
-    density ratio 10 moves (measured 0.30 at nx = 20, t = 1)."""
+    density ratio 10 moves (measured: max |u| 0.96 over the run at nx = 20, t = 1)."""
     import isph_jax.setup as S
 
     orig = S.flow_chain
