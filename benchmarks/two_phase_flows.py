@@ -24,8 +24,9 @@
 * ``bubble``: ``rising-bubble`` (Hysing et al. 2009, test 1) to t = 3 at nx = 20, 40,
   80, with and without the Φ correction: the maximum rise velocity and its time, the
   centroid at t = 3, the minimum circularity, against the reference; the circularity
-  also from the zero contour of Φ in 60 frames (the per-step one sums Φ's smoothed
-  delta, which reads the perimeter only while Φ stays a distance); wall time.
+  also from the zero contour of Φ in 60 frames, of all its pieces and of the largest
+  alone (the per-step one sums Φ's smoothed delta, which reads the perimeter only
+  while Φ stays a distance); wall time.
   ``rising_bubble.json/.png``, ``rising_bubble/``.
 * ``growth``: the small-amplitude variant (0.01) at nx = 50 and 100 to t = 2.5: the
   growth rate fitted to the interface amplitude against the viscous linear rate.
@@ -222,19 +223,24 @@ def droplet(out_dir, quick):
 
 def contour_circularity(frame, fluid):
     """``2 sqrt(pi A) / P`` of the zero contour of Φ over the fluid particles (a
-    Delaunay triangulation; A = the area inside the contour)."""
+    Delaunay triangulation): (all contours, A their enclosed area; the largest contour
+    alone, the bubble without the particles shed from it)."""
     import matplotlib.tri as mtri
 
     x, phi = np.asarray(frame["x"])[fluid], np.asarray(frame["phi"])[fluid]
     fig, ax = plt.subplots()
     cs = ax.tricontour(mtri.Triangulation(x[:, 0], x[:, 1]), phi, levels=[0.0])
-    per, area = 0.0, 0.0
+    parts = []
     for seg in cs.allsegs[0]:
-        d = np.diff(seg, axis=0)
-        per += float(np.sum(np.linalg.norm(d, axis=1)))
-        area += 0.5 * abs(float(np.sum(seg[:-1, 0] * seg[1:, 1] - seg[1:, 0] * seg[:-1, 1])))
+        per = float(np.sum(np.linalg.norm(np.diff(seg, axis=0), axis=1)))
+        area = 0.5 * abs(float(np.sum(seg[:-1, 0] * seg[1:, 1] - seg[1:, 0] * seg[:-1, 1])))
+        parts.append((area, per))
     plt.close(fig)
-    return 2.0 * np.sqrt(np.pi * area) / per if per > 0 else float("nan")
+    if not parts:
+        return float("nan"), float("nan")
+    area, per = sum(a for a, _ in parts), sum(p for _, p in parts)
+    big = max(parts)
+    return 2.0 * np.sqrt(np.pi * area) / per, 2.0 * np.sqrt(np.pi * big[0]) / big[1]
 
 
 def bubble(out_dir, quick):
@@ -252,7 +258,9 @@ def bubble(out_dir, quick):
                                      save_every=max(1, steps // 60))
                 except SimulationError as e:
                     rows.append({"nx": nx, "phi_correction": pc, "status": "failed",
-                                 "message": str(e).splitlines()[0]})
+                                 "error": type(e).__name__, "step": e.step,
+                                 "quantity": e.quantity, "message": str(e).splitlines()[0]})
+                    print("bubble", rows[-1], flush=True)
                     continue
                 tr = read_trajectory(os.path.join(tmp, "trajectory.h5"))
                 h = tr["history"]
@@ -267,10 +275,12 @@ def bubble(out_dir, quick):
             row = {"nx": nx, "phi_correction": pc, "status": "ok", **{k: m.get(k) for k in BUBBLE_KEYS}}
             if fluid is not None:
                 frames = [{"x": tr["x"][i], "phi": tr["phi"][i]} for i in range(len(tr["step"]))]
-                circ = [contour_circularity(f, fluid) for f in frames]
-                i = int(np.nanargmin(circ))
-                row.update(contour_circularity_min=float(circ[i]),
-                           contour_circularity_min_t=float(tr["step"][i] * m["dt"]))
+                circ = np.array([contour_circularity(f, fluid) for f in frames])
+                i, j = int(np.nanargmin(circ[:, 0])), int(np.nanargmin(circ[:, 1]))
+                row.update(contour_circularity_min=float(circ[i, 0]),
+                           contour_circularity_min_t=float(tr["step"][i] * m["dt"]),
+                           main_contour_circularity_min=float(circ[j, 1]),
+                           main_contour_circularity_min_t=float(tr["step"][j] * m["dt"]))
             rows.append(row)
             print("bubble", row, flush=True)
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), constrained_layout=True)

@@ -125,3 +125,15 @@ def test_speed_accuracy_keeps_the_faster_of_two_runs():
     assert [r["wall_s"] for r in a["runs"]] == [5.0, 4.0] and a["runs"][1]["umax_rel_error"] == 0.25
     assert b == other  # no second run: unchanged
     assert keep([{**row, "wall_s": 3.0}], [row])[0]["wall_s"] == 3.0
+
+
+def test_two_phase_flows_hydrostatic_quick(tmp_path):
+    mod = _script("two_phase_flows")
+    mod.main(["--quick", "--only", "hydrostatic", "--out", str(tmp_path)])
+    rows = _load(tmp_path / "hydrostatic.json")["rows"]
+    pair = [r for r in rows if r["gradient"] == "pair density"]
+    one = [r for r in rows if r["gradient"] == "one density"]
+    assert len(pair) == 4 and len(one) == 4 and all(r["status"] == "ok" for r in pair)
+    # the one-density gradient moves the column (or blows up at ratio 1000)
+    for a, b in zip(pair, one):
+        assert b["status"] == "failed" or b["umax_max"] > 10 * a["umax_max"]
