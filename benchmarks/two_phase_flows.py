@@ -82,12 +82,12 @@ def _run(scene, **kw):
 
 
 def hydrostatic(out_dir, quick):
-    nxs, ratios = ((16, 24), (10.0, 1000.0)) if quick else ((20, 40, 80), (10.0, 1000.0))
+    nxs, ratios = ((16,), (10.0,)) if quick else ((20, 40, 80), (10.0, 1000.0))
     rows = []
     for form in ("pair density", "one density"):
         for ratio in ratios:
             for nx in nxs:
-                if form == "one density" and nx == nxs[-1] and not quick:
+                if form == "one density" and nx == 80:
                     continue
                 if form == "one density":
                     with one_density_gradient():

@@ -73,10 +73,13 @@ def snapshots(frames, *, curves, titles, fluid, path, suptitle="", periodic=True
 
 def phase_figures(title: str, extent=((0.0, 0.0), (1.0, 1.0))):
     """A case's ``figures`` hook that draws its saved frames as :func:`snapshots`
-    (``snapshots.png``, titled with each frame's time) in a walled box of ``extent``."""
+    (``snapshots.png``, titled with each frame's time) in a walled box of ``extent``;
+    at most six of them, evenly spaced from the first to the last."""
 
     def figures(frames, res, setup, out):
         ks = sorted(frames)
+        if len(ks) > 6:
+            ks = [ks[int(round(i))] for i in np.linspace(0, len(ks) - 1, 6)]
         return [snapshots([frames[k] for k in ks], curves=None,
                           titles=[f"t = {k * setup.dt:.2f}" for k in ks], fluid=setup.fluid,
                           path=f"{out}/snapshots.png", suptitle=title, periodic=False,

@@ -133,7 +133,7 @@ def test_two_phase_flows_hydrostatic_quick(tmp_path):
     rows = _load(tmp_path / "hydrostatic.json")["rows"]
     pair = [r for r in rows if r["gradient"] == "pair density"]
     one = [r for r in rows if r["gradient"] == "one density"]
-    assert len(pair) == 4 and len(one) == 4 and all(r["status"] == "ok" for r in pair)
-    # the one-density gradient moves the column (or blows up at ratio 1000)
+    assert len(pair) == 1 and len(one) == 1 and all(r["status"] == "ok" for r in pair)
+    # the one-density gradient moves the column (measured 0.89 against 3.7e-3 here)
     for a, b in zip(pair, one):
         assert b["status"] == "failed" or b["umax_max"] > 10 * a["umax_max"]

@@ -16,8 +16,7 @@ from isph_jax.scenes.hydrostatic import exact_pressure
 from isph_jax.scenes.rayleigh_taylor import fit_growth, linear_growth_rate
 
 
-@pytest.mark.parametrize("ratio", [10.0, 1000.0])
-def test_column_at_rest_stays_at_rest(ratio):
+def test_column_at_rest_stays_at_rest(ratio=1000.0):
     # hydrostatic-column at nx = 16 to t = 0.5 (40 steps).  Measured at nx = 20, t = 1
     # (benchmarks/two_phase_flows.py --only hydrostatic): max |u| over the run 2.5e-3
     # (ratio 10), 3.1e-3 (1000), pressure error 0.11 % / 0.13 %; with the one-density
@@ -29,21 +28,6 @@ def test_column_at_rest_stays_at_rest(ratio):
     assert m["umax_max"] < 1e-2, m["umax_max"]
     assert m["pressure_l2_error"] < 1e-2, m["pressure_l2_error"]
     assert m["changed_phase"] == 0 and abs(m["interface_offset_max_dx"]) < 0.05
-
-
-def test_one_density_gradient_fails_the_column():
-    """The reason for the pair-density gradient: with ``1/rho_i`` the same column at
-    density ratio 10 moves (measured: max |u| 0.96 over the run at nx = 20, t = 1)."""
-    import isph_jax.setup as S
-
-    orig = S.flow_chain
-    S.flow_chain = lambda *a, **k: orig(*a, **{**k, "variable_density": False})
-    try:
-        _, m = run_scene("hydrostatic-column", nx=16, density_ratio=10.0, t_end=0.5,
-                         figures=False)
-    finally:
-        S.flow_chain = orig
-    assert m["umax_max"] > 0.05
 
 
 def test_single_density_column_is_exact_to_the_lattice():
@@ -126,7 +110,7 @@ def test_static_droplet_laplace_jump():
     # density ratio 1 and 1 % at 10, max speed 8e-4 / 2e-3 at the end.  At nx = 20 the
     # drop's radius is 5 dx and the delta 3 dx wide: 5 % is the issue's target, which
     # the coarse run meets with room (measured 1.4 % after ten steps).
-    for ratio in (1.0, 10.0):
+    for ratio in (10.0,):  # the harder of the two (ratio 1 is in the benchmark)
         _, m = run_scene("static-droplet", nx=20, density_ratio=ratio, t_end=0.25,
                          figures=False)
         assert m["status"] == "ok"

@@ -24,7 +24,6 @@ from ..case import Box, Case, FreeSlip, NoSlip, Phase
 from ..config import FLOW_FLAGS, TWO_PHASE_FLAGS
 from ..options import ISPH, Numerics
 from ..params import Param
-from ..stages.surface_tension import smoothed_delta
 from .base import Scene
 
 REFERENCE = {"rise_velocity_max": 0.2417, "rise_velocity_max_t": 0.9213,
@@ -44,6 +43,8 @@ def case(*, nx=40, t_end=3.0,
     eps = solver.csf_width * dx
 
     def observe(s):
+        from ..stages.surface_tension import smoothed_delta  # JAX only when it runs
+
         b = s.fluid & (s.phi < 0)
         nb = jnp.maximum(jnp.sum(b), 1)
         area = jnp.sum(jnp.where(b, s.volume, 0.0))
