@@ -16,7 +16,6 @@ and the drift of Φ's zero level from y = 0.5.
 """
 from __future__ import annotations
 
-from ..lazy import jnp
 import numpy as np
 
 from .. import sdf
@@ -25,13 +24,7 @@ from ..config import FLOW_FLAGS, TWO_PHASE_FLAGS
 from ..options import ISPH, Numerics
 from ..params import Param
 from .base import Scene
-
-
-def interface_offset(s, dx):
-    """Mean of ``y - Phi - 0.5`` over fluid particles within 1.5 dx of Φ's zero level:
-    the height of the zero level above y = 0.5 (Φ is the signed distance y - 0.5)."""
-    near = s.fluid & (jnp.abs(s.phi) < 1.5 * dx)
-    return jnp.sum(jnp.where(near, s.x[:, 1] - s.phi - 0.5, 0.0)) / jnp.maximum(jnp.sum(near), 1)
+from .layered_couette import interface_offset
 
 
 def exact_pressure(y, *, rho_heavy: float, rho_light: float = 1.0, g: float = 1.0):
@@ -53,7 +46,7 @@ def case(*, nx=40, density_ratio=10.0, nu=0.01, t_end=1.0,
     dx, rho_h = 1.0 / nx, density_ratio
 
     def observe(s):
-        return {"interface_offset": interface_offset(s, dx)}
+        return {"interface_offset": interface_offset(s, dx, above=False)}
 
     def summarize(res, setup):
         s, s0, f = res.state, setup.state, setup.fluid

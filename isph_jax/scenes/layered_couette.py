@@ -45,11 +45,13 @@ def profile_errors(x, v, fluid, *, dx: float, mu0: float, mu1: float) -> dict:
             "profile_max_error": float(np.max(np.abs(err)))}, (ym, um)
 
 
-def interface_offset(s, dx):
-    """Mean of ``Phi + y - 0.5`` over fluid particles within 1.5 dx of Φ's zero level:
-    the height of the zero level above y = 0.5 (Φ is the signed distance 0.5 - y)."""
+def interface_offset(s, dx, *, above: bool = True):
+    """The height of Φ's zero level above y = 0.5: the mean of ``y + Phi - 0.5`` over
+    fluid particles within 1.5 dx of it, Φ the signed distance ``0.5 - y`` (phase 1
+    above; ``above=False``: ``y - 0.5``, phase 1 below, and ``y - Phi - 0.5``)."""
     near = s.fluid & (jnp.abs(s.phi) < 1.5 * dx)
-    return jnp.sum(jnp.where(near, s.phi + s.x[:, 1] - 0.5, 0.0)) / jnp.maximum(jnp.sum(near), 1)
+    level = s.x[:, 1] + (s.phi if above else -s.phi)
+    return jnp.sum(jnp.where(near, level - 0.5, 0.0)) / jnp.maximum(jnp.sum(near), 1)
 
 
 OWN = [
