@@ -8,6 +8,7 @@ import platform
 import subprocess
 
 RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
+PEERS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "peers")
 
 
 def provenance() -> dict:

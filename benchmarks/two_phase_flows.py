@@ -1,6 +1,6 @@
 """Two-phase flows with a density jump and gravity (issue 16), measured.
 
-    python benchmarks/two_phase_flows.py [--only hydrostatic|cg|rt|growth|droplet|bubble]
+    python benchmarks/two_phase_flows.py [--only hydrostatic|cg|rt|growth|droplet|bubble|peer]
                                           [--quick]
 
 * ``hydrostatic``: ``hydrostatic-column`` (heavy below, density ratio 10 and 1000) to
@@ -28,6 +28,13 @@
   alone (the per-step one sums Φ's smoothed delta, which reads the perimeter only
   while Φ stays a distance); wall time.
   ``rising_bubble.json/.png``, ``rising_bubble/``.
+* ``peer``: ``rayleigh-taylor`` at nx = 50 to t = 5 (its defaults, Φ correction on) and
+  PySPH's own ``rayleigh_taylor`` example (nx = 50 is fixed in it; its TVF weakly
+  compressible scheme; ``peers/pysph_rt.py`` in PySPH's environment, ``--pysph-venv``,
+  made by ``peers/install_pysph.sh``), one after the other in one command: the fronts
+  against time side by side, and each code's wall time (this engine's: the whole
+  ``run_scene`` call, its compilation included; PySPH's: its "Run took", after its
+  Cython build).  ``rt_pysph.json/.png``.
 * ``growth``: the small-amplitude variant (0.01) at nx = 50 and 100 to t = 2.5: the
   growth rate fitted to the interface amplitude against the viscous linear rate.
   ``rt_growth.json/.png``.
@@ -35,13 +42,16 @@
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
+import subprocess
 import tempfile
+import time
 
 import numpy as np
 
-from common import RESULTS, write_json
+from common import PEERS, RESULTS, write_json
 
 import matplotlib  # noqa: E402
 
@@ -160,6 +170,46 @@ def rt(out_dir, quick):
                                         "command": "python benchmarks/two_phase_flows.py --only rt"},
                out_dir)
     return rows
+
+
+def peer(out_dir, quick, pysph_venv):
+    t_end, every = (0.05, 0.01) if quick else (5.0, 0.1)
+    py = os.path.join(pysph_venv, "bin", "python")
+    if not os.path.exists(py):
+        print(f"peer: no PySPH in {pysph_venv} (benchmarks/peers/install_pysph.sh)")
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        _, m = run_scene("rayleigh-taylor", nx=50, t_end=t_end, out=tmp, figures=False)
+        ours_wall = time.perf_counter() - t0
+        h = _history(tmp)
+    t = np.arange(1, len(h["heavy_front"]) + 1) * m["dt"]
+    ours = {"code": "isph-jax", "method": "ISPH + Xu shifting + Φ correction (defaults)",
+            "nx": 50, "dt": m["dt"], "steps": m["steps_total"], "wall_s": ours_wall,
+            "cg_iters_mean": m["cg_iters_mean"], "volume_error_max": m["volume_error_max"]}
+    pick = np.minimum(np.round(np.arange(0.0, t_end + 1e-9, every)[1:] / m["dt"]).astype(int),
+                      len(t)) - 1
+    ours.update(t=t[pick].tolist(), heavy_front=np.asarray(h["heavy_front"])[pick].tolist(),
+                light_front=np.asarray(h["light_front"])[pick].tolist())
+    print("peer ours", {k: v for k, v in ours.items() if not isinstance(v, list)}, flush=True)
+    res = subprocess.run([py, os.path.join(PEERS, "pysph_rt.py"), "--tf", str(t_end),
+                          "--every", str(every)], capture_output=True, text=True, check=True)
+    theirs = json.loads(res.stdout.strip().splitlines()[-1])
+    print("peer PySPH", {k: v for k, v in theirs.items() if not isinstance(v, list)}, flush=True)
+    fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+    for r, style in ((ours, "-"), (theirs, "--")):
+        ax.plot(r["t"], r["heavy_front"], "r" + style, label=f"lowest heavy, {r['code']}")
+        ax.plot(r["t"], r["light_front"], "b" + style, label=f"highest light, {r['code']}")
+    ax.set_xlabel("t")
+    ax.set_ylabel("front height y")
+    ax.set_title("Rayleigh-Taylor, nx = 50: isph-jax (ISPH) and PySPH (TVF WCSPH)", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.savefig(os.path.join(out_dir, "rt_pysph.png"), dpi=150)
+    write_json("rt_pysph.json", {"t_end": t_end, "ours": ours, "pysph": theirs,
+                                 "pysph_over_ours_wall": theirs["wall_s"] / ours_wall,
+                                 "command": "python benchmarks/two_phase_flows.py --only peer"},
+               out_dir)
+    return ours, theirs
 
 
 def growth(out_dir, quick):
@@ -307,7 +357,9 @@ def bubble(out_dir, quick):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", choices=("hydrostatic", "cg", "rt", "growth", "droplet", "bubble"))
+    ap.add_argument("--only", choices=("hydrostatic", "cg", "rt", "growth", "droplet", "bubble",
+                                       "peer"))
+    ap.add_argument("--pysph-venv", default=os.path.expanduser("~/.cache/isph_jax_peers/pysph"))
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=RESULTS)
     a = ap.parse_args(argv)
@@ -316,6 +368,8 @@ def main(argv=None):
                      ("droplet", droplet), ("bubble", bubble)):
         if a.only in (None, name):
             fn(a.out, a.quick)
+    if a.only in (None, "peer"):
+        peer(a.out, a.quick, a.pysph_venv)
 
 
 if __name__ == "__main__":

@@ -23,7 +23,7 @@ _WHERE = {
     "smoothed_phase_volume": "differentiable",
     "CG": "options", "ISPH": "options", "Explicit": "options", "Implicit": "options",
     "Jacobi": "options", "Numerics": "options", "Prescribed": "options", "TaylorPhi": "options",
-    "TwoLevel": "options", "Xu": "options",
+    "TwoLevel": "options", "Xu": "options", "Fickian": "options",
     "ParameterError": "params",
     "RunResult": "run", "SimulationError": "run", "NonFiniteError": "run", "BoundError": "run",
     "SolverError": "run", "NeighborListError": "run", "RunInterrupted": "run", "simulate": "run",

@@ -3,8 +3,8 @@
 * :func:`flow_chain`: the ISPH step (3.1)-(3.5), then shifting;
 * :func:`transport_chain`: RK4 in a prescribed field, then shifting;
 * :func:`shifting_stages`: what both share after the particles have moved: a neighbour
-  refresh, the Xu shift (4.1), the Taylor corrections of carried fields (4.3), the
-  paper's Φ correction (5.3) and the phase materials.
+  refresh, the shift (Xu (4.1) or Fickian), the Taylor corrections of carried fields
+  (4.3), the paper's Φ correction (5.3) with what follows it, and the phase materials.
 
 Each option switched off is a stage left out, so a chain compiles only what its case
 needs: a prescribed flow has no pressure solve, a single-phase flow no Φ, a run
@@ -15,10 +15,12 @@ from __future__ import annotations
 from .domain import Domain
 from .kernels import Kernel
 from .neighbors import Neighbors
-from .options import ISPH, Explicit, Prescribed, Xu
+from .options import ISPH, Explicit, Fickian, Prescribed, Xu
 from .stages import (advance_clock, advect_rk4, begin_step, chain, correct_phi,
                      implicit_viscous_predict, pressure_project, refresh_neighbors, shift_xu,
                      sweep_classes, taylor_correct, update_positions, viscous_predict)
+from .stages.phi_correction import conserve_volume, redistance
+from .stages.shifting import fickian_displacement, shift_particles
 from .stages.chain import Chain, Stage
 from .stages.walls import confine, wall_velocity
 from .walls import Boundaries, WallMotion
@@ -26,25 +28,40 @@ from .walls import Boundaries, WallMotion
 __all__ = ["flow_chain", "transport_chain", "shifting_stages"]
 
 
-def shifting_stages(shifting: Xu | None, *, interface, dt: float, dx: float, domain: Domain,
-                    refresh: Stage, boundaries: Boundaries | None, n: int,
-                    confinement: Stage | None = None, carried=(), materials: Stage | None = None):
+def shifting_stages(shifting: Xu | Fickian | None, *, interface, dt: float, dx: float,
+                    domain: Domain, kernel: Kernel, refresh: Stage,
+                    boundaries: Boundaries | None, n: int, confinement: Stage | None = None,
+                    carried=(), materials: Stage | None = None):
     """The links after the particles moved: ``refresh`` (the chain's neighbour stage),
-    the Xu shift (constrained at walls), ``confinement``, the Taylor corrections (4.3) of
-    the ``carried`` fields, the Φ correction (5.3) if ``interface`` is a
-    :class:`~isph_jax.options.TaylorPhi`, then ``materials``.  Without shifting nothing
-    moves Φ, so none of it is needed."""
+    the shift (Xu (4.1) or Fickian, constrained at walls, tangential near ``Phi = 0``
+    if its ``near_interface`` says so and the case has Φ), ``confinement``, the Taylor
+    corrections (4.3) of the ``carried`` fields, then, if ``interface`` is a
+    :class:`~isph_jax.options.TaylorPhi`: the Φ correction (5.3) of its order, the
+    volume-conserving offset and the re-distancing if it asks for them
+    (:mod:`isph_jax.stages.phi_correction`), then ``materials``.  Without shifting
+    nothing moves Φ, so none of it is needed."""
     if shifting is None:
         return []
     constrain = None if boundaries is None else boundaries.constrain_shift
-    stages = [refresh,
-              shift_xu(c=shifting.c, dt=dt, domain=domain, constrain=constrain,
-                       classes=sweep_classes(n, shifting.classes)),
-              confinement]
+    band = (kernel.support if interface is not None and shifting.near_interface == "tangential"
+            else None)
+    if isinstance(shifting, Fickian):
+        law = lambda s: fickian_displacement(s, a=shifting.a, h=kernel.h, dt=dt)  # noqa: E731
+        shift = shift_particles(displacement=law, domain=domain, constrain=constrain, band=band)
+    else:
+        shift = shift_xu(c=shifting.c, dt=dt, domain=domain, constrain=constrain,
+                         classes=sweep_classes(n, shifting.classes), band=band)
+    stages = [refresh, shift, confinement]
     stages += [taylor_correct(field) for field in carried]
     if interface is not None:
         limit = None if interface.limit_radius is None else interface.limit_radius * dx
-        stages.append(correct_phi(limit_radius=limit, renormalise=interface.renormalise))
+        stages.append(correct_phi(limit_radius=limit, renormalise=interface.renormalise,
+                                  order=interface.order))
+        if interface.conservative:
+            stages.append(conserve_volume(band=kernel.support))
+        if interface.redistance_every:
+            stages.append(redistance(every=interface.redistance_every, kernel=kernel,
+                                     domain=domain, dx=dx))
     stages.append(materials)
     return stages
 
@@ -90,7 +107,8 @@ def flow_chain(solver: ISPH, *, dt: float, dx: float, kernel: Kernel, domain: Do
         update_positions(dt=dt, domain=domain),
         confinement,
         *shifting_stages(solver.shifting, interface=solver.interface if phi else None, dt=dt,
-                         dx=dx, domain=domain, refresh=refresh, boundaries=boundaries, n=n,
+                         dx=dx, domain=domain, kernel=kernel, refresh=refresh,
+                         boundaries=boundaries, n=n,
                          confinement=confinement,
                          carried=("v", "p") if solver.velocity_correction else (),
                          materials=materials),
@@ -106,8 +124,8 @@ def transport_chain(solver: Prescribed, *, dt: float, dx: float, kernel: Kernel,
     return chain(
         advect_rk4(velocity=solver.velocity, dt=dt, domain=domain, t_reverse=solver.reverse_at),
         *shifting_stages(solver.shifting, interface=solver.interface if phi else None, dt=dt,
-                         dx=dx, domain=domain, refresh=refresh_neighbors(neighbors=neighbors,
-                                                                  kernel=kernel),
+                         dx=dx, domain=domain, kernel=kernel,
+                         refresh=refresh_neighbors(neighbors=neighbors, kernel=kernel),
                          boundaries=boundaries, n=n),
         advance_clock(dt=dt),
     )

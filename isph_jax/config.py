@@ -23,7 +23,7 @@ import math
 import tomllib
 from typing import Any, Callable, Mapping, Sequence
 
-from .options import CG, Explicit, Implicit, Jacobi, TaylorPhi, TwoLevel, Xu
+from .options import CG, Explicit, Fickian, Implicit, Jacobi, TaylorPhi, TwoLevel, Xu
 from .params import Param, ParameterError
 
 __all__ = ["Flag", "FLOW_FLAGS", "TRANSPORT_FLAGS", "scene_params", "scene_options",
@@ -49,9 +49,11 @@ def _keep(cls, **kw):
     return lambda old: old if isinstance(old, cls) and not kw else cls(**kw)
 
 
-_SHIFTING = Flag("shifting", "shifting", "particle shifting",
-                 choices={"none": lambda old: None, "xu": _keep(Xu)},
-                 name_of=lambda v: "none" if v is None else "xu")
+_SHIFTING = Flag("shifting", "shifting", "particle shifting: Xu (4.1), Fickian (Lind et al. "
+                 "2012, A = 2), or none",
+                 choices={"none": lambda old: None, "xu": _keep(Xu), "fickian": _keep(Fickian)},
+                 name_of=lambda v: "none" if v is None else
+                 ("fickian" if isinstance(v, Fickian) else "xu"))
 _SHIFT = [
     _SHIFTING,
     Flag("shift_c", "shifting.c", "Xu shifting constant C in (4.1)"),
@@ -59,10 +61,22 @@ _SHIFT = [
          "random particle classes the Xu shift sweeps in turn (1: all at once; k > 1: each "
          "class sees the classes before it shifted, a k-colour Gauss-Seidel sweep that "
          "breaks a lattice's symmetry)"),
+    Flag("shift_interface", "shifting.near_interface",
+         "the shift within the kernel support of Phi = 0: free, or tangential (its "
+         "component along grad Phi removed)"),
 ]
 _PHI = Flag("phi_correction", "interface", "Taylor correction of Phi after each shift (5.3)",
             choices={"true": _keep(TaylorPhi), "false": lambda old: None},
             name_of=lambda v: v is not None)
+_PHI_MORE = [
+    Flag("phi_order", "interface.order",
+         "order of the Taylor correction of Phi: 1 (5.3), or 2 (with its SPH Hessian)"),
+    Flag("phi_conservative", "interface.conservative",
+         "offset Phi near its zero level after the correction so that the phase-1 volume "
+         "keeps its start value"),
+    Flag("redistance_every", "interface.redistance_every",
+         "restore Phi to a signed distance every k steps (0: never)"),
+]
 _VISCOUS = {"explicit": _keep(Explicit), "implicit": lambda old: Implicit(theta=1.0),
             "crank-nicolson": lambda old: Implicit(theta=0.5)}
 _NUMERICS = [
@@ -104,10 +118,12 @@ FLOW_FLAGS = [
 ]
 TWO_PHASE_FLAGS = [
     dataclasses.replace(_PHI, path="solver.interface"),
+    *_prefixed(_PHI_MORE, "solver."),
     Flag("viscosity_mean", "solver.viscosity_mean", "mu_ij across the interface"),
     Flag("csf_width", "solver.csf_width"),
 ]
-TRANSPORT_FLAGS = [*_SHIFT, _PHI, Flag("renormalise", "interface.renormalise"), *_NUMERICS]
+TRANSPORT_FLAGS = [*_SHIFT, _PHI, *_PHI_MORE, Flag("renormalise", "interface.renormalise"),
+                   *_NUMERICS]
 SAVE_EVERY = Param("save_every", int, None, "steps between saved frames (default: the "
                    "scene's)", 1, 10**6, optional=True)
 

@@ -8,7 +8,7 @@ type raises :class:`~isph_jax.params.ParameterError` at construction, naming the
 * the flow: :class:`ISPH` (the projection method of the paper's §3, with its shifting,
   interface, viscous and CG options) or :class:`Prescribed` (particles carried by a
   given velocity field, the paper's §5 transport tests);
-* shifting: :class:`Xu` (4.1)-(4.2), or ``None``;
+* shifting: :class:`Xu` (4.1)-(4.2), :class:`Fickian`, or ``None``;
 * interface: :class:`TaylorPhi` (5.3), or ``None``;
 * viscous predictor (3.2): :class:`Explicit` or :class:`Implicit` (theta method);
 * pressure solve (3.3): :class:`CG` with :class:`Jacobi` or :class:`TwoLevel`;
@@ -27,7 +27,7 @@ from typing import Any, Callable
 
 from .params import Param, ParameterError
 
-__all__ = ["setting", "Options", "Xu", "TaylorPhi", "Jacobi", "TwoLevel", "CG", "Explicit",
+__all__ = ["setting", "Options", "Xu", "Fickian", "TaylorPhi", "Jacobi", "TwoLevel", "CG", "Explicit",
            "Implicit", "ISPH", "Prescribed", "Numerics", "is_traced", "KERNELS", "DTYPES"]
 
 KERNELS = ("quintic", "wendland_c2")
@@ -118,6 +118,26 @@ class Xu(Options):
                        kind=float)
     classes: int = setting(1, "random particle classes the shift sweeps in turn", low=1,
                            high=64, kind=int, static=True)
+    near_interface: str = setting("free", "the shift within the kernel support of Phi = 0: "
+                                  "'free', or 'tangential' (its component along grad Phi "
+                                  "removed)", choices=("free", "tangential"), kind=str,
+                                  static=True)
+
+
+@options
+class Fickian(Options):
+    """Fickian shifting (Lind et al. 2012; Skillen et al. 2013): ``dx_i = -D grad(C)_i``
+    with the particle concentration ``C_i = sum_j V_j W_ij`` and ``D = A h |u_i| dt``,
+    after every step (:func:`isph_jax.stages.fickian_displacement`).  Unlike Xu's law
+    the shift scales with the particle's own speed, and a particle in a uniform
+    neighbourhood is not moved.  ``near_interface`` as for :class:`Xu`."""
+
+    a: float = setting(2.0, "the constant A of D = A h |u| dt", low=0.0, high=20.0,
+                       low_open=True, kind=float)
+    near_interface: str = setting("free", "the shift within the kernel support of Phi = 0: "
+                                  "'free', or 'tangential' (its component along grad Phi "
+                                  "removed)", choices=("free", "tangential"), kind=str,
+                                  static=True)
 
 
 @options
@@ -126,13 +146,27 @@ class TaylorPhi(Options):
     after every shift, with the kernel-gradient renormalisation (``renormalise``) and a
     local maximum-principle limiter over the neighbours closer than
     ``limit_radius * dx`` (``None``: the bare update;
-    :func:`isph_jax.stages.correct_phi`)."""
+    :func:`isph_jax.stages.correct_phi`).
+
+    Beyond the paper (:mod:`isph_jax.stages.phi_correction`): ``order = 2`` adds
+    ``dx^T H dx / 2`` with the SPH Hessian ``H`` of Φ; ``conservative`` then offsets Φ
+    within the kernel support of its zero level by the one constant that restores the
+    phase-1 volume (the count of ``Phi < 0`` particles times their volumes) to its start
+    value, found by bisection; ``redistance_every = k`` restores Φ to a signed distance
+    every k steps from the zero crossings near the interface."""
 
     limit_radius: float | None = setting(1.5, "limiter radius in units of dx (None: off)",
                                          low=0.0, high=3.0, low_open=True, kind=float,
                                          static=True)
     renormalise: bool = setting(True, "kernel-gradient correction in grad(Phi)", kind=bool,
                                 static=True)
+    order: int = setting(1, "Taylor order: 1 (5.3), or 2 (with the SPH Hessian of Phi)",
+                         low=1, high=2, kind=int, static=True)
+    conservative: bool = setting(False, "offset Phi near the interface after (5.3) so the "
+                                 "phase-1 volume stays at its start value", kind=bool,
+                                 static=True)
+    redistance_every: int = setting(0, "restore Phi to a signed distance every k steps "
+                                    "(0: never)", low=0, high=10**6, kind=int, static=True)
 
 
 @options
@@ -194,7 +228,8 @@ class ISPH(Options):
     delta of the surface-tension force (:mod:`isph_jax.stages.surface_tension`), in
     units of ``dx``."""
 
-    shifting: Any = setting(default_factory=Xu, doc="Xu() or None", types=(Xu, type(None)))
+    shifting: Any = setting(default_factory=Xu, doc="Xu(), Fickian() or None",
+                            types=(Xu, Fickian, type(None)))
     interface: Any = setting(default_factory=TaylorPhi, doc="TaylorPhi() or None",
                              types=(TaylorPhi, type(None)))
     viscous: Any = setting(default_factory=Explicit, doc="Explicit() or Implicit()",
@@ -222,7 +257,8 @@ class Prescribed(Options):
     velocity: Callable = setting(None, "the field u(x, t): (N, d), () -> (N, d)")
     reverse_at: float | None = setting(None, "time at which the field reverses", low=0.0,
                                        kind=float, static=True)
-    shifting: Any = setting(default_factory=Xu, doc="Xu() or None", types=(Xu, type(None)))
+    shifting: Any = setting(default_factory=Xu, doc="Xu(), Fickian() or None",
+                            types=(Xu, Fickian, type(None)))
     interface: Any = setting(default_factory=TaylorPhi, doc="TaylorPhi() or None",
                              types=(TaylorPhi, type(None)))
 

@@ -47,15 +47,74 @@ def sweep_classes(n: int, k: int, *, seed: int = 0) -> np.ndarray | None:
     return None if k == 1 else np.random.default_rng(seed).permutation(n) % k
 
 
+def fickian_displacement(state: State, *, a: float, h: float, dt: float):
+    """Fickian shift (Lind et al. 2012): ``dx_i = -D grad(C)_i`` with
+    ``grad(C)_i = sum_j V_j grad_i W_ij`` (the gradient of the particle concentration
+    ``C_i = sum_j V_j W_ij``, wall particles included) and ``D = A h |u_i| dt``.  Zero
+    for wall particles.  Returns (N, d)."""
+    p = state.pairs
+    grad_c = jnp.einsum("nk,nkd->nd", state.volume[p.j] * p.mask, p.gw)
+    speed = jnp.sqrt(jnp.sum(state.v**2, axis=1) + 1e-300)
+    return jnp.where(state.fluid[:, None], -(a * h * dt) * speed[:, None] * grad_c, 0.0)
+
+
+def interface_normal(state: State):
+    """(N, d): ``grad Phi / |grad Phi|`` at the current pairs, with the renormalised
+    gradient (2.6) over fluid neighbours only (as :func:`taylor_correct` takes it)."""
+    p = state.pairs
+    p = dataclasses.replace(p, gw=jnp.where(state.fluid[p.j][..., None], p.gw, 0.0))
+    g = gradient(state.phi, p, volume=state.volume,
+                 correction=correction_matrix(p, volume=state.volume))
+    return g / jnp.maximum(jnp.linalg.norm(g, axis=1, keepdims=True), 1e-12)
+
+
+def tangential(dxs, state: State, *, band: float, normal=None):
+    """Remove the component of the shift along ``n = grad Phi / |grad Phi|`` for the
+    particles within ``band`` of the interface (``|Phi_i| < band``): ``dx_i - (dx_i . n_i)
+    n_i`` (Lind, Stansby & Rogers 2016 shift this way at their interface).  A particle
+    that moves only along its level set of Φ is not pushed across ``Phi = 0`` by the
+    shift, to first order.  ``normal``: (N, d) precomputed (default: from the pairs)."""
+    n = interface_normal(state) if normal is None else normal
+    return _drop_normal(dxs, n, jnp.abs(state.phi) < band)
+
+
+def _drop_normal(d, n, near):
+    """``d - (d . n) n`` where ``near`` (M,), else ``d``: (M, d) rows."""
+    return jnp.where(near[:, None], d - jnp.sum(d * n, axis=1, keepdims=True) * n, d)
+
+
+def shift_particles(*, displacement: Callable, domain: Domain,
+                    constrain: Callable | None = None, band: float | None = None,
+                    name: str = "shift") -> Stage:
+    """Shift fluid particles by ``displacement(state) -> (N, d)`` (:func:`xu_displacement`
+    or :func:`fickian_displacement` with their constants bound); the carry is the
+    displacement of this step, which the Taylor corrections read.  ``constrain`` as in
+    :func:`shift_xu`; ``band``: if set, the shift is :func:`tangential` within ``band``
+    of ``Phi = 0`` (two-phase cases)."""
+    init = lambda s: jnp.zeros_like(s.x)  # noqa: E731
+
+    def apply(state: State, carry, links):
+        dxs = displacement(state)
+        if band is not None:
+            dxs = tangential(dxs, state, band=band)
+        if constrain is not None:
+            dxs = constrain(state.x, dxs)
+        return state.replace(x=domain.shift(state.x, dxs)), dxs
+
+    return Stage(name=name, apply=apply, init=init)
+
+
 def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None = None,
-             classes: np.ndarray | None = None, name: str = "shift") -> Stage:
+             classes: np.ndarray | None = None, band: float | None = None,
+             name: str = "shift") -> Stage:
     """Shift fluid particles by the Xu displacement; the carry is the displacement
     (N, d) of this step, which the Taylor corrections read.
 
     Needs ``state.pairs`` of the current positions (a ``refresh_neighbors`` stage before
     it).  ``constrain(x, dxs) -> dxs`` removes the wall-normal component of the shift of
     particles near a wall (:meth:`isph_jax.walls.Boundaries.constrain_shift`), so the
-    shift never pushes fluid through a wall.
+    shift never pushes fluid through a wall.  ``band``: the shift is
+    :func:`tangential` within ``band`` of ``Phi = 0`` (None: free).
 
     ``classes`` (N,) int (:func:`sweep_classes`), or None: all particles move at once
     (a Jacobi sweep).  With classes ``0 … k-1`` the shift sweeps them in turn, each
@@ -68,16 +127,10 @@ def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None 
     ``benchmarks/solver_study.py --only shift-sweep``).  Cost: the pair displacements of
     every class after the first are recomputed from the moved positions.
     """
-    init = lambda s: jnp.zeros_like(s.x)  # noqa: E731
     if classes is None:
-        def apply(state: State, carry, links):
-            dxs = xu_displacement(state, c=c, dt=dt)
-            if constrain is not None:
-                dxs = constrain(state.x, dxs)
-            return state.replace(x=domain.shift(state.x, dxs)), dxs
-
-        return Stage(name=name, apply=apply, init=init)
-
+        return shift_particles(displacement=lambda s: xu_displacement(s, c=c, dt=dt),
+                               domain=domain, constrain=constrain, band=band, name=name)
+    init = lambda s: jnp.zeros_like(s.x)  # noqa: E731
     classes = np.asarray(classes)
     rows = [np.flatnonzero(classes == k) for k in range(int(classes.max()) + 1)]
     rows = [r for r in rows if r.size]
@@ -86,6 +139,7 @@ def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None 
         p = state.pairs
         scale = c * _v_max(state) * dt
         x, dxs = state.x, jnp.zeros_like(state.x)
+        normal = None if band is None else interface_normal(state)
         for k, r in enumerate(rows):
             if k == 0:  # nothing has moved yet: the cached pair geometry
                 xij, dist = p.xij[r], p.r[r]
@@ -93,6 +147,8 @@ def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None 
                 xij = domain.pair_displacement(x, p.j[r], rows=r)
                 dist = jnp.where(p.mask[r], jnp.sqrt(jnp.sum(xij**2, axis=-1)), 1.0)
             d = jnp.where(state.fluid[r][:, None], scale * _xu_sum(xij, dist, p.mask[r]), 0.0)
+            if band is not None:
+                d = _drop_normal(d, normal[r], jnp.abs(state.phi[r]) < band)
             if constrain is not None:
                 d = constrain(x[r], d)
             x = x.at[r].set(domain.shift(x[r], d))
@@ -103,7 +159,7 @@ def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None 
 
 
 def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float | None = None,
-                   shift: str = "shift", name: str | None = None) -> Stage:
+                   order: int = 1, shift: str = "shift", name: str | None = None) -> Stage:
     """First-order Taylor correction of a carried field after a shift (4.3):
     ``f_i' = f_i + dx_i . grad(f)_i``, with the gradient (2.6) at the pre-shift positions
     (``state.pairs``) and ``dx_i`` the displacement in the carry of the link named
@@ -117,8 +173,13 @@ def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float 
     ``limit_radius``: if set, clip the corrected value to the range of the particle's own
     value and those of its fluid neighbours closer than this (see :func:`correct_phi`).
 
+    ``order = 2`` (scalar fields) adds ``dx_i^T H_i dx_i / 2`` with the SPH Hessian
+    ``H_i``: the same gradient applied to ``grad(f)`` and symmetrised.
+
     ``field``: the name of a State field of shape (N,) or (N, m); the stage is named
     ``correct_<field>`` unless ``name`` is given."""
+    if order not in (1, 2):
+        raise ValueError(f"order must be 1 or 2, got {order}")
 
     def apply(state: State, carry, links):
         f = getattr(state, field)
@@ -128,6 +189,10 @@ def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float 
         corr = correction_matrix(p, volume=state.volume) if renormalise else None
         g = gradient(f, p, volume=state.volume, correction=corr)
         df = jnp.einsum("n...d,nd->n...", g, dx_shift)
+        if order == 2:
+            hess = gradient(g, p, volume=state.volume, correction=corr)  # (N, d, d)
+            hess = 0.5 * (hess + jnp.swapaxes(hess, 1, 2))
+            df = df + 0.5 * jnp.einsum("nd,nde,ne->n", dx_shift, hess, dx_shift)
         fc = f + df
         if limit_radius is not None:
             near = (p.mask & state.fluid[p.j] & (p.r < limit_radius)).reshape(
@@ -142,7 +207,7 @@ def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float 
     return Stage(name=name or f"correct_{field}", apply=apply)
 
 
-def correct_phi(*, limit_radius: float | None, renormalise: bool = True,
+def correct_phi(*, limit_radius: float | None, renormalise: bool = True, order: int = 1,
                 shift: str = "shift") -> Stage:
     """The paper's interface correction (5.3): ``Phi_i' = Phi_i + dx_i . grad(Phi)_i``
     after every shift; the phase is then ``sign(Phi')`` (``Phi < 0``: phase 1).
@@ -155,4 +220,5 @@ def correct_phi(*, limit_radius: float | None, renormalise: bool = True,
     the phases scattered (23 % interface outliers, 16 % volume error; limited: 6 %, 2 %).
     In the reversal tests, where shifts are few and Φ stays smooth, the limiter changes
     nothing (tg-transport nx = 100: identical counts)."""
-    return taylor_correct("phi", renormalise=renormalise, limit_radius=limit_radius, shift=shift)
+    return taylor_correct("phi", renormalise=renormalise, limit_radius=limit_radius,
+                          order=order, shift=shift)
