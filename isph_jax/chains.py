@@ -28,13 +28,14 @@ from .walls import Boundaries, WallMotion
 __all__ = ["flow_chain", "transport_chain", "shifting_stages"]
 
 
-def shifting_stages(shifting: Xu | Fickian | None, *, interface, dt: float, dx: float,
-                    domain: Domain, kernel: Kernel, refresh: Stage,
+def shifting_stages(shifting: Xu | Fickian | None, *, interface, phi: bool, dt: float,
+                    dx: float, domain: Domain, kernel: Kernel, refresh: Stage,
                     boundaries: Boundaries | None, n: int, confinement: Stage | None = None,
                     carried=(), materials: Stage | None = None):
     """The links after the particles moved: ``refresh`` (the chain's neighbour stage),
     the shift (Xu (4.1) or Fickian, constrained at walls, tangential near ``Phi = 0``
-    if its ``near_interface`` says so and the case has Φ), ``confinement``, the Taylor
+    if its ``near_interface`` says so and the case has Φ, ``phi``, corrected or not),
+    ``confinement``, the Taylor
     corrections (4.3) of the ``carried`` fields, then, if ``interface`` is a
     :class:`~isph_jax.options.TaylorPhi`: the Φ correction (5.3) of its order, the
     volume-conserving offset and the re-distancing if it asks for them
@@ -43,8 +44,7 @@ def shifting_stages(shifting: Xu | Fickian | None, *, interface, dt: float, dx: 
     if shifting is None:
         return []
     constrain = None if boundaries is None else boundaries.constrain_shift
-    band = (kernel.support if interface is not None and shifting.near_interface == "tangential"
-            else None)
+    band = kernel.support if phi and shifting.near_interface == "tangential" else None
     if isinstance(shifting, Fickian):
         law = lambda s: fickian_displacement(s, a=shifting.a, h=kernel.h, dt=dt)  # noqa: E731
         shift = shift_particles(displacement=law, domain=domain, constrain=constrain, band=band)
@@ -106,10 +106,9 @@ def flow_chain(solver: ISPH, *, dt: float, dx: float, kernel: Kernel, domain: Do
                          mirror=None if motion is None else motion.mirror),
         update_positions(dt=dt, domain=domain),
         confinement,
-        *shifting_stages(solver.shifting, interface=solver.interface if phi else None, dt=dt,
-                         dx=dx, domain=domain, kernel=kernel, refresh=refresh,
-                         boundaries=boundaries, n=n,
-                         confinement=confinement,
+        *shifting_stages(solver.shifting, interface=solver.interface if phi else None, phi=phi,
+                         dt=dt, dx=dx, domain=domain, kernel=kernel, refresh=refresh,
+                         boundaries=boundaries, n=n, confinement=confinement,
                          carried=("v", "p") if solver.velocity_correction else (),
                          materials=materials),
         advance_clock(dt=dt),
@@ -123,8 +122,8 @@ def transport_chain(solver: Prescribed, *, dt: float, dx: float, kernel: Kernel,
     :func:`shifting_stages` and the clock."""
     return chain(
         advect_rk4(velocity=solver.velocity, dt=dt, domain=domain, t_reverse=solver.reverse_at),
-        *shifting_stages(solver.shifting, interface=solver.interface if phi else None, dt=dt,
-                         dx=dx, domain=domain, kernel=kernel,
+        *shifting_stages(solver.shifting, interface=solver.interface if phi else None, phi=phi,
+                         dt=dt, dx=dx, domain=domain, kernel=kernel,
                          refresh=refresh_neighbors(neighbors=neighbors, kernel=kernel),
                          boundaries=boundaries, n=n),
         advance_clock(dt=dt),
