@@ -3,6 +3,7 @@
 
     python benchmarks/interface_methods.py [--only SCENE] [--quick]
     python benchmarks/interface_methods.py --failure [--quick]
+    python benchmarks/interface_methods.py --couette [--nx 40,80] [--quick]
 
 Combinations (24 per scene):
 * shifting law: ``xu`` (4.1), ``fickian`` (Lind et al. 2012, A = 2);
@@ -11,11 +12,13 @@ Combinations (24 per scene):
   volume offset), ``taylor+redist`` and ``conservative+redist`` (re-distancing every
   10 steps), ``taylor2`` (second-order Taylor).
 
-Scenes and sizes (each row's ``params``): ``tg-transport`` nx = 50 (its 400 steps to
-the reversal at t = 0.5); ``single-vortex`` nx = 50, 500 steps of 0.002 (reversal at
-t = 1); ``zalesak`` nx = 50, 1250 steps of 0.0008 (one revolution); ``two-phase-cavity``
-nx = 30 to t = 8 (the failure study's size); ``rayleigh-taylor`` nx = 30 to t = 3;
-``rising-bubble`` nx = 24 to t = 3.
+Scenes and sizes (each row's ``params``; 144 runs, so small ones): ``tg-transport``
+nx = 50 (its 400 steps to the reversal at t = 0.5); ``single-vortex`` nx = 40, 400
+steps of 0.0025 (reversal at t = 1); ``zalesak`` nx = 40, 1000 steps of 0.001 (one
+revolution); ``two-phase-cavity`` nx = 24 to t = 8; ``rayleigh-taylor`` nx = 24 to
+t = 3; ``rising-bubble`` nx = 20 to t = 3.  The JSON is written after every run, and
+a run already in it (same scene, size and combination) is not run again: an
+interrupted study continues where it stopped.
 
 Measured per run: misclassified (and deep) particles where the scene has an exact
 answer, the phase volume error (max and final), E_V, the interface sharpness measure
@@ -34,12 +37,20 @@ for Xu alone (the colour carried), the paper's Xu + (5.3), Xu + (5.3) + the volu
 offset, and the tangential Xu shift + (5.3); each with its volume error.  The goal
 (issue 17): at every T up to 2 the best one cuts Xu alone's count 5x or more with a
 volume error of at most 1 %.  Writes ``interface_failure.json/.png``.
+
+``--couette``: ``layered-couette`` (the flat interface at y = 0.5 that must not move)
+at viscosity ratio 10 and 200 to t = 20 at each ``--nx``, for every Φ variant with the
+free Xu shift and for the tangential shift with (5.3) and with the offset: the zero
+level's offset from y = 0.5 (final and largest, in dx; goal 0.1 dx), the particles that
+changed phase (goal 0), the velocity profile's L2 error (goal: that of the run without
+correction).  Writes ``interface_couette.json``.
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import itertools
+import json
 import os
 import time
 
@@ -59,11 +70,11 @@ from isph_jax.operators import correction_matrix, gradient, pair_geometry  # noq
 
 SCENES = {
     "tg-transport": dict(nx=50),
-    "single-vortex": dict(nx=50, steps=500, dt=0.002),
-    "zalesak": dict(nx=50, steps=1250, dt=0.0008),
-    "two-phase-cavity": dict(nx=30, t_end=8.0),
-    "rayleigh-taylor": dict(nx=30, t_end=3.0),
-    "rising-bubble": dict(nx=24, t_end=3.0),
+    "single-vortex": dict(nx=40, steps=400, dt=0.0025),
+    "zalesak": dict(nx=40, steps=1000, dt=0.001),
+    "two-phase-cavity": dict(nx=24, t_end=8.0),
+    "rayleigh-taylor": dict(nx=24, t_end=3.0),
+    "rising-bubble": dict(nx=20, t_end=3.0),
 }
 QUICK = {
     "tg-transport": dict(nx=20, steps=40, dt=0.005),
@@ -194,31 +205,75 @@ def failure(out_dir, quick):
     return rows
 
 
+COUETTE = {**{f"xu/free {k}": dict(PHI[k], shifting="xu") for k in PHI},
+           "xu/tangential taylor": dict(PHI["taylor"], shift_interface="tangential"),
+           "xu/tangential conservative": dict(PHI["conservative"], shift_interface="tangential")}
+COUETTE_KEYS = ("interface_offset_dx", "interface_offset_max_dx", "changed_phase",
+                "profile_l2_error", "profile_max_error", "mean_height_drift", "wall_s")
+
+
+def couette(out_dir, quick, nxs):
+    t_end = 1.0 if quick else 20.0
+    nxs = (16,) if quick else nxs
+    path = os.path.join(out_dir, "interface_couette.json")
+    rows = json.load(open(path))["rows"] if os.path.exists(path) and not quick else []
+    done = {(r["viscosity_ratio"], r["nx"], r["variant"]) for r in rows}
+    for nx in nxs:
+        for ratio in (10.0, 200.0):
+            for name, kw in COUETTE.items():
+                if (ratio, nx, name) in done:
+                    continue
+                _, m = run_scene("layered-couette", nx=nx, viscosity_ratio=ratio, t_end=t_end,
+                                 figures=False, **kw)
+                row = {"viscosity_ratio": ratio, "nx": nx, "variant": name,
+                       **{k: m[k] for k in COUETTE_KEYS}}
+                rows.append(row)
+                print("couette", row, flush=True)
+                write_json("interface_couette.json",
+                           {"rows": rows, "t_end": t_end, "variants": COUETTE,
+                            "command": "python benchmarks/interface_methods.py --couette"
+                            + (" --quick" if quick else "")}, out_dir)
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", choices=tuple(SCENES))
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--failure", action="store_true", help="the failure chart instead")
+    ap.add_argument("--couette", action="store_true", help="the layered-couette study instead")
+    ap.add_argument("--nx", default="40", help="--couette: resolutions, comma-separated")
     ap.add_argument("--out", default=RESULTS)
     a = ap.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
     if a.failure:
         return failure(a.out, a.quick)
+    if a.couette:
+        return couette(a.out, a.quick, tuple(int(n) for n in a.nx.split(",")))
     sizes = QUICK if a.quick else SCENES
-    rows = []
+    path = os.path.join(a.out, "interface_methods.json")
+    rows = json.load(open(path))["rows"] if os.path.exists(path) else []
+    key = lambda r: (r["scene"], json.dumps(r["params"], sort_keys=True), r["shifting"],  # noqa: E731
+                     r["shift_interface"], r["phi"])
+    done = {key(r) for r in rows}
+    command = "python benchmarks/interface_methods.py" + (" --quick" if a.quick else "")
     for scene, params in sizes.items():
         if a.only not in (None, scene):
             continue
         for law, form, phi in itertools.product(LAWS, FORMS, PHI):
+            probe = {"scene": scene, "params": params, "shifting": law, "shift_interface": form,
+                     "phi": phi}
+            if key(probe) in done:
+                continue
             row = one(scene, params, law, form, phi)
             rows.append(row)
             print("interface", {k: (round(v, 5) if isinstance(v, float) else v)
                                 for k, v in row.items() if k != "params"}, flush=True)
+            write_json("interface_methods.json", {"rows": rows, "phi_variants": PHI,
+                                                  "command": command}, a.out)
     figure(rows, a.out)
-    write_json("interface_methods.json", {"rows": rows, "phi_variants": PHI,
-                                          "command": "python benchmarks/interface_methods.py"
-                                          + (f" --only {a.only}" if a.only else "")
-                                          + (" --quick" if a.quick else "")}, a.out)
+    write_json("interface_methods.json", {"rows": rows, "phi_variants": PHI, "command": command},
+               a.out)
     return rows
 
 

@@ -43,26 +43,31 @@ def _taper(phi, band):
 
 @jax.custom_jvp
 def volume_offset(phi, weight, volume, fluid, target, band):
-    """The offset ``c`` for which ``Phi + c b`` (``weight`` = ``b``, the
-    :func:`_taper` of Φ) has the phase-1 volume nearest ``target``: bisection on
-    ``V(c) = sum V_i [Phi_i + c b_i < 0]``, monotone in ``c``, over ``[-band, band]``.
-    The count is piecewise constant, so the value is exact to one particle volume; its
+    """The smallest offset ``c`` for which ``Phi + c b`` (``weight`` = ``b``, the
+    :func:`_taper` of Φ) has the phase-1 volume nearest ``target``: ``V(c) = sum V_i
+    [Phi_i + c b_i < 0]`` is monotone in ``c`` and piecewise constant, so ``c = 0`` if
+    ``V(0)`` is within half a particle volume of the target, else bisection between 0
+    and ``±band`` for the step of ``V`` that crosses it, which stops just past the
+    particle whose flip brings the volume nearest (the smallest move that does).  Its
     derivative (the JVP below) is that of the smoothed volume ``sum V_i H(-(Phi_i + c
     b_i))`` with a tanh step of width ``band / 3``, by the implicit function theorem,
     in Φ only (the weights, volumes and target are held fixed)."""
-    def vol(c):
-        return phase_volume(phi + c * weight, volume, fluid)
+    def miss(c):
+        return phase_volume(phi + c * weight, volume, fluid) - target
 
-    def body(_, lohi):
-        lo, hi = lohi
-        mid = 0.5 * (lo + hi)
-        above = vol(mid) > target  # too much phase 1: raise Phi, c up
-        return jnp.where(above, mid, lo), jnp.where(above, hi, mid)
+    m0 = miss(0.0)
+    side = jnp.sign(m0)  # > 0: too much phase 1, raise Phi (c > 0)
 
-    lo, hi = jax.lax.fori_loop(0, 48, body, (-band * jnp.ones_like(target),
-                                                band * jnp.ones_like(target)))
-    # lo leaves V >= target, hi leaves V <= target: the nearer of the two
-    return jnp.where(jnp.abs(vol(lo) - target) <= jnp.abs(vol(hi) - target), lo, hi)
+    def body(_, ab):
+        a, b = ab  # miss(a) on the side of miss(0), b beyond
+        mid = 0.5 * (a + b)
+        same = miss(mid) * side > 0
+        return jnp.where(same, mid, a), jnp.where(same, b, mid)
+
+    a, b = jax.lax.fori_loop(0, 48, body, (jnp.zeros_like(target), side * band))
+    c = jnp.where(jnp.abs(miss(b)) < jnp.abs(miss(a)), b, a)
+    half = 0.5 * jnp.max(jnp.where(fluid, volume, 0.0))
+    return jnp.where(jnp.abs(m0) <= half, jnp.zeros_like(c), c)
 
 
 @volume_offset.defjvp
