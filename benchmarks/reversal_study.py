@@ -10,7 +10,7 @@ Writes under benchmarks/results/:
                            0.25..2) at nx = 50 and 100, three variants
   sweep.json/.png          misclassified and volume error against shift_c and nx
 
-Shifting does not depend on Φ, so a run with the Φ correction has exactly the particle
+The free shift (the default) does not depend on Φ, so a run with the Φ correction has exactly the particle
 paths of the run without it; the failure study and the sweep therefore take the
 "Xu only" numbers from the same run, classifying by the carried initial colour.  The
 defaults block runs all three variants separately and checks that identity.

@@ -23,7 +23,7 @@ def _flow(**kw):
 
 @pytest.mark.parametrize("make, name", [
     (lambda: ij.ISPH(pressure_gradient="symetric"), "ISPH.pressure_gradient"),
-    (lambda: ij.ISPH(shifting="xu"), "ISPH.shifting: must be Xu or None"),
+    (lambda: ij.ISPH(shifting="xu"), "ISPH.shifting: must be Xu or Fickian or None"),
     (lambda: ij.Xu(c=2.0), "Xu.c: must be a number in (0, 1]"),
     (lambda: ij.Xu(c="0.04"), "Xu.c"),
     (lambda: ij.CG(preconditioner="jacobi"), "CG.preconditioner"),
