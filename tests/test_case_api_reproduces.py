@@ -5,8 +5,15 @@ same configurations there: ``run_scene(scene, figures=False, **params)``; the fi
 "fingerprint" is the sum, the sum of magnitudes and an index-weighted sum of each of
 x, v, p, Φ).
 
-To the bit: every final state, every gradient and every metric except one, because
-the arithmetic of every stage is unchanged.  Within round-off: ``ke_rel_error`` of
+To the bit on the machine that wrote the reference (that is how the refactor was
+checked): every final state, every gradient and every metric except one, because the
+arithmetic of every stage is unchanged.  XLA's CPU code generation depends on the
+host's vector instructions, so on another CPU the last bits differ even for the code of
+9bccad8 itself (measured on an AMD EPYC host, 2026-12-16: the old and the new code both
+differ from the reference by up to 3e-11 of a field's magnitude after these short runs);
+the comparisons therefore allow 1e-9 of each fingerprint's magnitude (its sum of
+absolute values) and 1e-9 relative in metrics and gradients, far below any change an
+edit of a stage would make.  Within round-off on every machine: ``ke_rel_error`` of
 ``tgv``, whose kinetic energy is now the shared observation ``0.5 sum_i V_i |v_i|^2``
 over fluid particles (summing the squared components) where the old scene summed the
 squares of the speeds ``|v_i|`` (a square root and its square: 1e-15 relative).
@@ -61,14 +68,34 @@ def fingerprint(state):
     return out
 
 
+CROSS_HOST = 1e-9  # see the module docstring
+
+
+def same_state(got, want):
+    """Each fingerprint within CROSS_HOST of its field's magnitude (the index-weighted
+    sum scaled by the array's size)."""
+    assert got.keys() == want.keys()
+    for k in want:
+        n = max(1.0, abs(want[k][2]) / max(abs(want[k][1]), 1e-300))
+        scale = abs(want[k][1])
+        for a, b, f in zip(got[k], want[k], (1.0, 1.0, n)):
+            assert abs(a - b) <= CROSS_HOST * scale * f + 1e-300, (k, got[k], want[k])
+
+
 @pytest.mark.parametrize("key", list(CONFIGS))
 def test_scene_reproduces_the_pre_case_api_run(key):
     scene, prm = CONFIGS[key]
     state, m = run_scene(scene, figures=False, **prm)
-    assert fingerprint(state) == REF["state"][key]  # the final state, to the bit
+    same_state(fingerprint(state), REF["state"][key])  # the final state
     for name, want in REF["metrics"][key].items():
         if name in ROUND_OFF.get(key, ()):
             assert m[name] == pytest.approx(want, rel=1e-12, abs=1e-15), name
+        elif name.startswith("cg_residual"):
+            # the residual at CG's exit is a difference of nearly equal numbers: round-off
+            # of 1e-16 moves it by 5e-5 relative across hosts (measured); still < tol
+            assert m[name] == pytest.approx(want, rel=1e-3), (name, m[name], want)
+        elif isinstance(want, float):
+            assert m[name] == pytest.approx(want, rel=CROSS_HOST, abs=1e-300), (name, m[name], want)
         else:
             assert m[name] == want, (name, m[name], want)
 
@@ -91,4 +118,6 @@ def test_gradients_reproduce_the_pre_case_api_ones():
                             cg_tol=1e-10)
     v, g = jax.jit(jax.value_and_grad(lambda t: _ke(fn(t)[0])))(th)
     got["cavity/dKE/dlid"] = [float(v), float(np.asarray(g["box.walls.top.velocity"])[0])]
-    assert got == REF["gradients"]
+    assert got.keys() == REF["gradients"].keys()
+    for k, want in REF["gradients"].items():
+        assert got[k] == pytest.approx(want, rel=CROSS_HOST), (k, got[k], want)
