@@ -34,7 +34,8 @@
   made by ``peers/install_pysph.sh``), one after the other in one command: the fronts
   against time side by side, and each code's wall time (this engine's: the whole
   ``run_scene`` call, its compilation included; PySPH's: its "Run took", after its
-  Cython build).  ``rt_pysph.json/.png``.
+  Cython build).  ``--pysph-from DIR`` reads PySPH's fronts from an earlier run's
+  output folder instead (its wall time is then not measured).  ``rt_pysph.json/.png``.
 * ``growth``: the small-amplitude variant (0.01) at nx = 50 and 100 to t = 2.5: the
   growth rate fitted to the interface amplitude against the viscous linear rate.
   ``rt_growth.json/.png``.
@@ -172,7 +173,7 @@ def rt(out_dir, quick):
     return rows
 
 
-def peer(out_dir, quick, pysph_venv):
+def peer(out_dir, quick, pysph_venv, pysph_from=None):
     t_end, every = (0.05, 0.01) if quick else (5.0, 0.1)
     py = os.path.join(pysph_venv, "bin", "python")
     if not os.path.exists(py):
@@ -192,8 +193,9 @@ def peer(out_dir, quick, pysph_venv):
     ours.update(t=t[pick].tolist(), heavy_front=np.asarray(h["heavy_front"])[pick].tolist(),
                 light_front=np.asarray(h["light_front"])[pick].tolist())
     print("peer ours", {k: v for k, v in ours.items() if not isinstance(v, list)}, flush=True)
-    res = subprocess.run([py, os.path.join(PEERS, "pysph_rt.py"), "--tf", str(t_end),
-                          "--every", str(every)], capture_output=True, text=True, check=True)
+    cmd = [py, os.path.join(PEERS, "pysph_rt.py"), "--tf", str(t_end), "--every", str(every)]
+    res = subprocess.run(cmd + (["--from", pysph_from] if pysph_from else []),
+                         capture_output=True, text=True, check=True)
     theirs = json.loads(res.stdout.strip().splitlines()[-1])
     print("peer PySPH", {k: v for k, v in theirs.items() if not isinstance(v, list)}, flush=True)
     fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
@@ -206,7 +208,8 @@ def peer(out_dir, quick, pysph_venv):
     ax.legend(fontsize=7)
     fig.savefig(os.path.join(out_dir, "rt_pysph.png"), dpi=150)
     write_json("rt_pysph.json", {"t_end": t_end, "ours": ours, "pysph": theirs,
-                                 "pysph_over_ours_wall": theirs["wall_s"] / ours_wall,
+                                 "pysph_over_ours_wall": (None if theirs["wall_s"] is None
+                                                          else theirs["wall_s"] / ours_wall),
                                  "command": "python benchmarks/two_phase_flows.py --only peer"},
                out_dir)
     return ours, theirs
@@ -360,6 +363,9 @@ def main(argv=None):
     ap.add_argument("--only", choices=("hydrostatic", "cg", "rt", "growth", "droplet", "bubble",
                                        "peer"))
     ap.add_argument("--pysph-venv", default=os.path.expanduser("~/.cache/isph_jax_peers/pysph"))
+    ap.add_argument("--pysph-from", default=None,
+                    help="peer: read PySPH's fronts from the output folder of an earlier "
+                         "(possibly stopped) run instead of running it")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=RESULTS)
     a = ap.parse_args(argv)
@@ -369,7 +375,7 @@ def main(argv=None):
         if a.only in (None, name):
             fn(a.out, a.quick)
     if a.only in (None, "peer"):
-        peer(a.out, a.quick, a.pysph_venv)
+        peer(a.out, a.quick, a.pysph_venv, a.pysph_from)
 
 
 if __name__ == "__main__":

@@ -105,6 +105,13 @@ def options(cls):
     return dataclasses.dataclass(frozen=True, kw_only=True)(cls)
 
 
+def _near_interface():
+    """The shifting laws' ``near_interface`` setting."""
+    return setting("free", "the shift within the kernel support of Phi = 0: 'free', or "
+                   "'tangential' (its component along grad Phi removed)",
+                   choices=("free", "tangential"), kind=str, static=True)
+
+
 @options
 class Xu(Options):
     """Xu, Stansby & Laurence (2009) shifting (4.1)-(4.2): ``dx_i = C alpha X_i``,
@@ -118,10 +125,7 @@ class Xu(Options):
                        kind=float)
     classes: int = setting(1, "random particle classes the shift sweeps in turn", low=1,
                            high=64, kind=int, static=True)
-    near_interface: str = setting("free", "the shift within the kernel support of Phi = 0: "
-                                  "'free', or 'tangential' (its component along grad Phi "
-                                  "removed)", choices=("free", "tangential"), kind=str,
-                                  static=True)
+    near_interface: str = _near_interface()
 
 
 @options
@@ -134,10 +138,7 @@ class Fickian(Options):
 
     a: float = setting(2.0, "the constant A of D = A h |u| dt", low=0.0, high=20.0,
                        low_open=True, kind=float)
-    near_interface: str = setting("free", "the shift within the kernel support of Phi = 0: "
-                                  "'free', or 'tangential' (its component along grad Phi "
-                                  "removed)", choices=("free", "tangential"), kind=str,
-                                  static=True)
+    near_interface: str = _near_interface()
 
 
 @options

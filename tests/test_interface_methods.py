@@ -156,3 +156,19 @@ def test_flags_compose_the_stages():
                      shift_interface="tangential", phi_conservative=True, redistance_every=2,
                      phi_order=2)
     assert m["volume_error_max"] <= 1.0 / 16**2 / (math.pi * 0.4**2 / 2) + 1e-12
+
+
+def test_tangential_shift_keeps_a_flat_interface_in_place():
+    # layered-couette, ratio 200, nx = 16, t = 1 (the benchmark's quick size): with the
+    # free shift the correction books every normal shift as permanent and the zero level
+    # moves (measured +0.0114 dx, growing linearly: 0.68 dx by t = 20 at nx = 40); the
+    # tangential shift leaves it at -0.0005 dx (0.0003 dx at t = 20).  Bounds: the drift
+    # is real (> 0.005 dx) and the tangential one at least 5x smaller.
+    offsets = {}
+    for form in ("free", "tangential"):
+        _, m = run_scene("layered-couette", nx=16, viscosity_ratio=200.0, t_end=1.0,
+                         figures=False, shift_interface=form)
+        offsets[form] = m["interface_offset_dx"]
+        assert m["changed_phase"] == 0
+    assert abs(offsets["free"]) > 0.005
+    assert abs(offsets["tangential"]) < 0.2 * abs(offsets["free"])

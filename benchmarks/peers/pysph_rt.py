@@ -14,7 +14,9 @@ Output files every ``--every`` time units (``--pfreq``); from each: the lowest h
 (``fluid1``) and the highest light (``fluid2``) particle, the same front measures as
 this engine's ``rayleigh-taylor`` scene.  ``wall_s`` is PySPH's "Run took" (time
 stepping after its Cython build and setup; the file output every ``--every`` is in it).
-``--out DIR`` keeps PySPH's output folder (default: a temporary one).
+``--out DIR`` keeps PySPH's output folder (default: a temporary one).  ``--from DIR``
+runs nothing and reads the fronts from the files an earlier run left in DIR (a run
+stopped before ``--tf``: ``t`` then ends where it stopped, and there is no wall time).
 """
 import argparse
 import json
@@ -29,6 +31,7 @@ def main():
     ap.add_argument("--tf", type=float, default=5.0)
     ap.add_argument("--every", type=float, default=0.1, help="output interval (time units)")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--from", dest="src", default=None, help="read an existing output folder")
     a = ap.parse_args()
     import numpy as np
 
@@ -37,25 +40,34 @@ def main():
     h0 = hdx * dx
     dt = 0.5 * min(0.25 * h0 / (c0 + v), 0.125 * h0**2 / nu, 0.25 * np.sqrt(h0))
     pfreq = max(1, int(round(a.every / dt)))
+    if a.src:
+        print(json.dumps({**fronts(a.src), "dt": dt, "wall_s": None, "stopped_early": True}))
+        return
     with tempfile.TemporaryDirectory() as tmp:
         out = a.out or tmp
         os.makedirs(out, exist_ok=True)
         run = run_example("rayleigh_taylor", ["--tf", str(a.tf), "--pfreq", str(pfreq)], out)
-        from pysph.solver.utils import get_files, load
+        print(json.dumps({**fronts(out), "dt": run["dt"], "wall_s": run["run_s"],
+                          "setup_s": run["setup_s"]}))
 
-        t, heavy_min, light_max, finite = [], [], [], True
-        for f in get_files(out, "rayleigh_taylor"):
-            d = load(f)
-            arr = d["arrays"]
-            t.append(float(d["solver_data"]["t"]))
-            heavy_min.append(float(np.min(arr["fluid1"].y)))
-            light_max.append(float(np.max(arr["fluid2"].y)))
-            finite &= bool(np.all(np.isfinite(arr["fluid1"].y)) and np.all(np.isfinite(arr["fluid2"].y)))
-        print(json.dumps({
-            "code": "PySPH 1.0b2", "method": "TVF (WCSPH), its rayleigh_taylor example",
-            "nx": 50, "dt": run["dt"], "steps": int(round(t[-1] / run["dt"])), "t": t,
-            "heavy_front": heavy_min, "light_front": light_max, "finite": finite,
-            "wall_s": run["run_s"], "setup_s": run["setup_s"]}))
+
+def fronts(out):
+    """The fronts in every output file of the folder ``out``, and the step count."""
+    import numpy as np
+    from pysph.solver.utils import get_files, load
+
+    t, heavy_min, light_max, finite, steps = [], [], [], True, 0
+    for f in get_files(out, "rayleigh_taylor"):
+        d = load(f)
+        arr = d["arrays"]
+        t.append(float(d["solver_data"]["t"]))
+        steps = int(d["solver_data"]["count"])
+        heavy_min.append(float(np.min(arr["fluid1"].y)))
+        light_max.append(float(np.max(arr["fluid2"].y)))
+        finite &= bool(np.all(np.isfinite(arr["fluid1"].y)) and np.all(np.isfinite(arr["fluid2"].y)))
+    return {"code": "PySPH 1.0b2", "method": "TVF (WCSPH), its rayleigh_taylor example",
+            "nx": 50, "steps": steps, "t": t, "heavy_front": heavy_min, "light_front": light_max,
+            "finite": finite}
 
 
 if __name__ == "__main__":
