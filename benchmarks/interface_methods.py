@@ -168,6 +168,27 @@ BEST = {"xu": dict(shifting="xu", phi_correction=False),
                                      phi_correction=True)}
 
 
+def failure_outputs(rows, out_dir, *, dt, command):
+    """``interface_failure.png`` and ``.json`` from the failure rows."""
+    nxs = sorted({x["nx"] for x in rows})
+    fig, axes = plt.subplots(1, len(nxs), figsize=(5.5 * len(nxs), 4), constrained_layout=True,
+                             squeeze=False)
+    for ax, nx in zip(axes[0], nxs):
+        r = [x for x in rows if x["nx"] == nx]
+        T = [x["t_reverse"] for x in r]
+        for (name, style) in zip(BEST, ("r-s", "b-^", "g-o", "m-D")):
+            ax.plot(T, [max(x[name], 0.5) for x in r], style, label=name)
+        ax.set_yscale("log")
+        ax.set_xlabel("reversal time  steps x dt")
+        ax.set_ylabel("misclassified particles (0 drawn at 0.5)")
+        ax.set_title(f"tg-transport, nx = {nx}, dt = {dt}")
+        ax.legend(fontsize=7)
+    fig.savefig(os.path.join(out_dir, "interface_failure.png"), dpi=130)
+    plt.close(fig)
+    write_json("interface_failure.json", {"rows": rows, "combinations": BEST, "command": command},
+               out_dir)
+
+
 def failure(out_dir, quick):
     nxs = (20,) if quick else (50, 100)
     dt = 0.005 if quick else 0.00125
@@ -185,23 +206,9 @@ def failure(out_dir, quick):
                 row[f"{name}_wall_s"] = m["wall_s"]
             rows.append(row)
             print("failure", row, flush=True)
-    fig, axes = plt.subplots(1, len(nxs), figsize=(5.5 * len(nxs), 4), constrained_layout=True,
-                             squeeze=False)
-    for ax, nx in zip(axes[0], nxs):
-        r = [x for x in rows if x["nx"] == nx]
-        T = [x["t_reverse"] for x in r]
-        for (name, style) in zip(BEST, ("r-s", "b-^", "g-o", "m-D")):
-            ax.plot(T, [max(x[name], 0.5) for x in r], style, label=name)
-        ax.set_yscale("log")
-        ax.set_xlabel("reversal time  steps x dt")
-        ax.set_ylabel("misclassified particles (0 drawn at 0.5)")
-        ax.set_title(f"tg-transport, nx = {nx}, dt = {dt}")
-        ax.legend(fontsize=7)
-    fig.savefig(os.path.join(out_dir, "interface_failure.png"), dpi=130)
-    plt.close(fig)
-    write_json("interface_failure.json", {"rows": rows, "combinations": BEST,
-                                          "command": "python benchmarks/interface_methods.py --failure"
-                                          + (" --quick" if quick else "")}, out_dir)
+            # written after every row: a stopped study keeps what it measured
+            failure_outputs(rows, out_dir, dt=dt, command="python benchmarks/interface_methods.py"
+                            " --failure" + (" --quick" if quick else ""))
     return rows
 
 
