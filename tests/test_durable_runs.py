@@ -95,9 +95,13 @@ def test_sigkill_at_random_moments_then_resume_ends_equal(tmp_path):
         p.send_signal(signal.SIGKILL)
         p.wait()
         kills += 1
-        # every file on disk is whole: the trajectory reads back, frame by frame
+        # every file on disk is whole: the trajectory reads back, frame by frame.  The
+        # index is rewritten after each frame file lands, so a kill between the two leaves
+        # one frame on disk that the index does not list yet (seen once in a full-suite
+        # run, 25 listed against 26 on disk); resume writes it again
         tr = read_trajectory(run)
-        assert np.all(np.isfinite(tr["x"])) and len(tr["step"]) == len(frame_steps(run))
+        on_disk = len(frame_steps(run))
+        assert np.all(np.isfinite(tr["x"])) and on_disk - 1 <= len(tr["step"]) <= on_disk
         have_checkpoint = os.path.exists(run / "checkpoint.h5")
         cmd[:] = (["resume", str(run), "--quiet", "--no-figures", "--checkpoint-every", "40"]
                   if have_checkpoint else cmd)
