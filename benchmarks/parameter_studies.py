@@ -42,7 +42,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 jax.config.update("jax_enable_x64", True)
 from isph_jax import build_scene, compilation  # noqa: E402
 from isph_jax.differentiable import (fit, neighbor_overflow, scene_function,  # noqa: E402
-                                     smoothed_phase_volume)
+                                     smoothed_heaviside, smoothed_phase_volume)
 from isph_jax.operators import interpolate, pair_geometry  # noqa: E402
 
 
@@ -142,6 +142,111 @@ def shift_study(quick: bool) -> dict:
             "optimizer": "adam(cosine decay from 0.2) on log(C)"}
 
 
+def viscosity_full(quick: bool, modes=(("exact", ()), ("shift frozen", ("shift",)))) -> dict:
+    """(c) nu from the KE history of a whole tgv run to t = 1 (nx = 50, 400 steps of dt =
+    0.0025: below the explicit viscous limit for every nu the fit visits), forward-mode
+    gradients (:func:`value_and_grad` ``mode="forward"``: one tangent, no stored
+    steps), per gradient mode."""
+    nx, dt, t_end, iters = (16, 0.01, 0.2, 10) if quick else (50, 0.0025, 1.0, 30)
+    n_steps = int(round(t_end / dt))
+    nu_true = 0.01
+    out = {"scene": "tgv", "nx": nx, "dt": dt, "n_steps": n_steps, "t_end": t_end,
+           "nu_true": nu_true, "nu_start": 2 * nu_true, "iterations": iters,
+           "optimizer": "adam(cosine decay from 0.1, b1=0.5) on log(nu)", "modes": {}}
+    for label, frozen in modes:
+        fn, _ = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps, dt=dt, frozen=frozen,
+                               observe=lambda s: {"ke": kinetic_energy(s)})
+        final, hist = compilation.jit(fn)({NU: jnp.asarray(nu_true)})
+        target = hist["ke"]
+
+        def loss(th):
+            ke = fn({NU: jnp.exp(th["log_nu"])})[1]["ke"]
+            return jnp.mean((ke / target - 1.0) ** 2)
+
+        t0 = time.perf_counter()
+        th, hist = fit(loss, {"log_nu": jnp.log(2 * nu_true)}, mode="forward",
+                       optimizer=optax.adam(optax.cosine_decay_schedule(0.1, iters), b1=0.5),
+                       steps=iters)
+        nu_fit = float(np.exp(th["log_nu"]))
+        out["modes"][label] = {
+            "frozen": list(frozen), "nu_recovered": nu_fit,
+            "nu_rel_error": abs(nu_fit / nu_true - 1), "loss": hist["loss"],
+            "nu_path": [float(np.exp(t["log_nu"])) for t in hist["theta"]],
+            "neighbor_overflow": neighbor_overflow(final),
+            "wall_s": time.perf_counter() - t0}
+        print("viscosity-full", label, nu_fit, f"{time.perf_counter() - t0:.0f} s", flush=True)
+    return out
+
+
+def shift_full(quick: bool, mode=("shift frozen", ("shift",))) -> dict:
+    """(d) Xu's C over a whole tg-transport reversal (nx = 100, 400 + 400 steps), on
+    ``J(C) = (V_s(T)/V_s(0) - 1)^2 + (M_s(T)/V_s(0))^2 + <mean_i (n_i/n_0 - 1)^2>``: the
+    smoothed volume error and the smoothed misclassified area ``M_s = sum_i V_i
+    (H_eps(-Phi_i) - H_eps(-Phi_exact(x_i)))^2`` (eps = dx) at the end, when the disc is
+    back where it started, plus the uniformity penalty averaged over every step (without
+    it C -> 0 would be optimal: an unshifted run returns to its lattice exactly).
+    Forward-mode gradients through all 800 steps; a brute-force sweep of C over the same
+    objective beside the Adam path."""
+    nx, steps, iters, grid_n = (20, 40, 6, 5) if quick else (100, 400, 15, 9)
+    kw = dict(nx=nx, steps=steps, dt=0.5 / steps)
+    setup, _ = build_scene("tg-transport", **kw)
+    dx, kernel, region = setup.dx, setup.kernel, setup.case.phases[1].region
+    w0, n0 = float(kernel.w(0.0)), kernel.lattice_sum(dx)
+    v0 = float(smoothed_phase_volume(setup.state, eps=dx))
+
+    def observe(s):
+        p = pair_geometry(s.x, s.nbrs.idx, domain=setup.domain, kernel=kernel)
+        n = interpolate(jnp.ones_like(s.volume), p, volume=s.volume, w0=w0)
+        return {"unif": jnp.mean(jnp.where(s.fluid, (n / n0 - 1.0) ** 2, 0.0))
+                        * s.fluid.size / jnp.sum(s.fluid)}
+
+    label, frozen = mode
+    fn, _ = scene_function("tg-transport", wrt=(C,), n_steps=2 * steps, capacity_factor=2.5,
+                           observe=observe, frozen=frozen, **kw)
+
+    def terms(c):
+        s, h = fn({C: c})
+        exact = smoothed_heaviside(-region(s.x), dx)
+        mis = jnp.sum(jnp.where(s.fluid, s.volume * (smoothed_heaviside(-s.phi, dx) - exact) ** 2,
+                                0.0))
+        return ((smoothed_phase_volume(s, eps=dx) / v0 - 1.0) ** 2, (mis / v0) ** 2,
+                jnp.mean(h["unif"]), s)
+
+    def loss(th):
+        a, b, u, _ = terms(jnp.exp(th["log_c"]))
+        return a + b + u
+
+    fterms = compilation.jit(terms)
+    t0 = time.perf_counter()
+    scan = []
+    for c in np.geomspace(0.005, 0.32, grid_n):
+        a, b, u, s = fterms(c)
+        scan.append({"C": float(c), "volume_term": float(a), "misclassified_term": float(b),
+                     "uniformity_term": float(u), "J": float(a + b + u),
+                     "overflow": neighbor_overflow(s)})
+        print("shift-full grid", scan[-1], flush=True)
+    grid_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    th, hist = fit(loss, {"log_c": jnp.log(C_START)}, mode="forward",
+                   optimizer=optax.adam(optax.cosine_decay_schedule(0.3, iters)), steps=iters,
+                   callback=lambda k, t, v: print("shift-full fit", k,
+                                                  float(np.exp(t["log_c"])), float(v),
+                                                  flush=True))
+    c_fit = float(np.exp(th["log_c"]))
+    a, b, u, s = fterms(c_fit)
+    best = min(scan, key=lambda p: p["J"])
+    return {"scene": "tg-transport", "nx": nx, "steps": 2 * steps, "dt": kw["dt"],
+            "gradient_mode": label, "frozen": list(frozen),
+            "objective": "(V_s(T)/V_s(0)-1)^2 + (M_s(T)/V_s(0))^2 + mean over steps of "
+                         "mean_i (n_i/n_0-1)^2, T the end of the reversal",
+            "C_start": C_START, "C_optimum": c_fit, "J_optimum": float(a + b + u),
+            "terms_optimum": {"volume": float(a), "misclassified": float(b), "uniformity": float(u)},
+            "grid_best": best, "overflow_at_optimum": neighbor_overflow(s),
+            "loss": hist["loss"], "C_path": [float(np.exp(t["log_c"])) for t in hist["theta"]],
+            "grid": scan, "grid_s": grid_s, "fit_s": time.perf_counter() - t0,
+            "optimizer": "adam(cosine decay from 0.3) on log(C), forward mode"}
+
+
 def figure(res: dict, path: str) -> str:
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
     if "viscosity" in res:
@@ -177,7 +282,7 @@ def figure(res: dict, path: str) -> str:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--only", choices=("viscosity", "shift_c"))
+    ap.add_argument("--only", choices=("viscosity", "shift_c", "viscosity_full", "shift_c_full"))
     ap.add_argument("--out", default=RESULTS)
     a = ap.parse_args(argv)
     res = {}
@@ -191,12 +296,18 @@ def main(argv=None):
         r = res["shift_c"]
         print(f"shift_c: {r['C_start']} -> {r['C_optimum']:.4g}, J {r['loss'][0]:.3g} -> {r['J_optimum']:.3g}, "
               f"{r['wall_s']:.0f} s")
+    if a.only in (None, "viscosity_full"):
+        res["viscosity_full"] = viscosity_full(a.quick)
+    if a.only in (None, "shift_c_full"):
+        res["shift_c_full"] = r = shift_full(a.quick)
+        print(f"shift_c_full: C -> {r['C_optimum']:.4g} (J {r['J_optimum']:.3g}); grid best "
+              f"C = {r['grid_best']['C']:.3g} (J {r['grid_best']['J']:.3g})")
     os.makedirs(a.out, exist_ok=True)
     path = os.path.join(a.out, "parameter_studies.json")
-    if a.only is not None and os.path.exists(path):  # one study re-run: keep the other
+    if a.only is not None and os.path.exists(path):  # one study re-run: keep the others
         with open(path) as f:
             old = json.load(f)
-        res = {**{k: old[k] for k in ("viscosity", "shift_c") if k in old}, **res}
+        res = {**{k: v for k, v in old.items() if k != "provenance"}, **res}
     return [write_json("parameter_studies.json", res, out_dir=a.out),
             figure(res, os.path.join(a.out, "parameter_studies.png"))]
 

@@ -36,10 +36,11 @@ from . import compilation
 from .api import build_scene
 from .params import ParameterError
 from .run import as_chain
+from .stages.chain import Chain, freeze
 from .state import State
 
-__all__ = ["rollout", "scene_function", "smoothed_heaviside", "smoothed_phase_volume",
-           "neighbor_overflow", "ensemble", "fit"]
+__all__ = ["rollout", "scene_function", "freeze_links", "smoothed_heaviside", "smoothed_phase_volume",
+           "neighbor_overflow", "ensemble", "fit", "value_and_grad"]
 
 
 def rollout(step, state: State, *, n_steps: int,
@@ -79,7 +80,8 @@ def rollout(step, state: State, *, n_steps: int,
 def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
                    observe: Callable[[State], dict] | None = None,
                    checkpoint_every: int | None = None, capacity_factor: float = 1.5,
-                   grad_window: int | None = None, **params):
+                   grad_window: int | None = None, frozen: tuple[str, ...] = (),
+                   **params):
     """A scene (by name, with its flat parameters) or a Case (with setting overrides by
     path) as a function of its continuous settings.
 
@@ -104,8 +106,22 @@ def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
     allocates that many times the initial (lattice) capacity.  The default 1.5 covers
     the disorder of the ISPH scenes measured here (tgv nx = 50 needs 1.3x within 100
     steps); check the result with
-    :func:`neighbor_overflow` (outside ``jax.grad``) and raise it if needed."""
+    :func:`neighbor_overflow` (outside ``jax.grad``) and raise it if needed.
+
+    ``frozen``: names of chain links whose derivative in the state is frozen
+    (:func:`isph_jax.stages.chain.freeze`: the link acts as the identity on tangents,
+    keeps its dependence on ``theta``, and its values are unchanged).  ``("shift",)``
+    treats the shift as a non-physical regularisation: the particles' sensitivities
+    then follow the flow map, plus the shift's direct response to the parameters (its
+    ``C``); the Taylor corrections stay differentiated.  ``benchmarks/RESULTS.md``
+    ("Gradients over a whole run") measures what each choice gives."""
     setup, _ = build_scene(target, **params)
+    if isinstance(frozen, str):
+        frozen = (frozen,)
+    missing = [f for f in frozen if f not in setup.step]
+    if missing:
+        raise ParameterError(f"frozen: must be among the chain's links "
+                             f"{list(setup.step.names)}, got {list(frozen)}")
     if isinstance(wrt, str):
         wrt = (wrt,)
     unknown = [w for w in wrt if w not in setup.differentiable]
@@ -133,6 +149,8 @@ def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
 
     def fn(theta):
         state, step = setup.make(theta)
+        if frozen:
+            step = freeze_links(step, frozen)
         if nbrs is not None:
             state = state.replace(nbrs=nbrs)
         if grad_window is None or grad_window == n:
@@ -145,6 +163,14 @@ def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
         return final, jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), h1, h2)
 
     return fn, theta0
+
+
+def freeze_links(step, names) -> Chain:
+    """``step`` with the links called ``names`` frozen (:func:`freeze`); a stage that
+    occurs twice (the neighbour refresh) is frozen once and keeps one carry."""
+    wrapped = {}
+    return Chain([wrapped.setdefault(id(link), freeze(link)) if link.name in names else link
+                  for link in as_chain(step).links])
 
 
 def neighbor_overflow(state: State) -> bool:
@@ -200,16 +226,37 @@ def ensemble(fn: Callable, *, devices=None):
     return run
 
 
-def fit(loss: Callable, theta0, *, optimizer, steps: int, callback=None):
+def value_and_grad(loss: Callable, *, mode: str = "reverse") -> Callable:
+    """``theta -> (loss(theta), grad)`` by reverse mode (``jax.value_and_grad``: one
+    backward pass, whatever the number of parameters) or forward mode (``jax.jacfwd``:
+    one tangent per scalar parameter, carried alongside the run: no stored
+    intermediates, so no checkpointing; the cheaper choice for a few scalars over a
+    long run).  Both give the same derivative of the same discrete run."""
+    if mode == "reverse":
+        return jax.value_and_grad(loss)
+    if mode == "forward":
+        def vg(theta):
+            def twice(t):
+                value = loss(t)
+                return value, value
+            grads, value = jax.jacfwd(twice, has_aux=True)(theta)
+            return value, grads
+        return vg
+    raise ParameterError(f"mode: must be 'reverse' or 'forward', got {mode!r}")
+
+
+def fit(loss: Callable, theta0, *, optimizer, steps: int, callback=None,
+        mode: str = "reverse"):
     """Minimise ``loss(theta)`` with an optax ``optimizer`` for ``steps`` iterations,
-    one jit-compiled ``value_and_grad`` per iteration.
+    one jit-compiled :func:`value_and_grad` (``mode``: ``"reverse"`` or ``"forward"``)
+    per iteration.
 
     ``callback(k, theta, value)`` is called after each evaluation (e.g. to log).
     Returns ``(theta, history)`` with ``history = {"loss": [...], "theta": [...]}``
     (the loss at each iterate, before its update)."""
     import optax  # optional at import time of the package
 
-    vg = compilation.jit(jax.value_and_grad(loss))
+    vg = compilation.jit(value_and_grad(loss, mode=mode))
     theta, opt_state = theta0, optimizer.init(theta0)
     hist = {"loss": [], "theta": []}
     for k in range(steps):

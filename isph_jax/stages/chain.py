@@ -17,6 +17,8 @@ dict ``name -> carry`` of its links.  A chain compiles only what it contains.  T
 stage object may appear more than once (the two neighbour refreshes of an ISPH step):
 its occurrences share one carry.  :func:`named_chain` renames links; ``chain[name]``
 finds one.  :func:`stage` turns a plain ``State -> State`` function into a stage.
+:func:`freeze` gives a stage whose derivative in the state is the identity (for
+differentiable runs, :func:`isph_jax.differentiable.scene_function`'s ``frozen``).
 """
 from __future__ import annotations
 
@@ -24,9 +26,12 @@ import dataclasses
 import types
 from typing import Any, Callable, Mapping
 
+import jax
+import jax.numpy as jnp
+
 from ..state import State
 
-__all__ = ["Stage", "Chain", "chain", "named_chain", "stage", "no_carry"]
+__all__ = ["Stage", "Chain", "chain", "named_chain", "stage", "no_carry", "freeze"]
 
 
 def no_carry(state: State):
@@ -134,3 +139,46 @@ def chain(*stages: Stage | Chain | None) -> Chain:
 def named_chain(*pairs: tuple[str, Stage]) -> Chain:
     """``named_chain(("a", stage_a), ("b", stage_b))``: a chain whose links are renamed."""
     return Chain([s.renamed(n) for n, s in pairs])
+
+
+def _frozen_increment(before, after, before_stopped):
+    """``before + (after - stop_gradient(before))`` on the float leaves of one field (the
+    increment ``after - before`` carried with no derivative in the state); ``after`` for
+    integer leaves and for a field whose structure the stage changed (e.g. the pair
+    cache it filled)."""
+    if jax.tree_util.tree_structure(before) != jax.tree_util.tree_structure(after):
+        return after
+
+    def leaf(a, b, a0):
+        if jnp.issubdtype(jnp.asarray(b).dtype, jnp.inexact):
+            return a + (b - a0)
+        return b
+    return jax.tree_util.tree_map(leaf, before, after, before_stopped)
+
+
+def freeze(link: Stage) -> Stage:
+    """``link`` with its derivative in the state frozen: the stage runs on
+    ``stop_gradient`` of its inputs (state, carry and the links it reads), and its output
+    state is ``x + (stage(x) - x)`` with the increment constant in ``x``.  Its Jacobian
+    in the state is the identity: tangents pass through it unchanged; its dependence on
+    the parameters a differentiable run traces (its closure: Xu's ``C``, a viscosity) is
+    kept; its values are unchanged.  Its carry is computed from the stopped inputs (no
+    derivative in the state).
+
+    What this approximates, per stage: freezing the shift (``"shift"``) treats it as a
+    non-physical regularisation of the particle distribution whose displacement does
+    not respond to the positions; freezing a neighbour refresh keeps the pair geometry's
+    tangent from the step before.  Used by :func:`isph_jax.differentiable.scene_function`
+    (``frozen=``) and by ``benchmarks/gradient_growth.py`` to split the growth of
+    sensitivities by stage."""
+
+    def apply(state: State, carry, links):
+        stopped = jax.lax.stop_gradient(state)
+        out, new_carry = link.apply(stopped, jax.lax.stop_gradient(carry),
+                                    types.MappingProxyType(jax.lax.stop_gradient(dict(links))))
+        fields = {f.name: _frozen_increment(getattr(state, f.name), getattr(out, f.name),
+                                            getattr(stopped, f.name))
+                  for f in dataclasses.fields(state)}
+        return state.replace(**fields), new_carry
+
+    return dataclasses.replace(link, apply=apply)

@@ -28,6 +28,11 @@ def _v_max(state: State):
     return jnp.sqrt(jnp.max(jnp.where(state.fluid, jnp.sum(state.v**2, axis=1), 0.0)))
 
 
+def _limit(f, lo, hi):
+    # the Φ limiter of (5.3) (see correct_phi): a clip to the neighbours' range
+    return jnp.clip(f, lo, hi)
+
+
 def xu_displacement(state: State, *, c: float, dt: float):
     """Xu shift (4.1)–(4.2): ``dx_i = C alpha X_i`` with ``alpha = V_max dt``,
     ``X_i = sum_j (xbar_i^2 / r_ij^2) n_ij``, ``n_ij = x_ij / r_ij``,
@@ -200,7 +205,7 @@ def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float 
             fj = f[p.j]
             lo = jnp.minimum(f, jnp.min(jnp.where(near, fj, jnp.inf), axis=1))
             hi = jnp.maximum(f, jnp.max(jnp.where(near, fj, -jnp.inf), axis=1))
-            fc = jnp.clip(fc, lo, hi)
+            fc = _limit(fc, lo, hi)
         fluid = state.fluid.reshape((-1,) + (1,) * (f.ndim - 1))
         return state.replace(**{field: jnp.where(fluid, fc, f)}), carry
 

@@ -1,0 +1,104 @@
+"""Gradients over whole runs (the frozen-stage modes, forward mode) and the growth of
+sensitivities per stage, at reduced size (``benchmarks/gradient_growth.py`` and
+``benchmarks/parameter_studies.py`` run them at full size)."""
+import os
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from isph_jax.api import build_scene
+from isph_jax.differentiable import freeze_links, scene_function, value_and_grad
+from isph_jax.params import ParameterError
+from isph_jax.stages import freeze
+
+jax.config.update("jax_enable_x64", True)
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
+
+NU = "phases.0.mu"
+C = "solver.shifting.c"
+
+
+def kinetic_energy(s):
+    return 0.5 * jnp.sum(jnp.where(s.fluid, s.volume * jnp.sum(s.v**2, axis=1), 0.0))
+
+
+def _shift_inputs():
+    setup, _ = build_scene("tgv", nx=16, perturb=0.2, seed=3)
+    step = setup.step
+    state, carries = setup.state, step.init(setup.state)
+    for link in step.links:  # run up to the shift
+        if link.name == "shift":
+            return setup, link, state, carries
+        state, carries[link.name] = link.apply(state, carries[link.name], carries)
+
+
+def test_freeze_keeps_values_and_gives_the_identity_jacobian():
+    setup, shift, state, carries = _shift_inputs()
+    frozen = freeze(shift)
+    out, dxs = shift.apply(state, carries["shift"], carries)
+    out_f, dxs_f = frozen.apply(state, carries["shift"], carries)
+    # x + (x' - x) against x': round-off of positions of order 1
+    np.testing.assert_allclose(out_f.x, out.x, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(dxs_f, dxs)
+    tangent = jnp.asarray(np.random.default_rng(0).standard_normal(state.x.shape))
+    refresh = setup.step["neighbors"]  # the shift reads the pair geometry it leaves
+
+    def move(f):
+        def x_after(x):
+            s, _ = refresh.apply(state.replace(x=x), carries["neighbors"], carries)
+            return f.apply(s, carries["shift"], carries)[0].x
+        return x_after
+    _, t_plain = jax.jvp(move(shift), (state.x,), (tangent,))
+    _, t_frozen = jax.jvp(move(frozen), (state.x,), (tangent,))
+    np.testing.assert_allclose(t_frozen, tangent, rtol=0, atol=1e-14)  # the identity
+    # the shift's own Jacobian is not the identity: the test can tell them apart
+    assert float(jnp.max(jnp.abs(t_plain - tangent))) > 1e-3
+
+
+def test_frozen_shift_keeps_its_dependence_on_c():
+    # d(frozen shift)/dC equals the plain shift's at fixed positions: the displacement is
+    # linear in C, so both are dxs / C
+    fn_plain, th = scene_function("tg-transport", wrt=(C,), nx=20, n_steps=1)
+    fn_frozen, _ = scene_function("tg-transport", wrt=(C,), nx=20, n_steps=1,
+                                  frozen=("shift",))
+    x = lambda fn: (lambda c: fn({C: c})[0].x)  # noqa: E731
+    _, d_plain = jax.jvp(x(fn_plain), (th[C],), (1.0,))
+    _, d_frozen = jax.jvp(x(fn_frozen), (th[C],), (1.0,))
+    assert float(jnp.max(jnp.abs(d_plain))) > 0
+    np.testing.assert_allclose(d_frozen, d_plain, rtol=1e-9, atol=1e-14)
+
+
+def test_frozen_names_are_checked_before_tracing():
+    with pytest.raises(ParameterError, match="frozen: must be among the chain's links"):
+        scene_function("tgv", wrt=(NU,), nx=16, n_steps=2, frozen=("shfit",))
+    setup, _ = build_scene("tgv", nx=16)
+    ch = freeze_links(setup.step, ("neighbors",))
+    assert ch.names == setup.step.names  # the twice-used refresh stays one link
+
+
+def test_forward_mode_equals_reverse_mode():
+    fn, th = scene_function("tgv", wrt=(NU,), nx=16, n_steps=10, cg_tol=1e-12)
+    loss = lambda t: kinetic_energy(fn(t)[0])  # noqa: E731
+    v_r, g_r = jax.jit(value_and_grad(loss))(th)
+    v_f, g_f = jax.jit(value_and_grad(loss, mode="forward"))(th)
+    assert float(v_r) == pytest.approx(float(v_f), rel=1e-12)
+    # the same derivative by two accumulation orders: round-off of the CG solves (1e-12)
+    assert float(g_f[NU]) == pytest.approx(float(g_r[NU]), rel=1e-7)
+    with pytest.raises(ParameterError, match="mode"):
+        value_and_grad(loss, mode="sideways")
+
+
+def test_the_shift_carries_the_growth_of_sensitivities():
+    # tgv nx = 20 over 100 steps (t = 0.5): a random (x, v) tangent grows by 1e4.6 with
+    # every stage differentiated (FTLE 8.5 per unit time, measured) and by 1e1.4 with the
+    # shift frozen (2.6); at nx = 50 over 1000 steps 1e18.2 against 1e3.0
+    # (benchmarks/RESULTS.md).  Bound: the frozen shift's exponent below half the plain one.
+    from gradient_growth import tangent_growth
+    plain = tangent_growth("tgv", nx=20, n_steps=100)
+    frozen = tangent_growth("tgv", nx=20, n_steps=100, frozen=("shift",))
+    assert not plain["neighbor_overflow"] and not frozen["neighbor_overflow"]
+    assert plain["ftle"] > 4.0
+    assert frozen["ftle"] < 0.5 * plain["ftle"]
