@@ -222,8 +222,7 @@ def nu_curves(quick):
 
 
 HORIZON_MODES = (("exact (default)", ()), ("shift frozen", ("shift",)),
-                 ("neighbours frozen", ("neighbors",)),
-                 ("shift and neighbours frozen", ("shift", "neighbors")))
+                 ("neighbours frozen", ("neighbors",)))  # (shift and neighbours: as neighbours)
 
 
 def horizon(quick, nx=None):
@@ -233,7 +232,7 @@ def horizon(quick, nx=None):
     lattice and lattices displaced by 1e-6 dx, seeds 0..), and against the smooth decay's
     ``-16 pi^2 t KE``."""
     nx = nx or (20 if quick else 50)
-    starts = [{}] + [{"perturb": 1e-6, "seed": k} for k in range(2 if quick else 5)]
+    starts = [{}] + [{"perturb": 1e-6, "seed": k} for k in range(2 if quick else 3)]
     deltas = (0.05, 0.1, 0.2)
     members = []
     for start in starts:

@@ -27,7 +27,7 @@ from common import RESULTS, write_json  # noqa: E402
 jax.config.update("jax_enable_x64", True)
 from isph_jax import compilation  # noqa: E402
 from isph_jax.differentiable import (ensemble, neighbor_overflow, scene_function,  # noqa: E402
-                                     smoothed_phase_volume)
+                                     smoothed_phase_volume, value_and_grad)
 
 
 def kinetic_energy(s):
@@ -120,13 +120,29 @@ def _timed(f, *args, reps=3):
 
 
 def speed(quick: bool) -> dict:
+    """One forward run against one value-and-gradient, side by side in one process: reverse
+    mode (the default, and with the shift frozen) and forward mode (one tangent for the
+    one parameter; with the shift frozen too)."""
     nx, n_steps = (20, 20) if quick else (50, 100)
+    out = {"scene": "tgv", "nx": nx, "n_steps": n_steps, "modes": {}}
     fn, th = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps)
     fwd = compilation.jit(lambda t: kinetic_energy(fn(t)[0]))
-    grad = compilation.jit(jax.value_and_grad(lambda t: kinetic_energy(fn(t)[0])))
-    tf, tg = _timed(fwd, th), _timed(grad, th)
-    return {"scene": "tgv", "nx": nx, "n_steps": n_steps, "forward_s": tf, "value_and_grad_s": tg,
-            "ratio": tg / tf, "neighbor_overflow": neighbor_overflow(compilation.jit(fn)(th)[0])}
+    out["forward_s"] = _timed(fwd, th)
+    for label, frozen, mode in (("reverse", (), "reverse"),
+                                ("reverse, shift frozen", ("shift",), "reverse"),
+                                ("forward", (), "forward"),
+                                ("forward, shift frozen", ("shift",), "forward")):
+        f2, _ = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps, frozen=frozen)
+        vg = compilation.jit(value_and_grad(lambda t: kinetic_energy(f2(t)[0]), mode=mode))
+        tg = _timed(vg, th)
+        out["modes"][label] = {"value_and_grad_s": tg, "ratio": tg / out["forward_s"],
+                               "grad": float(vg(th)[1][NU])}
+        print("speed", label, f"{tg:.2f} s, {tg / out['forward_s']:.2f}x", flush=True)
+    # the default's figures under their earlier names
+    out["value_and_grad_s"] = out["modes"]["reverse"]["value_and_grad_s"]
+    out["ratio"] = out["modes"]["reverse"]["ratio"]
+    out["neighbor_overflow"] = neighbor_overflow(compilation.jit(fn)(th)[0])
+    return out
 
 
 def ensembles(quick: bool) -> dict:

@@ -142,17 +142,18 @@ def shift_study(quick: bool) -> dict:
             "optimizer": "adam(cosine decay from 0.2) on log(C)"}
 
 
-def viscosity_full(quick: bool, modes=(("exact", ()), ("shift frozen", ("shift",)))) -> dict:
+def viscosity_full(quick: bool, modes=(("neighbours frozen", ("neighbors",)),)) -> dict:
     """(c) nu from the KE history of a whole tgv run to t = 1 (nx = 50, 400 steps of dt =
     0.0025: below the explicit viscous limit for every nu the fit visits), forward-mode
     gradients (:func:`value_and_grad` ``mode="forward"``: one tangent, no stored
     steps), per gradient mode."""
-    nx, dt, t_end, iters = (16, 0.01, 0.2, 10) if quick else (50, 0.0025, 1.0, 30)
+    nx, dt, t_end, iters = (16, 0.01, 0.2, 10) if quick else (50, 0.0025, 1.0, 25)
     n_steps = int(round(t_end / dt))
     nu_true = 0.01
     out = {"scene": "tgv", "nx": nx, "dt": dt, "n_steps": n_steps, "t_end": t_end,
            "nu_true": nu_true, "nu_start": 2 * nu_true, "iterations": iters,
-           "optimizer": "adam(cosine decay from 0.1, b1=0.5) on log(nu)", "modes": {}}
+           "optimizer": "adam(cosine decay from 0.1, b1=0.5, b2=0.9) on log(nu), forward mode",
+           "modes": {}}
     for label, frozen in modes:
         fn, _ = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps, dt=dt, frozen=frozen,
                                observe=lambda s: {"ke": kinetic_energy(s)})
@@ -165,8 +166,11 @@ def viscosity_full(quick: bool, modes=(("exact", ()), ("shift frozen", ("shift",
 
         t0 = time.perf_counter()
         th, hist = fit(loss, {"log_nu": jnp.log(2 * nu_true)}, mode="forward",
-                       optimizer=optax.adam(optax.cosine_decay_schedule(0.1, iters), b1=0.5),
-                       steps=iters)
+                       optimizer=optax.adam(optax.cosine_decay_schedule(0.1, iters), b1=0.5,
+                                            b2=0.9),
+                       steps=iters, callback=lambda k, t, v: print(
+                           "viscosity-full", label, k, float(np.exp(t["log_nu"])), float(v),
+                           flush=True))
         nu_fit = float(np.exp(th["log_nu"]))
         out["modes"][label] = {
             "frozen": list(frozen), "nu_recovered": nu_fit,
@@ -178,8 +182,9 @@ def viscosity_full(quick: bool, modes=(("exact", ()), ("shift frozen", ("shift",
     return out
 
 
-def shift_full(quick: bool, mode=("shift frozen", ("shift",))) -> dict:
-    """(d) Xu's C over a whole tg-transport reversal (nx = 100, 400 + 400 steps), on
+def shift_full(quick: bool, mode=("shift frozen", ("shift",)), nx: int = 100) -> dict:
+    """(d) Xu's C over a whole tg-transport reversal (nx = 100 or ``--nx``, 400 + 400
+    steps), on
     ``J(C) = (V_s(T)/V_s(0) - 1)^2 + (M_s(T)/V_s(0))^2 + <mean_i (n_i/n_0 - 1)^2>``: the
     smoothed volume error and the smoothed misclassified area ``M_s = sum_i V_i
     (H_eps(-Phi_i) - H_eps(-Phi_exact(x_i)))^2`` (eps = dx) at the end, when the disc is
@@ -187,7 +192,7 @@ def shift_full(quick: bool, mode=("shift frozen", ("shift",))) -> dict:
     it C -> 0 would be optimal: an unshifted run returns to its lattice exactly).
     Forward-mode gradients through all 800 steps; a brute-force sweep of C over the same
     objective beside the Adam path."""
-    nx, steps, iters, grid_n = (20, 40, 6, 5) if quick else (100, 400, 15, 9)
+    nx, steps, iters, grid_n = (20, 40, 6, 5) if quick else (nx, 400, 25, 7)
     kw = dict(nx=nx, steps=steps, dt=0.5 / steps)
     setup, _ = build_scene("tg-transport", **kw)
     dx, kernel, region = setup.dx, setup.kernel, setup.case.phases[1].region
@@ -201,8 +206,8 @@ def shift_full(quick: bool, mode=("shift frozen", ("shift",))) -> dict:
                         * s.fluid.size / jnp.sum(s.fluid)}
 
     label, frozen = mode
-    fn, _ = scene_function("tg-transport", wrt=(C,), n_steps=2 * steps, capacity_factor=2.5,
-                           observe=observe, frozen=frozen, **kw)
+    fn, _ = scene_function("tg-transport", wrt=(C,), n_steps=2 * steps, observe=observe,
+                           frozen=frozen, **kw)  # overflow is checked at every C below
 
     def terms(c):
         s, h = fn({C: c})
@@ -248,7 +253,11 @@ def shift_full(quick: bool, mode=("shift frozen", ("shift",))) -> dict:
 
 
 def figure(res: dict, path: str) -> str:
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
+    full = "viscosity_full" in res or "shift_c_full" in res
+    fig, axes = plt.subplots(2 if full else 1, 3, figsize=(15, 8.4 if full else 4.2))
+    ax = axes[0] if full else axes
+    if full:
+        _figure_full(res, axes[1])
     if "viscosity" in res:
         r = res["viscosity"]
         ax[0].semilogy(r["loss"], "o-", ms=3)
@@ -279,11 +288,41 @@ def figure(res: dict, path: str) -> str:
     return path
 
 
+def _figure_full(res: dict, ax) -> None:
+    if "viscosity_full" in res:
+        r = res["viscosity_full"]
+        for label, m in r["modes"].items():
+            ax[0].semilogy(m["loss"], "o-", ms=3, label=f"loss, {label}")
+        ax[0].set(xlabel="Adam iteration", ylabel="loss",
+                  title=f"(c) tgv nx={r['nx']}, whole run to t={r['t_end']:g} ({r['n_steps']} steps)")
+        ax2 = ax[0].twinx()
+        for label, m in r["modes"].items():
+            ax2.plot(m["nu_path"], "r-", lw=1)
+        ax2.axhline(r["nu_true"], color="r", ls=":")
+        ax2.set_ylabel("nu", color="r")
+        ax[0].legend(fontsize=8)
+    if "shift_c_full" in res:
+        r = res["shift_c_full"]
+        ax[1].semilogy(r["loss"], "o-", ms=3)
+        ax[1].set(xlabel="Adam iteration", ylabel="J",
+                  title=f"(d) tg-transport nx={r['nx']}, {r['steps']} steps: C -> {r['C_optimum']:.3g}")
+        g = r["grid"]
+        cs = [p["C"] for p in g]
+        ax[2].loglog(cs, [p["J"] for p in g], "k.-", label="J (grid scan)")
+        ax[2].loglog(cs, [p["volume_term"] for p in g], "b:", label="volume term")
+        ax[2].loglog(cs, [p["misclassified_term"] for p in g], "m:", label="misclassified term")
+        ax[2].loglog(cs, [p["uniformity_term"] for p in g], "g:", label="uniformity term")
+        ax[2].plot(r["C_path"], r["loss"], "r.-", ms=4, lw=0.8, label=f"Adam path ({r['gradient_mode']})")
+        ax[2].set(xlabel="C", ylabel="objective", title="(d) whole-reversal objective against C")
+        ax[2].legend(fontsize=8)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--only", choices=("viscosity", "shift_c", "viscosity_full", "shift_c_full"))
     ap.add_argument("--out", default=RESULTS)
+    ap.add_argument("--nx", type=int, default=100, help="shift_c_full: the resolution")
     a = ap.parse_args(argv)
     res = {}
     if a.only in (None, "viscosity"):
@@ -299,7 +338,7 @@ def main(argv=None):
     if a.only in (None, "viscosity_full"):
         res["viscosity_full"] = viscosity_full(a.quick)
     if a.only in (None, "shift_c_full"):
-        res["shift_c_full"] = r = shift_full(a.quick)
+        res["shift_c_full"] = r = shift_full(a.quick, nx=a.nx)
         print(f"shift_c_full: C -> {r['C_optimum']:.4g} (J {r['J_optimum']:.3g}); grid best "
               f"C = {r['grid_best']['C']:.3g} (J {r['grid_best']['J']:.3g})")
     os.makedirs(a.out, exist_ok=True)

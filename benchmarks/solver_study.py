@@ -1,11 +1,13 @@
 """Validation of the ISPH solver (issue: projection solver).
 
-    python benchmarks/solver_study.py [--quick] [--only tgv|tgv-spread|shift-sweep|cavity|two-phase|viscous-cost]
+    python benchmarks/solver_study.py [--quick] [--only tgv|tgv-spread|shift-sweep|lattice-start|cavity|two-phase|viscous-cost]
 
 Writes under benchmarks/results/:
   tgv.json, tgv_error.png        Taylor-Green vortex Re = 100 to t = 1, nx in {25, 50,
                                  100}, with and without Xu shifting; convergence order;
                                  error against time; per-step split (neighbours, CG, rest)
+  lattice_start.json             candidate defaults for a lattice start (displacements,
+                                 sweep classes, the Fickian shift) at nx = 50 and 100
   tgv_spread.json                the same run from lattices displaced by 1e-6 dx (10
                                  seeds, float64 and float32): the chaotic spread of the
                                  end-time errors
@@ -108,6 +110,30 @@ def tgv_spread(out_dir, quick):
     print("tgv-spread", stats, flush=True)
     write_json("tgv_spread.json", {"nx": nx, "t_end": t_end, "re": 100.0, "rows": rows,
                                    "stats": stats}, out_dir)
+
+
+LATTICE_STARTS = (  # (nx, scene overrides): candidate defaults for a lattice start
+    *[(50, kw) for kw in ({}, *[{"perturb": 1e-6, "seed": k} for k in range(4)],
+                          *[{"perturb": 1e-9, "seed": k} for k in range(4)],
+                          {"perturb": 1e-12}, {"shift_classes": 4}, {"shifting": "fickian"})],
+    *[(100, kw) for kw in ({}, *[{"perturb": 1e-6, "seed": k} for k in range(4)],
+                           *[{"perturb": 1e-9, "seed": k} for k in range(2)],
+                           {"shifting": "fickian"})],
+)
+
+
+def lattice_start(out_dir, quick):
+    """tgv Re = 100 to t = 1: which start or shift could be the default (issue 17 item 5:
+    nx = 50 needs L1 <= 1.5 % and u_max <= 1 %; nx = 100 must stay at or under 0.41 % /
+    0.11 %).  One run per row: the exact lattice, lattices displaced by 1e-6, 1e-9 and
+    1e-12 dx (several seeds), a sweep in 4 classes, the Fickian shift."""
+    rows = []
+    for nx, kw in (((16, {}), (16, {"perturb": 1e-6})) if quick else LATTICE_STARTS):
+        _, m = run_scene("tgv", nx=nx, t_end=0.25 if quick else 1.0, figures=False, **kw)
+        rows.append({"nx": nx, **kw, **{k: m[k] for k in ("vel_l1_error", "umax_rel_error",
+                                                          "umax_rms_error", "wall_s")}})
+        print("lattice-start", rows[-1], flush=True)
+    write_json("lattice_start.json", {"re": 100.0, "t_end": 1.0, "rows": rows}, out_dir)
 
 
 SWEEP_VARIANTS = (  # (label, scene overrides)
@@ -235,8 +261,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=RESULTS)
-    ap.add_argument("--only", choices=("tgv", "tgv-spread", "shift-sweep", "cavity", "two-phase",
-                                       "viscous-cost"),
+    ap.add_argument("--only", choices=("tgv", "tgv-spread", "shift-sweep", "lattice-start",
+                                       "cavity", "two-phase", "viscous-cost"),
                     default=None)
     ap.add_argument("--cavity-case", nargs=2, type=int, metavar=("RE", "NX"),
                     help="run only this cavity case (keeps the other rows of cavity.json)")
@@ -244,6 +270,7 @@ def main(argv=None):
     os.makedirs(a.out, exist_ok=True)
     sel = None if a.cavity_case is None else tuple(a.cavity_case)
     for name, fn in (("tgv", tgv), ("tgv-spread", tgv_spread), ("shift-sweep", shift_sweep),
+                     ("lattice-start", lattice_start),
                      ("cavity", lambda o, q: cavity(o, q, sel)),
                      ("two-phase", two_phase), ("viscous-cost", viscous_cost)):
         if a.only in (None, name):

@@ -20,7 +20,7 @@ _WHERE = {
     "settings": "case", "with_settings": "case",
     "ensemble": "differentiable", "fit": "differentiable", "neighbor_overflow": "differentiable",
     "rollout": "differentiable", "scene_function": "differentiable",
-    "smoothed_phase_volume": "differentiable",
+    "smoothed_phase_volume": "differentiable", "value_and_grad": "differentiable",
     "CG": "options", "ISPH": "options", "Explicit": "options", "Implicit": "options",
     "Jacobi": "options", "Numerics": "options", "Prescribed": "options", "TaylorPhi": "options",
     "TwoLevel": "options", "Xu": "options", "Fickian": "options",
@@ -30,7 +30,7 @@ _WHERE = {
     "CheckpointError": "checkpoint",
     "Setup": "setup", "build": "setup",
     "Chain": "stages", "Stage": "stages", "chain": "stages", "named_chain": "stages",
-    "stage": "stages",
+    "stage": "stages", "freeze": "stages",
     "State": "state",
 }
 
