@@ -225,16 +225,17 @@ HORIZON_MODES = (("exact (default)", ()), ("shift frozen", ("shift",)),
                  ("neighbours frozen", ("neighbors",)))  # (shift and neighbours: as neighbours)
 
 
-def horizon(quick, nx=None):
+def horizon(quick, nx=None, members=None, deltas=(0.05, 0.1, 0.2), lattice=True,
+            modes=HORIZON_MODES):
     """d KE(t = 1) / d nu over the whole tgv run: forward mode per gradient mode, against
     central differences of the whole run (relative steps ``deltas``, large enough to
     average out the particle-scale chaos), each over an ensemble of starts (the exact
     lattice and lattices displaced by 1e-6 dx, seeds 0..), and against the smooth decay's
     ``-16 pi^2 t KE``."""
     nx = nx or (20 if quick else 50)
-    starts = [{}] + [{"perturb": 1e-6, "seed": k} for k in range(2 if quick else 3)]
-    deltas = (0.05, 0.1, 0.2)
-    members = []
+    members = (2 if quick else 3) if members is None else members
+    starts = [{}] * lattice + [{"perturb": 1e-6, "seed": k} for k in range(members)]
+    rows = []
     for start in starts:
         fn, th = scene_function("tgv", wrt=(NU,), nx=nx, **start)
         final_ke = jax.jit(lambda nu: kinetic_energy(fn({NU: nu})[0]))
@@ -244,7 +245,7 @@ def horizon(quick, nx=None):
         for d in deltas:
             row["fd"][str(d)] = float((final_ke(nu0 * (1 + d)) - final_ke(nu0 * (1 - d)))
                                       / (2 * d * nu0))
-        for label, frozen in HORIZON_MODES:
+        for label, frozen in modes:
             f2, _ = scene_function("tgv", wrt=(NU,), nx=nx, frozen=frozen, **start)
             run = jax.jit(lambda nu: kinetic_energy(f2({NU: nu})[0]))
             t0 = time.perf_counter()
@@ -254,17 +255,17 @@ def horizon(quick, nx=None):
         setup, _ = build_scene("tgv", nx=nx, **start)
         row["t"] = setup.n_steps * setup.dt
         row["smooth"] = -16 * np.pi**2 * row["t"] * row["ke"]
-        members.append(row)
+        rows.append(row)
         print("horizon", json.dumps({k: row[k] for k in ("start", "ke", "fd", "modes",
                                                          "smooth")}), flush=True)
     stats = {}
     for key, get in ([(f"fd {d}", lambda r, d=d: r["fd"][str(d)]) for d in deltas]
-                     + [(m, lambda r, m=m: r["modes"][m]) for m, _ in HORIZON_MODES]
+                     + [(m, lambda r, m=m: r["modes"][m]) for m, _ in modes]
                      + [("smooth decay", lambda r: r["smooth"])]):
-        v = np.array([get(r) for r in members])
-        stats[key] = {"mean": float(v.mean()), "std": float(v.std(ddof=1)),
+        v = np.array([get(r) for r in rows])
+        stats[key] = {"mean": float(v.mean()), "std": float(v.std(ddof=1)) if v.size > 1 else 0.0,
                       "min": float(v.min()), "max": float(v.max())}
-    return {"nx": nx, "members": members, "stats": stats}
+    return {"nx": nx, "members": rows, "stats": stats}
 
 
 def figure(res, path):
@@ -303,6 +304,9 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--only", choices=("growth", "nu", "horizon"))
     ap.add_argument("--nx", type=int, help="horizon: the resolution (default 50)")
+    ap.add_argument("--reduced", action="store_true",
+                    help="horizon: one displaced start, the 0.2 step, the exact and the "
+                         "frozen-neighbours modes (for nx = 100)")
     a = ap.parse_args(argv)
     name = "gradient_growth_quick.json" if a.quick else "gradient_growth.json"
     path = os.path.join(RESULTS, name)
@@ -317,7 +321,9 @@ def main(argv=None):
         setup, _ = build_scene("tgv", nx=res["nu"]["nx"])
         res["nu"]["dt"] = setup.dt
     if a.only in (None, "horizon"):
-        res[f"horizon_nx{a.nx or (20 if a.quick else 50)}"] = horizon(a.quick, a.nx)
+        kw = dict(members=1, deltas=(0.2,), lattice=False,
+                  modes=(HORIZON_MODES[0], HORIZON_MODES[2])) if a.reduced else {}
+        res[f"horizon_nx{a.nx or (20 if a.quick else 50)}"] = horizon(a.quick, a.nx, **kw)
     write_json(name, res)
     figure(res, path.replace(".json", ".png"))
     return 0

@@ -110,11 +110,22 @@ def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
 
     ``frozen``: names of chain links whose derivative in the state is frozen
     (:func:`isph_jax.stages.chain.freeze`: the link acts as the identity on tangents,
-    keeps its dependence on ``theta``, and its values are unchanged).  ``("shift",)``
-    treats the shift as a non-physical regularisation: the particles' sensitivities
-    then follow the flow map, plus the shift's direct response to the parameters (its
-    ``C``); the Taylor corrections stay differentiated.  ``benchmarks/RESULTS.md``
-    ("Gradients over a whole run") measures what each choice gives."""
+    keeps its dependence on ``theta``, and its values are unchanged).  The exact
+    derivative of a whole run grows exponentially, and the Xu shift's response to the
+    positions (4.1) carries that growth (``benchmarks/gradient_growth.py``):
+
+    * ``("shift",)`` treats the shift as a non-physical regularisation.  The particles'
+      sensitivities then follow the flow map, plus the shift's direct response to the
+      parameters (its ``C``); the Taylor corrections stay differentiated.
+    * ``("neighbors",)`` freezes the pair geometry: no kernel weight responds to the
+      positions.  This is the derivative of the fields on the particle arrangement the
+      run realised, and the shift is frozen with it.  It is the whole-run mode that
+      follows the physics.  On ``tgv`` nx = 50 to t = 1, d KE/d nu is -7.64 to -7.79,
+      against -7.82 to -7.96 for the smooth decay and -7.2 to -7.5 for large-step
+      central differences.  The exact derivative is -1.3e5 from the lattice and -5.96
+      from a displaced one; the shift frozen alone gives -6.5.
+
+    ``benchmarks/RESULTS.md`` ("Gradients over a whole run") has the measurements."""
     setup, _ = build_scene(target, **params)
     if isinstance(frozen, str):
         frozen = (frozen,)
