@@ -192,7 +192,7 @@ def shift_full(quick: bool, mode=("shift frozen", ("shift",)), nx: int = 100) ->
     it C -> 0 would be optimal: an unshifted run returns to its lattice exactly).
     Forward-mode gradients through all 800 steps; a brute-force sweep of C over the same
     objective beside the Adam path."""
-    nx, steps, iters, grid_n = (20, 40, 6, 5) if quick else (nx, 400, 20, 7)
+    nx, steps, iters, grid_n = (20, 40, 6, 5) if quick else (nx, 400, 12, 7)
     kw = dict(nx=nx, steps=steps, dt=0.5 / steps)
     setup, _ = build_scene("tg-transport", **kw)
     dx, kernel, region = setup.dx, setup.kernel, setup.case.phases[1].region
@@ -233,8 +233,7 @@ def shift_full(quick: bool, mode=("shift frozen", ("shift",)), nx: int = 100) ->
     grid_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     th, hist = fit(loss, {"log_c": jnp.log(C_START)}, mode="forward",
-                   optimizer=optax.adam(optax.cosine_decay_schedule(0.3, iters, alpha=0.1),
-                                        b1=0.5, b2=0.9), steps=iters,
+                   optimizer=optax.adam(optax.cosine_decay_schedule(0.3, iters)), steps=iters,
                    callback=lambda k, t, v: print("shift-full fit", k,
                                                   float(np.exp(t["log_c"])), float(v),
                                                   flush=True))
@@ -250,8 +249,7 @@ def shift_full(quick: bool, mode=("shift frozen", ("shift",)), nx: int = 100) ->
             "grid_best": best, "overflow_at_optimum": neighbor_overflow(s),
             "loss": hist["loss"], "C_path": [float(np.exp(t["log_c"])) for t in hist["theta"]],
             "grid": scan, "grid_s": grid_s, "fit_s": time.perf_counter() - t0,
-            "optimizer": "adam(cosine decay from 0.3 to 0.03, b1=0.5, b2=0.9) on log(C), "
-                         "forward mode"}
+            "optimizer": "adam(cosine decay from 0.3) on log(C), forward mode"}
 
 
 def figure(res: dict, path: str) -> str:
