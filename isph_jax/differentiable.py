@@ -110,9 +110,9 @@ def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
 
     ``frozen``: names of chain links whose derivative in the state is frozen
     (:func:`isph_jax.stages.chain.freeze`: the link acts as the identity on tangents,
-    keeps its dependence on ``theta``, and its values are unchanged).  The exact
-    derivative of a whole run grows exponentially, and the Xu shift's response to the
-    positions (4.1) carries that growth (``benchmarks/gradient_growth.py``):
+    keeps its dependence on ``theta``, and its values are unchanged to round-off).  The
+    exact derivative of a whole run grows exponentially, and the Xu shift's response to
+    the positions (4.1) carries that growth (``benchmarks/gradient_growth.py``):
 
     * ``("shift",)`` treats the shift as a non-physical regularisation.  The particles'
       sensitivities then follow the flow map, plus the shift's direct response to the

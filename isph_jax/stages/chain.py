@@ -162,8 +162,8 @@ def freeze(link: Stage) -> Stage:
     state is ``x + (stage(x) - x)`` with the increment constant in ``x``.  Its Jacobian
     in the state is the identity: tangents pass through it unchanged; its dependence on
     the parameters a differentiable run traces (its closure: Xu's ``C``, a viscosity) is
-    kept; its values are unchanged.  Its carry is computed from the stopped inputs (no
-    derivative in the state).
+    kept; its values are unchanged (to round-off: ``x + (x' - x)``).  Its carry is
+    computed from the stopped inputs (no derivative in the state).
 
     What this approximates, per stage: freezing the shift (``"shift"``) treats it as a
     non-physical regularisation of the particle distribution whose displacement does
