@@ -273,19 +273,28 @@ def figure(res: dict, path: str) -> str:
         ax[1].semilogy(r["loss"], "o-", ms=3)
         ax[1].set(xlabel="Adam iteration", ylabel="J",
                   title=f"(b) tg-transport nx={r['nx']}: C -> {r['C_optimum']:.3g}")
-        g = r["grid"]
-        cs = [p["C"] for p in g]
-        ax[2].loglog(cs, [p["J"] for p in g], "k.-", label="J (grid scan)")
-        ax[2].loglog(cs, [p["volume_term"] for p in g], "b:", label="volume term")
-        ax[2].loglog(cs, [p["uniformity_term"] for p in g], "g:", label="uniformity term")
-        ax[2].plot(r["C_path"], r["loss"], "r.-", ms=4, lw=0.8, label="Adam path")
+        _grid_panel(ax[2], r, ("volume", "uniformity"), "Adam path",
+                    "(b) objective against C")
         ax[2].axvspan(*r["paper_range"], color="0.9", label="paper's range")
-        ax[2].set(xlabel="C", ylabel="objective", title="(b) objective against C")
         ax[2].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+_TERM_STYLE = {"volume": "b:", "misclassified": "m:", "uniformity": "g:"}
+
+
+def _grid_panel(ax, r: dict, terms, path_label: str, title: str) -> None:
+    """The grid scan of J (and its terms) against C, with the optimiser's path."""
+    g = r["grid"]
+    cs = [p["C"] for p in g]
+    ax.loglog(cs, [p["J"] for p in g], "k.-", label="J (grid scan)")
+    for t in terms:
+        ax.loglog(cs, [p[f"{t}_term"] for p in g], _TERM_STYLE[t], label=f"{t} term")
+    ax.plot(r["C_path"], r["loss"], "r.-", ms=4, lw=0.8, label=path_label)
+    ax.set(xlabel="C", ylabel="objective", title=title)
 
 
 def _figure_full(res: dict, ax) -> None:
@@ -306,14 +315,8 @@ def _figure_full(res: dict, ax) -> None:
         ax[1].semilogy(r["loss"], "o-", ms=3)
         ax[1].set(xlabel="Adam iteration", ylabel="J",
                   title=f"(d) tg-transport nx={r['nx']}, {r['steps']} steps: C -> {r['C_optimum']:.3g}")
-        g = r["grid"]
-        cs = [p["C"] for p in g]
-        ax[2].loglog(cs, [p["J"] for p in g], "k.-", label="J (grid scan)")
-        ax[2].loglog(cs, [p["volume_term"] for p in g], "b:", label="volume term")
-        ax[2].loglog(cs, [p["misclassified_term"] for p in g], "m:", label="misclassified term")
-        ax[2].loglog(cs, [p["uniformity_term"] for p in g], "g:", label="uniformity term")
-        ax[2].plot(r["C_path"], r["loss"], "r.-", ms=4, lw=0.8, label=f"Adam path ({r['gradient_mode']})")
-        ax[2].set(xlabel="C", ylabel="objective", title="(d) whole-reversal objective against C")
+        _grid_panel(ax[2], r, ("volume", "misclassified", "uniformity"),
+                    f"Adam path ({r['gradient_mode']})", "(d) whole-reversal objective against C")
         ax[2].legend(fontsize=8)
 
 

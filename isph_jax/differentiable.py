@@ -120,25 +120,12 @@ def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
     * ``("neighbors",)`` freezes the pair geometry: no kernel weight responds to the
       positions.  This is the derivative of the fields on the particle arrangement the
       run realised, and the shift is frozen with it.  It is the whole-run mode that
-      follows the physics.  On ``tgv`` nx = 50 to t = 1, d KE/d nu is -7.64 to -7.79,
-      against -7.82 to -7.96 for the smooth decay and -7.2 to -7.5 for large-step
-      central differences.  The exact derivative is -1.3e5 from the lattice and -5.96
-      from a displaced one; the shift frozen alone gives -6.5.
+      follows the physics for objectives on the fields (KE, Φ, the phase volume).
 
     ``benchmarks/RESULTS.md`` ("Gradients over a whole run") has the measurements."""
     setup, _ = build_scene(target, **params)
-    if isinstance(frozen, str):
-        frozen = (frozen,)
-    missing = [f for f in frozen if f not in setup.step]
-    if missing:
-        raise ParameterError(f"frozen: must be among the chain's links "
-                             f"{list(setup.step.names)}, got {list(frozen)}")
-    if isinstance(wrt, str):
-        wrt = (wrt,)
-    unknown = [w for w in wrt if w not in setup.differentiable]
-    if unknown:
-        raise ParameterError(f"wrt: must be among {sorted(setup.differentiable)} for "
-                             f"{setup.case.name!r}, got {list(wrt)}")
+    frozen = _names("frozen", frozen, setup.step.names, "the chain's links ")
+    wrt = _names("wrt", wrt, sorted(setup.differentiable), "", f" for {setup.case.name!r}")
     theta0 = {w: (jnp.asarray(v) if isinstance(v, tuple) else v)
               for w, v in setup.differentiable.items() if w in wrt}
     n = setup.n_steps if n_steps is None else int(n_steps)
@@ -174,6 +161,15 @@ def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
         return final, jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), h1, h2)
 
     return fn, theta0
+
+
+def _names(what: str, value, allowed, kind: str, where: str = "") -> tuple:
+    """``value`` (a name or names) as a tuple, each among ``allowed``, checked now."""
+    value = (value,) if isinstance(value, str) else tuple(value)
+    if any(v not in allowed for v in value):
+        raise ParameterError(f"{what}: must be among {kind}{list(allowed)}{where}, "
+                             f"got {list(value)}")
+    return value
 
 
 def freeze_links(step, names) -> Chain:
