@@ -14,11 +14,16 @@ change of the function's branch) and the integer counters.  Pairs are listed up 
 the kernel support plus the Verlet skin and the kernel vanishes smoothly at its
 support, so the function is continuous across a rebuild.
 
-Memory: reverse mode stores each step's intermediates.  ``checkpoint_every = k`` wraps
-chunks of ``k`` steps in ``jax.checkpoint``: the backward pass keeps only the states at
-chunk boundaries and recomputes one chunk at a time, so memory grows with
-``n_steps / k`` states plus one chunk of intermediates (``benchmarks/gradients.py``
-measures both).
+Memory and cost: every step is a ``jax.checkpoint`` whose policy keeps only the CG
+solutions and the neighbour lists (:func:`rollout`).  The backward pass recomputes each
+step's other intermediates from its input state, so reverse mode stores one state,
+one pressure and one neighbour list per step, not the step's pair arrays (on ``tgv``
+nx = 50 that is 3 MB a step instead of 90 MB), and is faster for it: streaming the
+stored pair arrays in and out cost more than recomputing them (``benchmarks/RESULTS.md``,
+"The cost of a reverse pass").  ``checkpoint_every = k`` also wraps chunks of ``k``
+steps: the backward pass then keeps only the states at chunk boundaries and recomputes
+one chunk at a time, for one more forward pass (``benchmarks/gradients.py`` measures
+both).
 
 Phase counts (``V_n``, misclassified particles) are piecewise constant in every
 parameter, so their gradient is zero almost everywhere; objectives use the smoothed
@@ -26,6 +31,7 @@ indicator :func:`smoothed_phase_volume` instead.
 """
 from __future__ import annotations
 
+import functools
 from typing import Callable
 
 import jax
@@ -37,6 +43,7 @@ from .api import build_scene
 from .params import ParameterError
 from .run import as_chain
 from .stages.chain import Chain, freeze
+from .stages.neighbors import NEIGHBOR_LIST
 from .state import State
 
 __all__ = ["rollout", "scene_function", "freeze_links", "smoothed_heaviside", "smoothed_phase_volume",
@@ -53,10 +60,12 @@ def rollout(step, state: State, *, n_steps: int,
     ``observe(state) -> dict`` of arrays is recorded after every step (history leaves
     get a leading axis of ``n_steps``).  ``checkpoint_every``: rematerialise chunks of
     that many steps in the backward pass (``n_steps`` must be a multiple of it).
-    Returns ``(final_state, history)``."""
+    Each step is rematerialised in the backward pass except what
+    :func:`_saved_in_step` keeps.  Returns ``(final_state, history)``."""
     obs = observe or (lambda s: {})
     step = as_chain(step)
 
+    @functools.partial(jax.checkpoint, policy=_saved_in_step)
     def body(sc, _):
         s, c = step.apply(*sc)
         return (s, c), obs(s)
@@ -75,6 +84,15 @@ def rollout(step, state: State, *, n_steps: int,
 
     (final, _), hist = jax.lax.scan(chunk, sc0, None, length=n_steps // checkpoint_every)
     return final, jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), hist)
+
+
+def _saved_in_step(prim, *_, **params) -> bool:
+    """What the backward pass keeps of each step (the checkpoint policy of
+    :func:`rollout`): the CG solutions and the neighbour lists.  Everything else (the
+    pair geometry, the kernel sums) is recomputed from the step's input state, which is
+    cheaper than storing and reloading it."""
+    return (prim.name == "custom_linear_solve"
+            or (prim.name == "name" and params.get("name") == NEIGHBOR_LIST))
 
 
 def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,

@@ -2,12 +2,16 @@
 from __future__ import annotations
 
 import jax.numpy as jnp
+from jax.ad_checkpoint import checkpoint_name
 
 from ..kernels import Kernel
 from ..neighbors import Neighbors
 from ..operators import pair_geometry
 from ..state import State
 from .chain import Stage
+
+
+NEIGHBOR_LIST = "neighbor_list"
 
 
 def refresh_neighbors(*, neighbors: Neighbors, kernel: Kernel, name: str = "neighbors") -> Stage:
@@ -18,6 +22,9 @@ def refresh_neighbors(*, neighbors: Neighbors, kernel: Kernel, name: str = "neig
 
     def apply(state: State, count, links):
         nbrs = neighbors.update(state.nbrs, state.x)
+        # named so a differentiable run's backward pass reuses the list instead of
+        # rebuilding it (isph_jax.differentiable.rollout's checkpoint policy)
+        nbrs = nbrs.set(idx=checkpoint_name(nbrs.idx, NEIGHBOR_LIST))
         rebuilt = jnp.any(nbrs.reference_position != state.nbrs.reference_position)
         pairs = pair_geometry(state.x, nbrs.idx, domain=neighbors.domain, kernel=kernel)
         return state.replace(nbrs=nbrs, pairs=pairs), count + rebuilt.astype(jnp.int32)
