@@ -226,16 +226,18 @@ HORIZON_MODES = (("exact (default)", ()), ("shift frozen", ("shift",)),
 
 
 def horizon(quick, nx=None, members=None, deltas=(0.05, 0.1, 0.2), lattice=True,
-            modes=HORIZON_MODES):
+            modes=HORIZON_MODES, seeds=None, earlier=()):
     """d KE(t = 1) / d nu over the whole tgv run: forward mode per gradient mode, against
     central differences of the whole run (relative steps ``deltas``, large enough to
     average out the particle-scale chaos), each over an ensemble of starts (the exact
     lattice and lattices displaced by 1e-6 dx, seeds 0..), and against the smooth decay's
-    ``-16 pi^2 t KE``."""
+    ``-16 pi^2 t KE``.  ``seeds``: the displaced starts to run (default ``0 ..
+    members - 1``); ``earlier``: rows of an earlier run to pool with these."""
     nx = nx or (20 if quick else 50)
     members = (2 if quick else 3) if members is None else members
-    starts = [{}] * lattice + [{"perturb": 1e-6, "seed": k} for k in range(members)]
-    rows = []
+    seeds = range(members) if seeds is None else seeds
+    starts = [{}] * lattice + [{"perturb": 1e-6, "seed": k} for k in seeds]
+    rows = [r for r in earlier if r["start"] not in starts]
     for start in starts:
         fn, th = scene_function("tgv", wrt=(NU,), nx=nx, **start)
         final_ke = jax.jit(lambda nu: kinetic_energy(fn({NU: nu})[0]))
@@ -258,14 +260,22 @@ def horizon(quick, nx=None, members=None, deltas=(0.05, 0.1, 0.2), lattice=True,
         rows.append(row)
         print("horizon", json.dumps({k: row[k] for k in ("start", "ke", "fd", "modes",
                                                          "smooth")}), flush=True)
+    return {"nx": nx, "members": rows, "stats": _horizon_stats(rows)}
+
+
+def _horizon_stats(rows) -> dict:
+    """Mean, spread (sample std) and range of each estimate over the starts that have it."""
+    keys = ([f"fd {d}" for d in sorted({d for r in rows for d in r["fd"]})]
+            + sorted({m for r in rows for m in r["modes"]}) + ["smooth decay"])
     stats = {}
-    for key, get in ([(f"fd {d}", lambda r, d=d: r["fd"][str(d)]) for d in deltas]
-                     + [(m, lambda r, m=m: r["modes"][m]) for m, _ in modes]
-                     + [("smooth decay", lambda r: r["smooth"])]):
-        v = np.array([get(r) for r in rows])
+    for key in keys:
+        v = np.array([r["smooth"] if key == "smooth decay" else
+                      r["fd"].get(key[3:]) if key.startswith("fd ") else r["modes"].get(key)
+                      for r in rows], dtype=float)
+        v = v[np.isfinite(v)]
         stats[key] = {"mean": float(v.mean()), "std": float(v.std(ddof=1)) if v.size > 1 else 0.0,
-                      "min": float(v.min()), "max": float(v.max())}
-    return {"nx": nx, "members": rows, "stats": stats}
+                      "min": float(v.min()), "max": float(v.max()), "starts": int(v.size)}
+    return stats
 
 
 def figure(res, path):
@@ -307,6 +317,9 @@ def main(argv=None):
     ap.add_argument("--reduced", action="store_true",
                     help="horizon: one displaced start, the 0.2 step, the exact and the "
                          "frozen-neighbours modes (for nx = 100)")
+    ap.add_argument("--seeds", type=int, nargs="+",
+                    help="horizon --reduced: these displaced starts, frozen-neighbours mode "
+                         "and the difference only, pooled with the starts already in the JSON")
     a = ap.parse_args(argv)
     name = "gradient_growth_quick.json" if a.quick else "gradient_growth.json"
     path = os.path.join(RESULTS, name)
@@ -321,9 +334,13 @@ def main(argv=None):
         setup, _ = build_scene("tgv", nx=res["nu"]["nx"])
         res["nu"]["dt"] = setup.dt
     if a.only in (None, "horizon"):
+        key = f"horizon_nx{a.nx or (20 if a.quick else 50)}"
         kw = dict(members=1, deltas=(0.2,), lattice=False,
                   modes=(HORIZON_MODES[0], HORIZON_MODES[2])) if a.reduced else {}
-        res[f"horizon_nx{a.nx or (20 if a.quick else 50)}"] = horizon(a.quick, a.nx, **kw)
+        if a.reduced and a.seeds:
+            kw.update(seeds=a.seeds, modes=(HORIZON_MODES[2],),
+                      earlier=res.get(key, {}).get("members", ()))
+        res[key] = horizon(a.quick, a.nx, **kw)
     write_json(name, res)
     figure(res, path.replace(".json", ".png"))
     return 0

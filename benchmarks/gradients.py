@@ -12,6 +12,7 @@ output and temporary bytes: what the run needs at its peak), for ``n_steps`` ste
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import resource
@@ -119,25 +120,54 @@ def _timed(f, *args, reps=3):
     return best
 
 
+@contextlib.contextmanager
+def _stored_intermediates():
+    """The reverse pass as it was before 2026-12-17: a plain scan, whose backward pass
+    loads every step's stored intermediates (for the comparison only)."""
+    import isph_jax.differentiable as d
+
+    def rollout(step, state, *, n_steps, observe=None, checkpoint_every=None, carry=None):
+        def body(sc, _):
+            return step.apply(*sc), {}
+        (final, _), hist = jax.lax.scan(body, (state, step.init(state)), None, length=n_steps)
+        return final, hist
+
+    saved, d.rollout = d.rollout, rollout
+    try:
+        yield
+    finally:
+        d.rollout = saved
+
+
 def speed(quick: bool) -> dict:
-    """One forward run against one value-and-gradient, side by side in one process: reverse
-    mode (the default, and with the shift frozen) and forward mode (one tangent for the
-    one parameter; with the shift frozen too)."""
+    """One forward run against one value-and-gradient, side by side in one process:
+    reverse mode (the default; with the shift or the neighbours frozen; and with every
+    step's intermediates stored, as before), forward mode (one tangent for the one
+    parameter; also with the shift or the neighbours frozen).  ``temp_gb``: XLA's
+    temporary buffers of the compiled program."""
     nx, n_steps = (20, 20) if quick else (50, 100)
     out = {"scene": "tgv", "nx": nx, "n_steps": n_steps, "modes": {}}
     fn, th = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps)
     fwd = compilation.jit(lambda t: kinetic_energy(fn(t)[0]))
     out["forward_s"] = _timed(fwd, th)
     for label, frozen, mode in (("reverse", (), "reverse"),
+                                ("reverse, intermediates stored (before)", (), "reverse"),
                                 ("reverse, shift frozen", ("shift",), "reverse"),
+                                ("reverse, neighbours frozen", ("neighbors",), "reverse"),
                                 ("forward", (), "forward"),
-                                ("forward, shift frozen", ("shift",), "forward")):
-        f2, _ = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps, frozen=frozen)
-        vg = compilation.jit(value_and_grad(lambda t: kinetic_energy(f2(t)[0]), mode=mode))
-        tg = _timed(vg, th)
+                                ("forward, shift frozen", ("shift",), "forward"),
+                                ("forward, neighbours frozen", ("neighbors",), "forward")):
+        with (_stored_intermediates() if "before" in label else contextlib.nullcontext()):
+            f2, _ = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps, frozen=frozen)
+            vg = compilation.jit(value_and_grad(lambda t: kinetic_energy(f2(t)[0]), mode=mode))
+            temp = vg.lower(th).compile().memory_analysis().temp_size_in_bytes / 1e9
+            tg = _timed(vg, th)  # (traced here, inside the context)
+            grad = float(vg(th)[1][NU])
         out["modes"][label] = {"value_and_grad_s": tg, "ratio": tg / out["forward_s"],
-                               "grad": float(vg(th)[1][NU])}
-        print("speed", label, f"{tg:.2f} s, {tg / out['forward_s']:.2f}x", flush=True)
+                               "grad": grad, "temp_gb": temp}
+        print("speed", label, f"{tg:.2f} s, {tg / out['forward_s']:.2f}x, {temp:.2f} GB",
+              flush=True)
+    out["forward_again_s"] = _timed(fwd, th)  # the machine's drift over the run
     # the default's figures under their earlier names
     out["value_and_grad_s"] = out["modes"]["reverse"]["value_and_grad_s"]
     out["ratio"] = out["modes"]["reverse"]["ratio"]

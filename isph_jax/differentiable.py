@@ -47,7 +47,7 @@ from .stages.neighbors import NEIGHBOR_LIST
 from .state import State
 
 __all__ = ["rollout", "scene_function", "freeze_links", "smoothed_heaviside", "smoothed_phase_volume",
-           "neighbor_overflow", "ensemble", "fit", "value_and_grad"]
+           "neighbor_overflow", "ensemble", "ensemble_value_and_grad", "fit", "value_and_grad"]
 
 
 def rollout(step, state: State, *, n_steps: int,
@@ -268,6 +268,35 @@ def value_and_grad(loss: Callable, *, mode: str = "reverse") -> Callable:
             return value, grads
         return vg
     raise ParameterError(f"mode: must be 'reverse' or 'forward', got {mode!r}")
+
+
+def ensemble_value_and_grad(losses, *, mode: str = "reverse") -> Callable:
+    """The ensemble objective ``J(theta) = mean_k J_k(theta)`` over members ``losses``
+    (the same objective from perturbed starts, e.g. ``scene_function("tgv", ...,
+    perturb=1e-6, seed=k)``), its gradient and that gradient's sampling error.
+
+    Returns ``vg(theta) -> (J, grad, stderr)``: ``grad`` the mean of the members'
+    gradients (:func:`value_and_grad` with ``mode``, each member compiled once) and
+    ``stderr`` the standard error of that mean, ``std_k(grad_k) / sqrt(K)`` (sample
+    std), leaf by leaf.  Where a member's derivative is chaotic the mean is the
+    statistic a user wants and ``stderr`` says how well the ensemble pins it;
+    where it grows exponentially (the exact derivative over a long horizon) no
+    ensemble of a practical size averages it out (``benchmarks/RESULTS.md``)."""
+    losses = list(losses)
+    if len(losses) < 2:
+        raise ParameterError(f"losses: an ensemble needs at least 2 members for its "
+                             f"sampling error, got {len(losses)}")
+    members = [compilation.jit(value_and_grad(loss, mode=mode)) for loss in losses]
+    k = len(members)
+
+    def vg(theta):
+        values, grads = zip(*(member(theta) for member in members))
+        mean = jax.tree_util.tree_map(lambda *g: jnp.mean(jnp.stack(g), axis=0), *grads)
+        stderr = jax.tree_util.tree_map(
+            lambda *g: jnp.std(jnp.stack(g), axis=0, ddof=1) / np.sqrt(k), *grads)
+        return jnp.mean(jnp.stack(values)), mean, stderr
+
+    return vg
 
 
 def fit(loss: Callable, theta0, *, optimizer, steps: int, callback=None,

@@ -102,3 +102,48 @@ def test_the_shift_carries_the_growth_of_sensitivities():
     assert not plain["neighbor_overflow"] and not frozen["neighbor_overflow"]
     assert plain["ftle"] > 4.0
     assert frozen["ftle"] < 0.5 * plain["ftle"]
+
+
+def test_ensemble_gradient_is_the_members_mean_with_its_standard_error():
+    from isph_jax.differentiable import ensemble_value_and_grad
+    # members J_k = (a - k)^2, k = 0, 1, 2: grads 2(a - k); mean 2(a - 1), sample std 2
+    losses = [lambda th, k=k: (th["a"] - k) ** 2 for k in range(3)]
+    for mode in ("reverse", "forward"):
+        j, g, se = ensemble_value_and_grad(losses, mode=mode)({"a": 0.5})
+        np.testing.assert_allclose(j, (0.25 + 0.25 + 2.25) / 3)
+        np.testing.assert_allclose(g["a"], 2 * (0.5 - 1))
+        np.testing.assert_allclose(se["a"], 2 / np.sqrt(3))
+    with pytest.raises(ParameterError, match="losses"):
+        ensemble_value_and_grad(losses[:1])
+
+
+def test_reverse_pass_recomputes_steps_instead_of_storing_them():
+    """rollout's per-step checkpoint (keeping the CG solutions and neighbour lists):
+    the same gradient as a plain scan that stores every intermediate, in a fraction of
+    its memory (tgv nx = 50: 0.16 GB against 4.5 GB over 50 steps)."""
+    import isph_jax.differentiable as d
+
+    def plain_rollout(step, state, *, n_steps, observe=None, checkpoint_every=None):
+        def body(sc, _):
+            return step.apply(*sc), {}
+        (final, _), hist = jax.lax.scan(body, (state, step.init(state)), None, length=n_steps)
+        return final, hist
+
+    out = {}
+    for label in ("checkpointed", "plain"):
+        saved = d.rollout
+        if label == "plain":
+            d.rollout = plain_rollout
+        try:
+            fn, th = scene_function("tgv", wrt=(NU,), nx=16, n_steps=10, cg_tol=1e-12)
+            vg = jax.jit(jax.value_and_grad(lambda t: kinetic_energy(fn(t)[0])))
+            temp = vg.lower(th).compile().memory_analysis().temp_size_in_bytes
+            out[label] = (vg(th)[1][NU], temp)
+        finally:
+            d.rollout = saved
+    # the same derivative to round-off (a tight CG: 1e-12)
+    np.testing.assert_allclose(out["checkpointed"][0], out["plain"][0], rtol=1e-8)
+    # at nx = 16 over 10 steps the stored pair arrays are most of the plain program's
+    # temporaries: measured 9.1 MB against 97 MB (10.7x); 3x leaves room for other XLA
+    # versions' buffer assignment
+    assert out["checkpointed"][1] * 3 < out["plain"][1], out
