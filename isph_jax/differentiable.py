@@ -18,7 +18,7 @@ Memory and cost: every step is a ``jax.checkpoint`` whose policy keeps only the 
 solutions and the neighbour lists (:func:`rollout`).  The backward pass recomputes each
 step's other intermediates from its input state, so reverse mode stores one state,
 one pressure and one neighbour list per step, not the step's pair arrays (on ``tgv``
-nx = 50 that is 3 MB a step instead of 90 MB), and is faster for it: streaming the
+nx = 50 about 2 MB a step instead of 90 MB), and is faster for it: streaming the
 stored pair arrays in and out cost more than recomputing them (``benchmarks/RESULTS.md``,
 "The cost of a reverse pass").  ``checkpoint_every = k`` also wraps chunks of ``k``
 steps: the backward pass then keeps only the states at chunk boundaries and recomputes

@@ -67,7 +67,9 @@ def solve_spd(matvec: Callable, b, *, x0=None, tol=1e-6, maxiter=500, precond=No
     ``symmetric=True``), so gradients cost one more solve, not an unrolled loop.
     The warm start ``x0`` is treated as a constant, and it is a guess for ``x`` only:
     the cotangent's solve starts from zero (from the previous pressure it took twice
-    the iterations, 99 against 49 on ``tgv`` nx = 50).  Returns ``(x, CGInfo)``."""
+    the iterations, 99 against 49 on ``tgv`` nx = 50).  Forward mode's tangent solve
+    (``custom_linear_solve``'s JVP reuses ``solve``) still starts from ``x0``.
+    Returns ``(x, CGInfo)``."""
     x0 = None if x0 is None else jax.lax.stop_gradient(x0)
 
     def solve(mv, rhs):
