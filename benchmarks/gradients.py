@@ -1,7 +1,7 @@
 """Differentiable runs: gradient checks, memory with and without checkpointing, the cost
 of a gradient, and vmapped ensembles (issue: differentiable runs).
 
-    python benchmarks/gradients.py [--quick] [--only check|memory|speed|ensemble]
+    python benchmarks/gradients.py [--quick] [--only check|memory|speed|profile|ensemble]
 
 Writes benchmarks/results/gradient_check.json (each check's rel_error against central
 finite differences) and benchmarks/results/gradients.json (memory, speed, ensemble).
@@ -175,6 +175,63 @@ def speed(quick: bool) -> dict:
     return out
 
 
+def _op_times(f, th, hlo_text, trace_dir) -> dict:
+    """Run ``f(th)`` under ``jax.profiler.trace`` and sum the XLA ops' durations by the
+    ``op_name`` the HLO gives them: the forward sweep (with what it stores) against the
+    backward sweep (``transpose(...)``), and the 12 largest op kinds."""
+    import collections
+    import glob
+    import gzip
+    import re
+    import shutil
+
+    names = {m.group(1): m.group(2) for m in re.finditer(
+        r'^\s*(?:ROOT )?%?([\w.\-]+) = .*?op_name="([^"]+)"', hlo_text, re.M)}
+    shutil.rmtree(trace_dir, ignore_errors=True)
+    with jax.profiler.trace(trace_dir, create_perfetto_trace=True):
+        jax.block_until_ready(f(th))
+    events = json.load(gzip.open(sorted(glob.glob(f"{trace_dir}/**/*.trace.json.gz",
+                                                  recursive=True))[-1]))["traceEvents"]
+    by = collections.Counter()
+    sweep = collections.Counter()
+    for e in events:
+        if e.get("ph") != "X" or e["name"].startswith(("ThunkExecutor", "$")):
+            continue
+        op = names.get(e["name"], "")
+        side = "backward" if "transpose(" in op else "forward"
+        sweep[side] += e.get("dur", 0) / 1e6
+        kind = op.rsplit("/", 1)[-1] if op else re.sub(r"\.\d+$", "", e["name"])
+        by[f"{side}: {kind}"] += e.get("dur", 0) / 1e6
+    return {"forward_sweep_s": sweep["forward"], "backward_sweep_s": sweep["backward"],
+            "largest_ops_s": dict(by.most_common(12))}
+
+
+def profile(quick: bool) -> dict:
+    """Where a reverse pass spends its time: the XLA op times of reverse mode on tgv
+    (KE after ``n_steps`` in nu), for the default program and the one that stores every
+    step's intermediates, beside a plain forward run's."""
+    import tempfile
+
+    nx, n_steps = (20, 10) if quick else (50, 20)
+    out = {"scene": "tgv", "nx": nx, "n_steps": n_steps}
+    fn, th = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps)
+    programs = [("forward run", contextlib.nullcontext, None),
+                ("reverse", contextlib.nullcontext, "reverse"),
+                ("reverse, intermediates stored (before)", _stored_intermediates, "reverse")]
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, context, mode in programs:
+            with context():
+                f2, _ = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps)
+                loss = lambda t: kinetic_energy(f2(t)[0])  # noqa: E731
+                f = compilation.jit(loss if mode is None else value_and_grad(loss, mode=mode))
+                hlo = f.lower(th).compile().as_text()
+                jax.block_until_ready(f(th))
+                out[label] = _op_times(f, th, hlo, os.path.join(tmp, "trace"))
+            print("profile", label, {k: v for k, v in out[label].items()
+                                     if k != "largest_ops_s"}, flush=True)
+    return out
+
+
 def ensembles(quick: bool) -> dict:
     nx, n_steps, b = (16, 10, 4) if quick else (30, 50, 8)
     fn, th = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps)
@@ -193,7 +250,7 @@ def ensembles(quick: bool) -> dict:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="reduced sizes (the test suite's run)")
-    ap.add_argument("--only", choices=("check", "memory", "speed", "ensemble"))
+    ap.add_argument("--only", choices=("check", "memory", "speed", "profile", "ensemble"))
     ap.add_argument("--out", default=None, help="results folder (default benchmarks/results)")
     a = ap.parse_args(argv)
     kw = {} if a.out is None else {"out_dir": a.out}
@@ -211,6 +268,8 @@ def main(argv=None):
     if a.only in (None, "speed"):
         res["speed"] = speed(a.quick)
         print("speed", res["speed"])
+    if a.only in (None, "profile"):
+        res["profile"] = profile(a.quick)
     if a.only in (None, "ensemble"):
         res["ensemble"] = ensembles(a.quick)
         print("ensemble", res["ensemble"])
@@ -219,7 +278,8 @@ def main(argv=None):
         if a.only is not None and os.path.exists(path):  # one block re-run: keep the others
             with open(path) as f:
                 old = json.load(f)
-            res = {**{k: old[k] for k in ("memory", "speed", "ensemble") if k in old}, **res}
+            res = {**{k: old[k] for k in ("memory", "speed", "profile", "ensemble")
+                      if k in old}, **res}
         paths.append(write_json("gradients.json", res, **kw))
     return paths
 
