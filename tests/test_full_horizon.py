@@ -121,26 +121,18 @@ def test_reverse_pass_recomputes_steps_instead_of_storing_them():
     """rollout's per-step checkpoint (keeping the CG solutions and neighbour lists):
     the same gradient as a plain scan that stores every intermediate, in a fraction of
     its memory (tgv nx = 50: 0.16 GB against 4.5 GB over 50 steps)."""
-    import isph_jax.differentiable as d
+    import contextlib
 
-    def plain_rollout(step, state, *, n_steps, observe=None, checkpoint_every=None):
-        def body(sc, _):
-            return step.apply(*sc), {}
-        (final, _), hist = jax.lax.scan(body, (state, step.init(state)), None, length=n_steps)
-        return final, hist
+    from gradients import _stored_intermediates  # benchmarks/: the plain scan
 
     out = {}
-    for label in ("checkpointed", "plain"):
-        saved = d.rollout
-        if label == "plain":
-            d.rollout = plain_rollout
-        try:
+    for label, context in (("checkpointed", contextlib.nullcontext),
+                           ("plain", _stored_intermediates)):
+        with context():
             fn, th = scene_function("tgv", wrt=(NU,), nx=16, n_steps=10, cg_tol=1e-12)
             vg = jax.jit(jax.value_and_grad(lambda t: kinetic_energy(fn(t)[0])))
             temp = vg.lower(th).compile().memory_analysis().temp_size_in_bytes
             out[label] = (vg(th)[1][NU], temp)
-        finally:
-            d.rollout = saved
     # the same derivative to round-off (a tight CG: 1e-12)
     np.testing.assert_allclose(out["checkpointed"][0], out["plain"][0], rtol=1e-8)
     # at nx = 16 over 10 steps the stored pair arrays are most of the plain program's
