@@ -1,6 +1,6 @@
 """Two-phase flows with a density jump and gravity (issue 16), measured.
 
-    python benchmarks/two_phase_flows.py [--only hydrostatic|cg|rt|growth|droplet|bubble|peer]
+    python benchmarks/two_phase_flows.py [--only hydrostatic|cg|rt|growth|droplet|bubble|capillary|peer]
                                           [--quick]
 
 * ``hydrostatic``: ``hydrostatic-column`` (heavy below, density ratio 10 and 1000) to
@@ -28,6 +28,15 @@
   alone (the per-step one sums Φ's smoothed delta, which reads the perimeter only
   while Φ stays a distance); wall time.
   ``rising_bubble.json/.png``, ``rising_bubble/``.
+* ``capillary``: the surface-tension force in motion.  (a) The net force that the CSF
+  stage exerts on the rising bubble (nx = 40, its state at t = 0.5 and 1), against its
+  buoyancy, in the engine's form ``delta(Phi) grad Phi`` and, from the same state, with
+  the unit normal in place of ``grad Phi``; (b) a drop oscillating in its second mode
+  (R = 0.25, ``r = R (1 + 0.08 cos 2 theta)`` at rest, sigma = 1, density 1 both sides,
+  nu = 0.01, periodic unit box) at nx = 32, 48, 64: the first zero crossing of
+  ``I_xx - I_yy`` of the drop's particles against the inviscid quarter period
+  ``(pi / 2) sqrt(R^3 (rho_1 + rho_2) / (6 sigma))`` and the opposite extreme reached
+  by 0.75 periods, over the start value.  ``capillary.json``.
 * ``peer``: ``rayleigh-taylor`` at nx = 50 to t = 5 (its defaults, Φ correction on) and
   PySPH's own ``rayleigh_taylor`` example (nx = 50 is fixed in it; its TVF weakly
   compressible scheme; ``peers/pysph_rt.py`` in PySPH's environment, ``--pysph-venv``,
@@ -274,6 +283,92 @@ def droplet(out_dir, quick):
     return rows
 
 
+def _net_csf_force(nx, t_end):
+    """The CSF acceleration's net force on the rising bubble at ``t_end``: the engine's
+    ``delta(Phi) grad Phi`` form and the unit-normal form, from the same state."""
+    import jax.numpy as jnp
+
+    import isph_jax as ij
+    from isph_jax.operators import pair_geometry
+    from isph_jax.scenes import rising_bubble
+    from isph_jax.stages.surface_tension import interface_curvature, smoothed_delta
+
+    case = rising_bubble.case(nx=nx, t_end=t_end)
+    setup = case.build()
+    s = ij.simulate(setup).state
+    nb = setup.neighbors.allocate(s.x)
+    s = s.replace(pairs=pair_geometry(s.x, nb.idx, domain=setup.domain, kernel=setup.kernel))
+    g, n, kappa = interface_curvature(s)
+    rho_mean = 0.5 * sum(p.rho for p in case.phases)
+    w = -(case.surface_tension / rho_mean) * kappa * smoothed_delta(
+        s.phi, case.solver.csf_width * case.dx)
+    m = jnp.where(s.fluid, s.rho * s.volume, 0.0)[:, None]
+    bubble_ = s.fluid & (s.phi < 0)
+    buoy = float((case.phases[0].rho - case.phases[1].rho) * 0.98
+                 * jnp.sum(jnp.where(bubble_, s.volume, 0.0)))
+    near = s.fluid & (jnp.abs(s.phi) < case.solver.csf_width * case.dx)
+    gn = jnp.linalg.norm(g, axis=1)
+    return {"nx": nx, "t": t_end, "buoyancy": buoy,
+            "net_force_y_grad_phi": float(jnp.sum(m[:, 0] * w * g[:, 1])),
+            "net_force_y_unit_normal": float(jnp.sum(m[:, 0] * w * n[:, 1])),
+            "grad_phi_band_min_max": [float(jnp.min(jnp.where(near, gn, jnp.inf))),
+                                      float(jnp.max(jnp.where(near, gn, 0.0)))]}
+
+
+def _oscillating_drop(nx, *, eps=0.08, radius=0.25, sigma=1.0, nu=0.01):
+    import math
+
+    import jax.numpy as jnp
+
+    import isph_jax as ij
+
+    omega = math.sqrt(6.0 * sigma / (radius**3 * 2.0))
+    period = 2.0 * math.pi / omega
+
+    def region(x):
+        d = x - jnp.array([0.5, 0.5])
+        th = jnp.arctan2(d[:, 1], d[:, 0])
+        return jnp.linalg.norm(d, axis=1) - radius * (1.0 + eps * jnp.cos(2.0 * th))
+
+    def observe(s):
+        b = s.fluid & (s.phi < 0)
+        nb = jnp.maximum(jnp.sum(b), 1)
+        c = jnp.sum(jnp.where(b[:, None], s.x, 0.0), 0) / nb
+        d = s.x - c
+        return {"anisotropy": jnp.sum(jnp.where(b, d[:, 0]**2 - d[:, 1]**2, 0.0)) / nb}
+
+    case = ij.Case(name="oscillating-drop", dx=1.0 / nx,
+                   box=ij.Box(lo=(0.0, 0.0), hi=(1.0, 1.0), periodic=(True, True)),
+                   phases=[ij.Phase(rho=1.0, mu=nu), ij.Phase(rho=1.0, mu=nu, region=region)],
+                   surface_tension=sigma, t_end=0.75 * period,
+                   solver=ij.ISPH(density_relaxation=0.05, viscosity_mean="harmonic"),
+                   u_ref=4.0 * eps * radius * omega, observe=observe, frames=1)
+    t0 = time.perf_counter()
+    setup = case.build()
+    res = ij.simulate(setup)
+    a = np.asarray(res.history["anisotropy"])
+    t = setup.dt * np.arange(1, len(a) + 1)
+    i = int(np.argmax(a < 0))
+    quarter = float(t[i - 1] + setup.dt * a[i - 1] / (a[i - 1] - a[i])) if i > 0 else float("nan")
+    return {"nx": nx, "nu": nu, "quarter_period_theory": period / 4, "quarter_period": quarter,
+            "ratio": quarter / (period / 4), "opposite_extreme_over_start": float(a.min() / a[0]),
+            "steps": len(a), "wall_s": time.perf_counter() - t0}
+
+
+def capillary(out_dir, quick):
+    force = [_net_csf_force(20 if quick else 40, t) for t in ((0.2,) if quick else (0.5, 1.0))]
+    for r in force:
+        print("capillary force", r, flush=True)
+    osc = []
+    for nx in ((24,) if quick else (32, 48, 64)):
+        osc.append(_oscillating_drop(nx))
+        print("capillary oscillation", osc[-1], flush=True)
+    write_json("capillary.json", {"net_force": force, "oscillating_drop": osc,
+                                  "command": "python benchmarks/two_phase_flows.py --only capillary"},
+               out_dir)
+    return force, osc
+
+
 def contour_circularity(frame, fluid):
     """``2 sqrt(pi A) / P`` of the zero contour of Φ over the fluid particles (a
     Delaunay triangulation): (all contours, A their enclosed area; the largest contour
@@ -361,7 +456,7 @@ def bubble(out_dir, quick):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", choices=("hydrostatic", "cg", "rt", "growth", "droplet", "bubble",
-                                       "peer"))
+                                       "capillary", "peer"))
     ap.add_argument("--pysph-venv", default=os.path.expanduser("~/.cache/isph_jax_peers/pysph"))
     ap.add_argument("--pysph-from", default=None,
                     help="peer: read PySPH's fronts from the output folder of an earlier "
@@ -371,7 +466,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
     for name, fn in (("hydrostatic", hydrostatic), ("cg", cg), ("rt", rt), ("growth", growth),
-                     ("droplet", droplet), ("bubble", bubble)):
+                     ("droplet", droplet), ("bubble", bubble), ("capillary", capillary)):
         if a.only in (None, name):
             fn(a.out, a.quick)
     if a.only in (None, "peer"):

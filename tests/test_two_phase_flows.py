@@ -138,6 +138,28 @@ def test_curvature_from_phi_on_the_lattice():
     assert abs(length / (2 * math.pi * 0.25) - 1.0) < 0.01
 
 
+def test_surface_tension_exerts_no_net_force_when_phi_is_stretched():
+    # A drop whose Phi keeps its zero level (the circle) but is no longer a distance:
+    # |grad Phi| runs from 0.4 to 1.6 around the interface, as the flow leaves it between
+    # re-distancings.  Surface tension on a closed interface has no net force.  With
+    # delta(Phi) grad Phi (the surface delta) the net y-force is 5.9 % of the summed
+    # |force| at nx = 40 (the curvature's off-interface correction assumes a distance);
+    # with the unit normal in its place it was 32 %, which on the rising bubble pushed it
+    # up with 17-23 % of its buoyancy.  The bound sits between the two.
+    setup, _ = build_scene("static-droplet", nx=40, t_end=0.01)
+    s = setup.state
+    stretch = 1.0 + 0.6 * (s.x[:, 1] - 0.5) / 0.25
+    s = s.replace(phi=s.phi * stretch)
+    s = s.replace(pairs=pair_geometry(s.x, s.nbrs.idx, domain=setup.domain, kernel=setup.kernel))
+    out, _ = setup.step["surface_tension"].apply(s, None, None)
+    a = (np.asarray(out.v) - np.asarray(s.v)) / setup.dt
+    m = np.asarray(s.rho * s.volume)[:, None]
+    net, total = np.sum(m * a, 0), np.sum(m * np.abs(a), 0)
+    assert total[1] > 0
+    assert abs(net[0]) < 1e-9 * total[0]  # mirror symmetry in x
+    assert abs(net[1]) < 0.1 * total[1], net / total
+
+
 def test_free_slip_wall_mirrors_the_normal_component_only():
     case = ij.Case(box=ij.Box(lo=(0.0, 0.0), hi=(1.0, 1.0),
                               walls={"left": ij.FreeSlip(), "right": ij.FreeSlip()}),

@@ -42,26 +42,31 @@ def interface_curvature(s: State):
 def surface_tension(*, sigma, dt: float, width: float, rho_mean,
                     name: str = "surface_tension") -> Stage:
     """``v* += dt a`` on fluid particles with the density-scaled CSF acceleration
-    ``a_i = -sigma kappa_i delta_eps(Phi_i) n_i / rho_mean``.
+    ``a_i = -sigma kappa_i delta_eps(Phi_i) grad Phi_i / rho_mean``.
 
-    The force per volume ``-sigma kappa delta_eps(Phi) n`` integrates across the
-    interface to the Laplace jump ``p_1 - p_2 = sigma kappa`` (phase 1 inside a convex
-    interface has the higher pressure) while Φ stays a distance; dividing by the mean density ``(rho_1 + rho_2) / 2`` instead of
-    ``rho_i`` (Brackbill's density scaling) gives it the same pair density as the
-    projection's pressure gradient across the jump
+    ``delta_eps(Phi) |grad Phi|`` is the surface delta of the level set ``Phi = 0``: it
+    integrates across the interface to 1 whatever ``|grad Phi|`` is, so the force per
+    volume ``-sigma kappa delta_eps(Phi) grad Phi`` (the issue's ``-sigma kappa
+    delta_eps(Phi) n`` where Φ is a distance) integrates to the Laplace jump ``p_1 - p_2
+    = sigma kappa`` (phase 1 inside a convex interface has the higher pressure) and
+    exerts no net force on a closed interface (``oint kappa n ds = 0``) even after the
+    flow has stretched Φ.  With the unit normal in its place the force across the
+    interface is ``1 / |grad Phi|`` times too large where the flow compresses Φ and too
+    small where it stretches it: on the rising bubble (nx = 40) that gave a net upward
+    force of 17 % of the buoyancy at t = 0.5 and 23 % at t = 1 (``grad Phi``: -0.2 % and
+    7 %; benchmarks/RESULTS.md, 2026-12-18).  Dividing by the mean density
+    ``(rho_1 + rho_2) / 2`` instead of ``rho_i`` (Brackbill's density scaling) gives it
+    the same pair density as the projection's pressure gradient across the jump
     (:func:`~isph_jax.stages.projection.pressure_project`), so a static interface is
-    balanced by the pressure jump alone.  ``width``: ``eps`` of the smoothed delta
-    (:func:`smoothed_delta`; ``ISPH.csf_width`` = 3 dx by default: at 1.5 dx a drop at
-    rest, nx = 20, reached spurious speeds of 0.13 in ten steps against 0.02 at 3 dx).
-    Runs after the viscous predictor, on the pairs of ``x*``.
-
-    ``grad Phi`` in place of ``n`` (exact for any ``|grad Phi|``) was measured too: on
-    the drop at rest (nx = 40, t = 1, density relaxation 0.05) the jump was 0.2 % low
-    against 0.005 % with ``n``, so the issue's unit normal stays."""
+    balanced by the pressure jump alone; with ``rho_i`` the rising bubble's light
+    particles clumped (neighbour overflow at step 102, nx = 40).  ``width``: ``eps`` of
+    the smoothed delta (:func:`smoothed_delta`; ``ISPH.csf_width`` = 3 dx by default: at
+    1.5 dx a drop at rest, nx = 20, reached spurious speeds of 0.13 in ten steps against
+    0.02 at 3 dx).  Runs after the viscous predictor, on the pairs of ``x*``."""
 
     def apply(s: State, carry, links):
-        _, n, kappa = interface_curvature(s)
-        a = -(sigma / rho_mean) * (kappa * smoothed_delta(s.phi, width))[:, None] * n
+        g, _, kappa = interface_curvature(s)
+        a = -(sigma / rho_mean) * (kappa * smoothed_delta(s.phi, width))[:, None] * g
         return s.replace(v=jnp.where(s.fluid[:, None], s.v + dt * a, s.v)), carry
 
     return Stage(name=name, apply=apply)
