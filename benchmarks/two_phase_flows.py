@@ -29,8 +29,8 @@
   while Φ stays a distance); wall time.
   ``rising_bubble.json/.png``, ``rising_bubble/``.
 * ``capillary``: the surface-tension force in motion.  (a) The net force that the CSF
-  stage exerts on the rising bubble (nx = 40, its state at t = 0.5 and 1), against its
-  buoyancy, in the engine's form ``delta(Phi) grad Phi`` and, from the same state, with
+  stage exerts on the rising bubble (nx = 40, its state at t = 0.5 and 1 with the plain
+  Taylor correction, no re-distancing), against its buoyancy, in the engine's form ``delta(Phi) grad Phi`` and, from the same state, with
   the unit normal in place of ``grad Phi``; (b) a drop oscillating in its second mode
   (R = 0.25, ``r = R (1 + 0.08 cos 2 theta)`` at rest, sigma = 1, density 1 both sides,
   nu = 0.01, periodic unit box) at nx = 32, 48, 64: the first zero crossing of
@@ -293,7 +293,9 @@ def _net_csf_force(nx, t_end):
     from isph_jax.scenes import rising_bubble
     from isph_jax.stages.surface_tension import interface_curvature, smoothed_delta
 
-    case = rising_bubble.case(nx=nx, t_end=t_end)
+    # the plain Taylor correction (no re-distancing): Φ as the flow stretches it
+    case = rising_bubble.case(nx=nx, t_end=t_end, solver=ij.ISPH(
+        density_relaxation=0.05, viscosity_mean="harmonic", interface=ij.TaylorPhi()))
     setup = case.build()
     s = ij.simulate(setup).state
     nb = setup.neighbors.allocate(s.x)

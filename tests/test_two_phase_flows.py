@@ -106,8 +106,9 @@ def test_two_phase_cavity_takes_a_density_ratio():
 
 def test_static_droplet_laplace_jump():
     # nx = 20 to t = 0.25 (80 steps).  Measured (benchmarks/two_phase_flows.py --only
-    # droplet, t = 1): at nx = 20, ratio 10, the jump +0.40 % from sigma / R = 4 and the
-    # largest speed 2.0e-2 (1 % of the capillary speed 2); at nx = 40 -0.8 %, 1.1e-2.
+    # droplet, t = 1, 2026-12-18): at nx = 20, ratio 10, the jump -0.67 % from sigma / R
+    # = 4 and the largest speed 2.0e-2 (1 % of the capillary speed 2); at nx = 40 -1.0 %,
+    # 1.1e-2.
     # 5 % is the target; the speed bound is 5x the measured one.
     for ratio in (10.0,):  # the harder of the two (ratio 1 is in the benchmark)
         _, m = run_scene("static-droplet", nx=20, density_ratio=ratio, t_end=0.25,

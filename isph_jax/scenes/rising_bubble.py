@@ -22,7 +22,7 @@ from ..lazy import jnp
 from .. import plots, sdf
 from ..case import Box, Case, FreeSlip, NoSlip, Phase
 from ..config import FLOW_FLAGS, TWO_PHASE_FLAGS
-from ..options import ISPH, Numerics
+from ..options import ISPH, Numerics, TaylorPhi
 from ..params import Param
 from .base import Scene
 
@@ -36,9 +36,18 @@ OWN = [
 
 
 def case(*, nx=40, t_end=3.0,
-         solver=ISPH(density_relaxation=0.05, viscosity_mean="harmonic"),
+         solver=ISPH(density_relaxation=0.05, viscosity_mean="harmonic",
+                     interface=TaylorPhi(conservative=True, redistance_every=10)),
          numerics=Numerics(), save_every=None) -> Case:
-    """``u_ref = 0.5``, about twice the bubble's largest rise velocity."""
+    """``u_ref = 0.5``, about twice the bubble's largest rise velocity.
+
+    The Φ correction keeps the bubble's volume (``conservative``) and Φ a distance
+    (``redistance_every = 10``): the curvature ``k / (1 - Phi k)`` and the surface
+    delta's width assume a distance, and the flow stretches an advected Φ to
+    ``|grad Phi|`` of 0.26-2.9 within the delta's band by t = 1 (nx = 40).  Measured at
+    nx = 80 to t = 3 (benchmarks/RESULTS.md, 2026-12-18): with these settings max rise
+    velocity +4.1 %, centroid -0.6 %, circularity 0.85 against 0.90; with the plain
+    correction +6.9 %, +1.5 %, 0.57; without any, the run blew up at t = 2.59."""
     dx = 1.0 / nx
     eps = solver.csf_width * dx
 
