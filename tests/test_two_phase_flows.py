@@ -146,7 +146,7 @@ def test_surface_tension_exerts_no_net_force_when_phi_is_stretched():
     # delta(Phi) grad Phi (the surface delta) the net y-force is 5.9 % of the summed
     # |force| at nx = 40 (the curvature's off-interface correction assumes a distance);
     # with the unit normal in its place it was 32 %, which on the rising bubble pushed it
-    # up with 17-23 % of its buoyancy.  The bound sits between the two.
+    # up with 17-24 % of its buoyancy.  The bound sits between the two.
     setup, _ = build_scene("static-droplet", nx=40, t_end=0.01)
     s = setup.state
     stretch = 1.0 + 0.6 * (s.x[:, 1] - 0.5) / 0.25

@@ -51,10 +51,11 @@ def surface_tension(*, sigma, dt: float, width: float, rho_mean,
     = sigma kappa`` (phase 1 inside a convex interface has the higher pressure) and
     exerts no net force on a closed interface (``oint kappa n ds = 0``) even after the
     flow has stretched Φ.  With the unit normal in its place the force across the
-    interface is ``1 / |grad Phi|`` times too large where the flow compresses Φ and too
-    small where it stretches it: on the rising bubble (nx = 40) that gave a net upward
-    force of 17 % of the buoyancy at t = 0.5 and 23 % at t = 1 (``grad Phi``: -0.2 % and
-    7 %; benchmarks/RESULTS.md, 2026-12-18).  Dividing by the mean density
+    interface is ``1 / |grad Phi|`` times the right one: too weak where the flow
+    compresses Φ (``|grad Phi| > 1``), too strong where it stretches it.  On the rising
+    bubble (nx = 40, plain Taylor correction) that gave a net upward force of 17 % of the
+    buoyancy at t = 0.5 and 24 % at t = 1 (``grad Phi``: 0.03 % and -5.9 %;
+    ``benchmarks/two_phase_flows.py --only capillary``, benchmarks/RESULTS.md).  Dividing by the mean density
     ``(rho_1 + rho_2) / 2`` instead of ``rho_i`` (Brackbill's density scaling) gives it
     the same pair density as the projection's pressure gradient across the jump
     (:func:`~isph_jax.stages.projection.pressure_project`), so a static interface is
