@@ -30,8 +30,9 @@
   ``rising_bubble.json/.png``, ``rising_bubble/``.
 * ``capillary``: the surface-tension force in motion.  (a) The net force that the CSF
   stage exerts on the rising bubble (nx = 40, its state at t = 0.5 and 1 with the plain
-  Taylor correction, no re-distancing), against its buoyancy, in the engine's form ``delta(Phi) grad Phi`` and, from the same state, with
-  the unit normal in place of ``grad Phi``; (b) a drop oscillating in its second mode
+  Taylor correction, no re-distancing), against its buoyancy, in the engine's form
+  ``delta(Phi) grad Phi`` and, from the same state, with the unit normal in place of
+  ``grad Phi``; (b) a drop oscillating in its second mode
   (R = 0.25, ``r = R (1 + 0.08 cos 2 theta)`` at rest, sigma = 1, density 1 both sides,
   nu = 0.01, periodic unit box) at nx = 32, 48, 64: the first zero crossing of
   ``I_xx - I_yy`` of the drop's particles against the inviscid quarter period
@@ -291,7 +292,7 @@ def _net_csf_force(nx, t_end):
     import isph_jax as ij
     from isph_jax.operators import pair_geometry
     from isph_jax.scenes import rising_bubble
-    from isph_jax.stages.surface_tension import interface_curvature, smoothed_delta
+    from isph_jax.stages.surface_tension import interface_curvature
 
     # the plain Taylor correction (no re-distancing): Φ as the flow stretches it
     case = rising_bubble.case(nx=nx, t_end=t_end, solver=ij.ISPH(
@@ -300,19 +301,19 @@ def _net_csf_force(nx, t_end):
     s = ij.simulate(setup).state
     nb = setup.neighbors.allocate(s.x)
     s = s.replace(pairs=pair_geometry(s.x, nb.idx, domain=setup.domain, kernel=setup.kernel))
-    g, n, kappa = interface_curvature(s)
-    rho_mean = 0.5 * sum(p.rho for p in case.phases)
-    w = -(case.surface_tension / rho_mean) * kappa * smoothed_delta(
-        s.phi, case.solver.csf_width * case.dx)
-    m = jnp.where(s.fluid, s.rho * s.volume, 0.0)[:, None]
+    out, _ = setup.step["surface_tension"].apply(s, None, None)
+    a = (out.v - s.v) / setup.dt  # the stage's own acceleration, along grad Phi
+    g, _, _ = interface_curvature(s)
+    gn = jnp.linalg.norm(g, axis=1)
+    a_unit = a / jnp.maximum(gn, 1e-12)[:, None]  # the same with the unit normal
+    m = jnp.where(s.fluid, s.rho * s.volume, 0.0)
     bubble_ = s.fluid & (s.phi < 0)
-    buoy = float((case.phases[0].rho - case.phases[1].rho) * 0.98
+    buoy = float((case.phases[0].rho - case.phases[1].rho) * -case.body_force[1]
                  * jnp.sum(jnp.where(bubble_, s.volume, 0.0)))
     near = s.fluid & (jnp.abs(s.phi) < case.solver.csf_width * case.dx)
-    gn = jnp.linalg.norm(g, axis=1)
     return {"nx": nx, "t": t_end, "buoyancy": buoy,
-            "net_force_y_grad_phi": float(jnp.sum(m[:, 0] * w * g[:, 1])),
-            "net_force_y_unit_normal": float(jnp.sum(m[:, 0] * w * n[:, 1])),
+            "net_force_y_grad_phi": float(jnp.sum(m * a[:, 1])),
+            "net_force_y_unit_normal": float(jnp.sum(m * a_unit[:, 1])),
             "grad_phi_band_min_max": [float(jnp.min(jnp.where(near, gn, jnp.inf))),
                                       float(jnp.max(jnp.where(near, gn, 0.0)))]}
 

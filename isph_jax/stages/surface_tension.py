@@ -55,8 +55,8 @@ def surface_tension(*, sigma, dt: float, width: float, rho_mean,
     compresses Φ (``|grad Phi| > 1``), too strong where it stretches it.  On the rising
     bubble (nx = 40, plain Taylor correction) that gave a net upward force of 17 % of the
     buoyancy at t = 0.5 and 24 % at t = 1 (``grad Phi``: 0.03 % and -5.9 %;
-    ``benchmarks/two_phase_flows.py --only capillary``, benchmarks/RESULTS.md).  Dividing by the mean density
-    ``(rho_1 + rho_2) / 2`` instead of ``rho_i`` (Brackbill's density scaling) gives it
+    ``benchmarks/two_phase_flows.py --only capillary``, benchmarks/RESULTS.md).
+    Dividing by the mean density ``(rho_1 + rho_2) / 2`` instead of ``rho_i`` (Brackbill's density scaling) gives it
     the same pair density as the projection's pressure gradient across the jump
     (:func:`~isph_jax.stages.projection.pressure_project`), so a static interface is
     balanced by the pressure jump alone; with ``rho_i`` the rising bubble's light
