@@ -84,13 +84,16 @@ QUICK = {
     "rayleigh-taylor": dict(nx=16, t_end=0.5),
     "rising-bubble": dict(nx=16, t_end=0.3),
 }
+# Every field of the correction is set, so a variant means the same on every scene
+# (rising-bubble's own default is conservative + re-distanced)
+_PLAIN = dict(phi_correction=True, phi_order=1, phi_conservative=False, redistance_every=0)
 PHI = {
     "none": dict(phi_correction=False),
-    "taylor": dict(phi_correction=True),
-    "conservative": dict(phi_correction=True, phi_conservative=True),
-    "taylor+redist": dict(phi_correction=True, redistance_every=10),
-    "conservative+redist": dict(phi_correction=True, phi_conservative=True, redistance_every=10),
-    "taylor2": dict(phi_correction=True, phi_order=2),
+    "taylor": _PLAIN,
+    "conservative": dict(_PLAIN, phi_conservative=True),
+    "taylor+redist": dict(_PLAIN, redistance_every=10),
+    "conservative+redist": dict(_PLAIN, phi_conservative=True, redistance_every=10),
+    "taylor2": dict(_PLAIN, phi_order=2),
 }
 LAWS = ("xu", "fickian")
 FORMS = ("free", "tangential")
@@ -193,9 +196,13 @@ def failure(out_dir, quick):
     nxs = (20,) if quick else (50, 100)
     dt = 0.005 if quick else 0.00125
     times = (0.25, 0.5) if quick else (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)
-    rows = []
+    path = os.path.join(out_dir, "interface_failure.json")
+    rows = json.load(open(path))["rows"] if os.path.exists(path) and not quick else []
+    done = {(r["nx"], r["t_reverse"]) for r in rows if r.get("dt") == dt}
     for nx in nxs:
         for T in times:
+            if (nx, T) in done:  # a stopped study goes on where it stopped
+                continue
             steps = int(round(T / dt))
             row = {"nx": nx, "t_reverse": T, "steps": steps, "dt": dt}
             for name, kw in BEST.items():
@@ -205,6 +212,7 @@ def failure(out_dir, quick):
                 row[f"{name}_volume_error_max"] = m["volume_error_max"]
                 row[f"{name}_wall_s"] = m["wall_s"]
             rows.append(row)
+            rows.sort(key=lambda r: (r["nx"], r["t_reverse"]))
             print("failure", row, flush=True)
             # written after every row: a stopped study keeps what it measured
             failure_outputs(rows, out_dir, dt=dt, command="python benchmarks/interface_methods.py"
