@@ -199,6 +199,14 @@ def failure(out_dir, quick):
     path = os.path.join(out_dir, "interface_failure.json")
     rows = json.load(open(path))["rows"] if os.path.exists(path) and not quick else []
     done = {(r["nx"], r["t_reverse"]) for r in rows if r.get("dt") == dt}
+    for row in rows:  # rows from before the count was recorded: the xu run gives it
+        if "xu_exact_count_change" not in row and row.get("dt") == dt:
+            _, m = run_scene("tg-transport", nx=row["nx"], dt=dt, steps=row["steps"],
+                             figures=False, **BEST["xu"])
+            row["xu_exact_count_change"] = m["exact_count_change"]
+            row["xu_rerun_misclassified"] = m["misclassified"]
+            print("failure count", row["nx"], row["t_reverse"], m["exact_count_change"],
+                  m["misclassified"], row["xu"], flush=True)
     for nx in nxs:
         for T in times:
             if (nx, T) in done:  # a stopped study goes on where it stopped
@@ -209,6 +217,7 @@ def failure(out_dir, quick):
                 _, m = run_scene("tg-transport", nx=nx, dt=dt, steps=steps, figures=False, **kw)
                 row[name] = m["misclassified"]
                 row[f"{name}_deep"] = m["misclassified_deep"]
+                row[f"{name}_exact_count_change"] = m["exact_count_change"]
                 row[f"{name}_volume_error_max"] = m["volume_error_max"]
                 row[f"{name}_wall_s"] = m["wall_s"]
             rows.append(row)

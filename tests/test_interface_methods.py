@@ -172,3 +172,25 @@ def test_tangential_shift_keeps_a_flat_interface_in_place():
         assert m["changed_phase"] == 0
     assert abs(offsets["free"]) > 0.005
     assert abs(offsets["tangential"]) < 0.2 * abs(offsets["free"])
+
+
+def test_a_count_keeping_correction_misses_at_least_the_exact_count_change():
+    # The free shift moves particles across the exact interface, so the count inside the
+    # exact region changes (it does not depend on the Φ variant: the particles move the
+    # same way), and a correction that keeps the phase-1 count misclassifies at least that
+    # many.  tg-transport at the quick size (nx = 20, 40 steps each way), measured: the
+    # count changes by -8; taylor misclassifies 0 (its volume is 3.8 % off), the offset
+    # exactly 8, on the bound; the same at nx = 24 (12 / 12) and nx = 32 (8 / 8).  Bounds:
+    # the offset within 2 particles of the bound (it picks the particles nearest Φ = 0).
+    runs = {}
+    for name, kw in {"none": dict(phi_correction=False), "taylor": dict(phi_correction=True),
+                     "conservative": dict(phi_correction=True, phi_conservative=True)}.items():
+        runs[name] = run_scene("tg-transport", nx=20, steps=40, dt=0.005, figures=False, **kw)[1]
+    change = {m["exact_count_change"] for m in runs.values()}
+    assert len(change) == 1 and change != {0}
+    bound = abs(change.pop())
+    m = runs["conservative"]
+    assert m["volume_error_final"] < 1e-12
+    assert bound <= m["misclassified"] <= bound + 2
+    # so "no worse than taylor" cannot hold where taylor misclassifies fewer than that
+    assert runs["taylor"]["misclassified"] < bound

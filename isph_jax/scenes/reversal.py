@@ -32,13 +32,21 @@ def reversal_params(*, steps: int, dt: float, nx: int = 100) -> list[Param]:
 def reversal_summary(res, setup, region) -> dict:
     """Misclassified particles against the exact answer (``region`` at each particle's
     final position, ties within round-off not counted), the largest distance of a
-    particle from its start (in dx), and the reversal time."""
+    particle from its start (in dx), and the reversal time.
+
+    ``exact_count_change``: the particles inside the exact region at the end less the
+    phase-1 particles at the start.  The shift moves particles across the exact
+    interface, so this count changes even though the region's area does not; a
+    correction that keeps the phase-1 count (``TaylorPhi(conservative=True)``) must
+    therefore misclassify at least ``|exact_count_change|`` particles."""
     from ..metrics import host_sdf, misclassification
 
     nf = setup.n_fluid
     xf = np.asarray(res.state.x[:nf], np.float64)
-    mis = misclassification(np.asarray(res.state.phi[:nf]) < 0, host_sdf(region, xf),
-                            dx=setup.dx, n_phase1=int(np.sum(np.asarray(setup.state.phi[:nf]) < 0)))
+    exact = host_sdf(region, xf)
+    n0 = int(np.sum(np.asarray(setup.state.phi[:nf]) < 0))
+    mis = misclassification(np.asarray(res.state.phi[:nf]) < 0, exact, dx=setup.dx, n_phase1=n0)
+    mis["exact_count_change"] = int(np.sum(exact < 0)) - n0
     d = xf - np.asarray(setup.state.x[:nf], np.float64)
     side = np.asarray(setup.case.box.hi) - np.asarray(setup.case.box.lo)
     d = np.where(setup.case.box.axes_periodic, d - side * np.round(d / side), d)
