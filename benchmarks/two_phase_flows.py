@@ -1,6 +1,6 @@
 """Two-phase flows with a density jump and gravity (issue 16), measured.
 
-    python benchmarks/two_phase_flows.py [--only hydrostatic|cg|rt|growth|droplet|bubble|capillary|peer]
+    python benchmarks/two_phase_flows.py [--only hydrostatic|cg|rt|growth|droplet|bubble|capillary|failure-map|peer]
                                           [--quick]
 
 * ``hydrostatic``: ``hydrostatic-column`` (heavy below, density ratio 10 and 1000) to
@@ -38,6 +38,12 @@
   ``I_xx - I_yy`` of the drop's particles against the inviscid quarter period
   ``(pi / 2) sqrt(R^3 (rho_1 + rho_2) / (6 sigma))`` and the opposite extreme reached
   by 0.75 periods, over the start value.  ``capillary.json``.
+* ``failure-map``: where the solver fails: ``rayleigh-taylor`` (harmonic viscosity
+  mean) at density ratio 1.8, 10, 100, 1000 to t = 2, and the rising bubble of
+  Hysing et al.'s test 1 (ratio 10) and test 2 (ratio 1000, viscosity 10 / 0.1,
+  sigma = 1.96) to t = 1.5, each at nx = 20 and 40 and at 0.5, 1, 2 and 4 times the
+  stable time step (``cfl``): the status (the step and quantity where a run stops),
+  steps, volume error, CG iterations.  ``two_phase_failure.json/.png``.
 * ``peer``: ``rayleigh-taylor`` at nx = 50 to t = 5 (its defaults, Φ correction on) and
   PySPH's own ``rayleigh_taylor`` example (nx = 50 is fixed in it; its TVF weakly
   compressible scheme; ``peers/pysph_rt.py`` in PySPH's environment, ``--pysph-venv``,
@@ -456,10 +462,76 @@ def bubble(out_dir, quick):
     return rows
 
 
+MAP_KEYS = ("steps_total", "dt", "volume_error_max", "cg_iters_mean", "cg_iters_max", "wall_s")
+
+
+def _hysing2(nx, t_end):
+    """Hysing et al.'s test case 2 (density 1000 / 1, viscosity 10 / 0.1, sigma = 1.96):
+    the ``rising-bubble`` case with its phases and sigma replaced."""
+    import dataclasses
+
+    from isph_jax.scenes import rising_bubble
+
+    c = rising_bubble.case(nx=nx, t_end=t_end)
+    return dataclasses.replace(c, phases=[dataclasses.replace(c.phases[0], rho=1000.0, mu=10.0),
+                                          dataclasses.replace(c.phases[1], rho=1.0, mu=0.1)],
+                               surface_tension=1.96)
+
+
+def failure_map(out_dir, quick):
+    """Where the two-phase solver fails: density ratio x resolution x time step."""
+    nxs, cfls = ((16,), (1.0, 4.0)) if quick else ((20, 40), (0.5, 1.0, 2.0, 4.0))
+    ratios = (1000.0,) if quick else (1.8, 10.0, 100.0, 1000.0)
+    t_rt, t_bub = (0.3, 0.2) if quick else (2.0, 1.5)
+    jobs = [("rayleigh-taylor", r, nx, c) for r in ratios for nx in nxs for c in cfls]
+    jobs += [(f"rising-bubble test {k}", r, nx, c) for k, r in ((1, 10.0), (2, 1000.0))
+             for nx in nxs for c in cfls]
+    rows = []
+    for scene, ratio, nx, cfl in jobs:
+        if scene == "rayleigh-taylor":
+            m, fail = _run(scene, nx=nx, density_ratio=ratio, cfl=cfl, t_end=t_rt,
+                           viscosity_mean="harmonic")
+        elif scene.endswith("1"):
+            m, fail = _run("rising-bubble", nx=nx, cfl=cfl, t_end=t_bub)
+        else:
+            m, fail = _run(_hysing2(nx, t_bub), **{"numerics.cfl": cfl})
+        row = {"scene": scene, "density_ratio": ratio, "nx": nx, "cfl": cfl,
+               **(fail or {"status": "ok", **{k: m[k] for k in MAP_KEYS}})}
+        rows.append(row)
+        print("map", row, flush=True)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), constrained_layout=True)
+    for ax, prefix in zip(axes, ("rayleigh-taylor", "rising-bubble test 1", "rising-bubble test 2")):
+        r = [x for x in rows if x["scene"] == prefix]
+        ys = sorted({(x["density_ratio"], x["nx"]) for x in r})
+        for x in r:
+            y = ys.index((x["density_ratio"], x["nx"]))
+            ok = x["status"] == "ok"
+            ax.plot(cfls.index(x["cfl"]), y, "o" if ok else "x", color="g" if ok else "r", ms=11)
+            if not ok:
+                ax.annotate(f"{x['quantity']} @ {x['step']}", (cfls.index(x["cfl"]), y),
+                            textcoords="offset points", xytext=(0, 8), ha="center", fontsize=6)
+        ax.set_xticks(range(len(cfls)), [str(c) for c in cfls])
+        ax.set_yticks(range(len(ys)), [f"ratio {a:g}, nx {b}" for a, b in ys], fontsize=7)
+        ax.set_xlabel("cfl (fraction of the stable time step)")
+        ax.set_ylim(-0.5, len(ys) - 0.5)
+        ax.set_title(prefix + (f", to t = {t_rt}" if prefix == "rayleigh-taylor" else f", to t = {t_bub}"),
+                     fontsize=9)
+    fig.savefig(os.path.join(out_dir, "two_phase_failure.png"), dpi=130)
+    plt.close(fig)
+    write_json("two_phase_failure.json",
+               {"rows": rows, "t_end": {"rayleigh-taylor": t_rt, "rising-bubble": t_bub},
+                "note": "rayleigh-taylor with the harmonic viscosity mean (the arithmetic one "
+                        "shrinks the explicit step with the ratio); rising-bubble test 2 is "
+                        "Hysing et al.'s case 2 (1000 / 1, viscosity 10 / 0.1, sigma 1.96)",
+                "command": "python benchmarks/two_phase_flows.py --only failure-map"
+                           + (" --quick" if quick else "")}, out_dir)
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", choices=("hydrostatic", "cg", "rt", "growth", "droplet", "bubble",
-                                       "capillary", "peer"))
+                                       "capillary", "failure-map", "peer"))
     ap.add_argument("--pysph-venv", default=os.path.expanduser("~/.cache/isph_jax_peers/pysph"))
     ap.add_argument("--pysph-from", default=None,
                     help="peer: read PySPH's fronts from the output folder of an earlier "
@@ -469,7 +541,8 @@ def main(argv=None):
     a = ap.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
     for name, fn in (("hydrostatic", hydrostatic), ("cg", cg), ("rt", rt), ("growth", growth),
-                     ("droplet", droplet), ("bubble", bubble), ("capillary", capillary)):
+                     ("droplet", droplet), ("bubble", bubble), ("capillary", capillary),
+                     ("failure-map", failure_map)):
         if a.only in (None, name):
             fn(a.out, a.quick)
     if a.only in (None, "peer"):

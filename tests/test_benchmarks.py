@@ -127,6 +127,23 @@ def test_speed_accuracy_keeps_the_faster_of_two_runs():
     assert keep([{**row, "wall_s": 3.0}], [row])[0]["wall_s"] == 3.0
 
 
+def test_two_phase_failure_map_quick(tmp_path):
+    _script("two_phase_flows").main(["--quick", "--only", "failure-map", "--out", str(tmp_path)])
+    rows = _load(tmp_path / "two_phase_failure.json")["rows"]
+    assert (tmp_path / "two_phase_failure.png").stat().st_size > 0
+    assert len(rows) == 6  # RT at ratio 1000 and the two bubbles, each at cfl 1 and 4
+    for r in rows:
+        if r["status"] != "ok":  # a stop names its step and quantity
+            assert r["step"] >= 0 and r["quantity"], r
+    by = {(r["scene"], r["density_ratio"], r["cfl"]): r for r in rows if r["status"] == "ok"}
+    for (scene, ratio, cfl), r in by.items():
+        # the time-step axis: 4x the stable step, rounded down to whole steps to t_end
+        # (dt = t_end / ceil(t_end / (cfl dt_stable)); measured 0.1 against 0.0286 x 4)
+        if cfl == 4.0 and (scene, ratio, 1.0) in by:
+            r1 = by[(scene, ratio, 1.0)]
+            assert 2.0 < r["dt"] / r1["dt"] <= 4.0 * (1.0 + 1.0 / r1["steps_total"]) + 1e-9
+
+
 def test_two_phase_flows_hydrostatic_quick(tmp_path):
     mod = _script("two_phase_flows")
     mod.main(["--quick", "--only", "hydrostatic", "--out", str(tmp_path)])
