@@ -483,11 +483,15 @@ def failure_map(out_dir, quick):
     nxs, cfls = ((16,), (1.0, 4.0)) if quick else ((20, 40), (0.5, 1.0, 2.0, 4.0))
     ratios = (1000.0,) if quick else (1.8, 10.0, 100.0, 1000.0)
     t_rt, t_bub = (0.3, 0.2) if quick else (2.0, 1.5)
-    jobs = [("rayleigh-taylor", r, nx, c) for r in ratios for nx in nxs for c in cfls]
-    jobs += [(f"rising-bubble test {k}", r, nx, c) for k, r in ((1, 10.0), (2, 1000.0))
-             for nx in nxs for c in cfls]
-    rows = []
+    scenes = [("rayleigh-taylor", r) for r in ratios] + [("rising-bubble test 1", 10.0),
+                                                         ("rising-bubble test 2", 1000.0)]
+    jobs = [(scene, r, nx, c) for nx in nxs for scene, r in scenes for c in cfls]
+    path = os.path.join(out_dir, "two_phase_failure.json")
+    rows = [] if quick or not os.path.exists(path) else json.load(open(path))["rows"]
+    done = {(r["scene"], r["density_ratio"], r["nx"], r["cfl"]) for r in rows}
     for scene, ratio, nx, cfl in jobs:
+        if (scene, ratio, nx, cfl) in done:  # a stopped map goes on where it stopped
+            continue
         if scene == "rayleigh-taylor":
             m, fail = _run(scene, nx=nx, density_ratio=ratio, cfl=cfl, t_end=t_rt,
                            viscosity_mean="harmonic")
@@ -499,6 +503,12 @@ def failure_map(out_dir, quick):
                **(fail or {"status": "ok", **{k: m[k] for k in MAP_KEYS}})}
         rows.append(row)
         print("map", row, flush=True)
+        _failure_map_outputs(rows, out_dir, quick=quick, cfls=cfls, t_rt=t_rt, t_bub=t_bub)
+    return rows
+
+
+def _failure_map_outputs(rows, out_dir, *, quick, cfls, t_rt, t_bub):
+    """``two_phase_failure.png/.json`` from the rows so far (written after every run)."""
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), constrained_layout=True)
     for ax, prefix in zip(axes, ("rayleigh-taylor", "rising-bubble test 1", "rising-bubble test 2")):
         r = [x for x in rows if x["scene"] == prefix]
@@ -525,7 +535,6 @@ def failure_map(out_dir, quick):
                         "Hysing et al.'s case 2 (1000 / 1, viscosity 10 / 0.1, sigma 1.96)",
                 "command": "python benchmarks/two_phase_flows.py --only failure-map"
                            + (" --quick" if quick else "")}, out_dir)
-    return rows
 
 
 def main(argv=None):

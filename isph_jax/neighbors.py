@@ -74,15 +74,33 @@ class Neighbors:
 
     def grow(self, nbrs: partition.NeighborList, x_start, x_seen) -> partition.NeighborList:
         """After an overflow: a list built at ``x_start`` with room for the configuration
-        ``x_seen`` and at least ``capacity_multiplier`` times the old capacity."""
-        need = max(
-            self.allocate(x_seen).max_occupancy,
-            int(np.ceil(nbrs.max_occupancy * self.capacity_multiplier)) + 1,
-        )
+        ``x_seen`` and at least ``capacity_multiplier`` times the old capacity.
+
+        Raises :class:`Clumped` where ``x_seen`` needs more than ``CLUMP_LIMIT`` times
+        the neighbours of ``x_start``: an incompressible flow keeps its number density
+        within tens of per cent, so that many is a blow-up (non-finite or clumped
+        positions), and a list that large would make every later step slower (a
+        Rayleigh-Taylor run past its stable step sat for more than 13 minutes in such
+        steps, 5 GB in memory, instead of stopping)."""
+        seen = self.allocate(x_seen).max_occupancy
+        need = max(seen, int(np.ceil(nbrs.max_occupancy * self.capacity_multiplier)) + 1)
         base = self.allocate(x_start)
+        if seen > CLUMP_LIMIT * base.max_occupancy:
+            raise Clumped(seen, base.max_occupancy)
         if base.max_occupancy >= need:
             return base
         return self.allocate(x_start, extra_capacity=need - base.max_occupancy)
+
+
+CLUMP_LIMIT = 4
+
+
+class Clumped(Exception):
+    """A configuration with more than ``CLUMP_LIMIT`` times the neighbours of the start."""
+
+    def __init__(self, seen: int, start: int):
+        super().__init__(f"{seen} neighbour slots needed against {start} at the chunk's start")
+        self.seen, self.start = seen, start
 
 
 def pair_set(nbrs_idx, n: int, x=None, domain: Domain | None = None, cutoff=None):

@@ -30,7 +30,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from . import compilation
-from .neighbors import Neighbors
+from .neighbors import Clumped, Neighbors
 from .stages.chain import Chain, Stage, chain
 from .state import State
 
@@ -132,10 +132,13 @@ def as_chain(step) -> Chain:
     raise TypeError(f"step: must be a Chain, a Stage or a function, got {step!r}")
 
 
-def _chunk_with_room(get, state, carries, length, neighbors, max_reallocations, fail):
+def _chunk_with_room(get, state, carries, length, neighbors, max_reallocations, fail, check):
     """Run one chunk; on a neighbour overflow grow the list (room for the worst
-    configuration seen) and re-run the chunk from its start.  Returns the new state and
-    carries, the observations, the run time, and (reallocations, start state)."""
+    configuration seen) and re-run the chunk from its start.  Where the overflow is a
+    blow-up (:class:`~isph_jax.neighbors.Clumped`) the chunk's observations are checked
+    first (``check(obs, start_state)``: the quantity that went bad first is the message),
+    else it stops as a neighbour-list failure.  Returns the new state and carries, the
+    observations, the run time, and (reallocations, start state)."""
     tries, wall = 0, 0.0
     while True:
         fn = get(length, (state, carries))
@@ -154,6 +157,11 @@ def _chunk_with_room(get, state, carries, length, neighbors, max_reallocations, 
                  at_step=first, quantity="neighbor_list", value=state.nbrs.max_occupancy)
         try:
             nbrs = neighbors.grow(new_state.nbrs, state.x, new_state.x)
+        except Clumped as err:
+            check(obs, state)
+            fail(NeighborListError,
+                 f"neighbour list overflow at step {first}...{last}: the particles clumped "
+                 f"({err})", at_step=first, quantity="neighbor_list", value=err.seen)
         except (MemoryError, RuntimeError) as err:  # XLA reports no memory as a RuntimeError
             fail(NeighborListError,
                  f"neighbour list overflow at step {first}...{last}: growing it beyond "
@@ -334,7 +342,9 @@ def simulate(
             while done < n_steps:
                 length = min(save_every, n_steps - done)
                 new_state, new_carries, obs, t_run, grown = _chunk_with_room(
-                    get, state, carries, length, neighbors, max_reallocations, fail)
+                    get, state, carries, length, neighbors, max_reallocations, fail,
+                    lambda o, s0, c0=carries, n=length: _check(jax.device_get(o), s0, c0, n,
+                                                               get, fail, fluid))
                 wall_s += t_run
                 reallocations += grown[0]
                 state = grown[1]  # the start state, with the grown list if it grew

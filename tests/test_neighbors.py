@@ -1,6 +1,7 @@
 """jax-md neighbour lists: completeness, skin, and overflow handling."""
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from isph_jax.domain import Domain
 from isph_jax.neighbors import Neighbors, brute_force_pairs, pair_set
@@ -63,3 +64,21 @@ def test_compression_overflow_is_reallocated_and_nothing_dropped():
     assert got == brute_force_pairs(xf, domain, k.support)
     # rebuilds are counted and rarer than steps (Verlet skin)
     assert 0 < res.rebuilds < 60
+
+
+def test_a_collapsed_configuration_is_a_clump_not_a_bigger_list():
+    # a blow-up that puts every particle in one place would need a neighbourhood of all
+    # N; growing to it made each later step O(N^2) (a Rayleigh-Taylor run sat > 13 min,
+    # 5 GB).  Above CLUMP_LIMIT times the start's neighbours, grow refuses.
+    from isph_jax.neighbors import CLUMP_LIMIT, Clumped
+
+    dx = 1.0 / 20
+    domain = Domain((0.0, 0.0), (1.0, 1.0), periodic=False)
+    nb = Neighbors(domain=domain, cutoff=3 * dx, skin=0.3 * dx)
+    x = jnp.asarray(lattice((0, 0), (1, 1), dx))
+    nbrs = nb.allocate(x)
+    grown = nb.grow(nbrs, x, 0.5 + 0.6 * (x - 0.5))  # compressed to 0.6: (1/0.6)^2 = 2.8x
+    assert grown.max_occupancy > nbrs.max_occupancy
+    with pytest.raises(Clumped) as err:
+        nb.grow(nbrs, x, jnp.full_like(x, 0.5))
+    assert err.value.seen > CLUMP_LIMIT * err.value.start
