@@ -136,8 +136,11 @@ def _chunk_with_room(get, state, carries, length, neighbors, max_reallocations, 
     """Run one chunk; on a neighbour overflow grow the list (room for the worst
     configuration seen) and re-run the chunk from its start.  Where the overflow is a
     blow-up (:class:`~isph_jax.neighbors.Clumped`) the chunk's observations are checked
-    first (``check(obs, start_state)``: the quantity that went bad first is the message),
-    else it stops as a neighbour-list failure.  Returns the new state and carries, the
+    first (``check(obs, start_state)``: the quantity that went bad first is the message;
+    pairs were dropped from the overflow on, so it may come a few steps earlier than a
+    full list would give: a Rayleigh-Taylor run past its stable step stopped on the CG
+    residual at step 34 where the grown list gave umax at step 37), else it stops as a
+    neighbour-list failure.  Returns the new state and carries, the
     observations, the run time, and (reallocations, start state)."""
     tries, wall = 0, 0.0
     while True:
