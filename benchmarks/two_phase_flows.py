@@ -523,7 +523,7 @@ def _failure_map_outputs(rows, out_dir, *, quick, cfls, t_rt, t_bub):
         ax.set_xticks(range(len(cfls)), [str(c) for c in cfls])
         ax.set_yticks(range(len(ys)), [f"ratio {a:g}, nx {b}" for a, b in ys], fontsize=7)
         ax.set_xlabel("cfl (fraction of the stable time step)")
-        ax.set_ylim(-0.5, len(ys) - 0.5)
+        ax.set_ylim(-0.5, max(len(ys), 1) - 0.5)
         ax.set_title(prefix + (f", to t = {t_rt}" if prefix == "rayleigh-taylor" else f", to t = {t_bub}"),
                      fontsize=9)
     fig.savefig(os.path.join(out_dir, "two_phase_failure.png"), dpi=130)
