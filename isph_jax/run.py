@@ -132,11 +132,11 @@ def as_chain(step) -> Chain:
     raise TypeError(f"step: must be a Chain, a Stage or a function, got {step!r}")
 
 
-def _chunk_with_room(get, state, carries, length, neighbors, max_reallocations, fail, check):
+def _chunk_with_room(get, state, carries, length, neighbors, max_reallocations, fail, fluid):
     """Run one chunk; on a neighbour overflow grow the list (room for the worst
     configuration seen) and re-run the chunk from its start.  Where the overflow is a
     blow-up (:class:`~isph_jax.neighbors.Clumped`) the chunk's observations are checked
-    first (``check(obs, start_state)``: the quantity that went bad first is the message;
+    first (:func:`_check`: the quantity that went bad first is the message;
     pairs were dropped from the overflow on, so it may come a few steps earlier than a
     full list would give: a Rayleigh-Taylor run past its stable step stopped on the CG
     residual at step 34 where the grown list gave umax at step 37), else it stops as a
@@ -161,7 +161,7 @@ def _chunk_with_room(get, state, carries, length, neighbors, max_reallocations, 
         try:
             nbrs = neighbors.grow(new_state.nbrs, state.x, new_state.x)
         except Clumped as err:
-            check(obs, state)
+            _check(jax.device_get(obs), state, carries, length, get, fail, fluid)
             fail(NeighborListError,
                  f"neighbour list overflow at step {first}...{last}: the particles clumped "
                  f"({err})", at_step=first, quantity="neighbor_list", value=err.seen)
@@ -345,9 +345,7 @@ def simulate(
             while done < n_steps:
                 length = min(save_every, n_steps - done)
                 new_state, new_carries, obs, t_run, grown = _chunk_with_room(
-                    get, state, carries, length, neighbors, max_reallocations, fail,
-                    lambda o, s0, c0=carries, n=length: _check(jax.device_get(o), s0, c0, n,
-                                                               get, fail, fluid))
+                    get, state, carries, length, neighbors, max_reallocations, fail, fluid)
                 wall_s += t_run
                 reallocations += grown[0]
                 state = grown[1]  # the start state, with the grown list if it grew
