@@ -126,7 +126,8 @@ def _stored_intermediates():
     loads every step's stored intermediates (for the comparison only)."""
     import isph_jax.differentiable as d
 
-    def rollout(step, state, *, n_steps, observe=None, checkpoint_every=None, carry=None):
+    def rollout(step, state, *, n_steps, observe=None, checkpoint_every=None, carry=None,
+                grad_window=None):
         def body(sc, _):
             return step.apply(*sc), {}
         (final, _), hist = jax.lax.scan(body, (state, step.init(state)), None, length=n_steps)

@@ -52,7 +52,8 @@ __all__ = ["rollout", "scene_function", "freeze_links", "smoothed_heaviside", "s
 
 def rollout(step, state: State, *, n_steps: int,
             observe: Callable[[State], dict] | None = None,
-            checkpoint_every: int | None = None, carry: dict | None = None):
+            checkpoint_every: int | None = None, carry: dict | None = None,
+            grad_window: int | None = None):
     """Apply the chain ``step`` ``n_steps`` times in one ``lax.scan``; pure and
     differentiable.  The stages' carries start from ``carry`` (default
     ``step.init(state)``).
@@ -61,29 +62,54 @@ def rollout(step, state: State, *, n_steps: int,
     get a leading axis of ``n_steps``).  ``checkpoint_every``: rematerialise chunks of
     that many steps in the backward pass (``n_steps`` must be a multiple of it).
     Each step is rematerialised in the backward pass except what
-    :func:`_saved_in_step` keeps.  Returns ``(final_state, history)``."""
+    :func:`_saved_in_step` keeps.  ``grad_window = W``: the particles' kinematic state and the carries
+    are constants of the differentiation (:func:`_restart`) entering every W-th step,
+    counted back from the end, so each observation and the final state are
+    differentiated through at most the last W steps before them; the values are
+    unchanged.  Returns ``(final_state, history)``."""
     obs = observe or (lambda s: {})
     step = as_chain(step)
+    if grad_window is None:
+        restart = lambda i: False  # noqa: E731
+    elif not 1 <= grad_window <= n_steps:
+        raise ParameterError(f"grad_window: must be in [1, n_steps={n_steps}], got {grad_window}")
+    else:
+        restart = lambda i: (n_steps - i) % grad_window == 0  # noqa: E731
 
     @functools.partial(jax.checkpoint, policy=_saved_in_step)
-    def body(sc, _):
+    def body(sc, i):
+        if grad_window is not None:
+            sc = _restart(sc, restart(i))
         s, c = step.apply(*sc)
         return (s, c), obs(s)
 
     sc0 = (state, step.init(state) if carry is None else carry)
+    steps = jnp.arange(n_steps)
     if checkpoint_every is None:
-        (final, _), hist = jax.lax.scan(body, sc0, None, length=n_steps)
+        (final, _), hist = jax.lax.scan(body, sc0, steps)
         return final, hist
     if checkpoint_every < 1 or n_steps % checkpoint_every:
         raise ParameterError(f"checkpoint_every: must divide n_steps={n_steps}, "
                              f"got {checkpoint_every}")
 
     @jax.checkpoint
-    def chunk(sc, _):
-        return jax.lax.scan(body, sc, None, length=checkpoint_every)
+    def chunk(sc, idx):
+        return jax.lax.scan(body, sc, idx)
 
-    (final, _), hist = jax.lax.scan(chunk, sc0, None, length=n_steps // checkpoint_every)
+    (final, _), hist = jax.lax.scan(chunk, sc0, steps.reshape(-1, checkpoint_every))
     return final, jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), hist)
+
+
+def _restart(sc, cut):
+    """``(state, carries)`` with the kinematic fields (positions, velocities, Φ, pressure,
+    the pair geometry) and the stages' carries made constants of the differentiation
+    where ``cut``; the material fields (volume, density, viscosity) keep their
+    dependence on the parameters they were built from."""
+    stop = lambda a: jnp.where(cut, jax.lax.stop_gradient(a), a)  # noqa: E731
+    state, carries = sc
+    kin = {f: jax.tree_util.tree_map(stop, getattr(state, f))
+           for f in ("x", "v", "phi", "p", "pairs", "nbrs")}
+    return state.replace(**kin), jax.tree_util.tree_map(stop, carries)
 
 
 def _saved_in_step(prim, *_, **params) -> bool:
@@ -111,14 +137,17 @@ def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
     history)`` with ``theta`` a dict over ``wrt`` (``theta0``: the built values, vectors
     as arrays).  Compose with ``jax.grad``, ``jax.jit``, ``jax.vmap`` as usual.
 
-    ``grad_window = W``: truncated differentiation: the state entering the last ``W``
-    steps (and the history before them) is a constant of the differentiation, so the
-    gradient is that of the last ``W`` steps only.  Through shifting dynamics in a
-    disordered (clumping) particle system the full-horizon sensitivities grow
-    exponentially with the number of steps (``benchmarks/parameter_studies.py``
-    measured ``|dJ/dlog C|`` of 1e7-1e9 over 100 tg-transport steps, up to 1e177 where
-    the shifting itself goes unstable); a short window keeps them meaningful, at the
-    price of ignoring how earlier steps depend on the parameters.
+    ``grad_window = W``: truncated differentiation (:func:`rollout`): the sensitivities
+    restart every W steps, counted back from the end, so the final state is
+    differentiated through its last W steps and each observation through at most the
+    W steps before it.  For an objective on the final state that is the gradient of
+    the last W steps; for a time average over the history it is the sum of each
+    window's own gradient (the "ensemble adjoint" of chaotic systems, Lea, Allen and
+    Haine 2000), which misses how the state entering each window depends on the
+    parameters.  Through the shifting dynamics the full-horizon sensitivities grow
+    exponentially with the number of steps (``benchmarks/gradient_growth.py``); a
+    window keeps them bounded, and ``benchmarks/parameter_studies.py`` measures what
+    it gets right.
 
     The neighbour list cannot grow inside a traced run: ``capacity_factor`` (>= 1)
     allocates that many times the initial (lattice) capacity.  The default 1.5 covers
@@ -158,10 +187,8 @@ def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
 
     if grad_window is not None and not 1 <= grad_window <= n:
         raise ParameterError(f"grad_window: must be in [1, n_steps={n}], got {grad_window}")
-    scanned = n if grad_window is None else grad_window
-    if checkpoint_every is not None and (checkpoint_every < 1 or scanned % checkpoint_every):
-        raise ParameterError(f"checkpoint_every: must divide the {scanned} differentiated "
-                             f"steps, got {checkpoint_every}")
+    if checkpoint_every is not None and (checkpoint_every < 1 or n % checkpoint_every):
+        raise ParameterError(f"checkpoint_every: must divide n_steps={n}, got {checkpoint_every}")
 
     def fn(theta):
         state, step = setup.make(theta)
@@ -169,14 +196,8 @@ def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
             step = freeze_links(step, frozen)
         if nbrs is not None:
             state = state.replace(nbrs=nbrs)
-        if grad_window is None or grad_window == n:
-            return rollout(step, state, n_steps=n, observe=observe,
-                           checkpoint_every=checkpoint_every)
-        head, h1 = jax.lax.stop_gradient(rollout(step, state, n_steps=n - grad_window,
-                                                 observe=observe))
-        final, h2 = rollout(step, head, n_steps=grad_window, observe=observe,
-                            checkpoint_every=checkpoint_every)
-        return final, jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), h1, h2)
+        return rollout(step, state, n_steps=n, observe=observe,
+                       checkpoint_every=checkpoint_every, grad_window=grad_window)
 
     return fn, theta0
 

@@ -139,3 +139,32 @@ def test_reverse_pass_recomputes_steps_instead_of_storing_them():
     # temporaries: measured 9.1 MB against 97 MB (10.7x); 3x leaves room for other XLA
     # versions' buffer assignment
     assert out["checkpointed"][1] * 3 < out["plain"][1], out
+
+
+def test_a_gradient_window_restarts_the_sensitivities_and_keeps_the_values():
+    """``grad_window = W``: each observation is differentiated through at most the W
+    steps before it, the values are the plain run's.  The observation after the first
+    window of a 2W-step run has the gradient of a W-step run (same start, same steps);
+    the final state's is that of its last W steps alone, so it differs from the whole
+    run's."""
+    obs = lambda s: {"ke": kinetic_energy(s)}  # noqa: E731
+    kw = dict(wrt=(NU,), nx=16, cg_tol=1e-12, observe=obs)
+    fw, th = scene_function("tgv", n_steps=10, grad_window=5, **kw)
+    full, _ = scene_function("tgv", n_steps=10, **kw)
+    short, _ = scene_function("tgv", n_steps=5, **kw)
+    sw, hw = jax.jit(fw)(th)
+    sf, hf = jax.jit(full)(th)
+    np.testing.assert_array_equal(np.asarray(hw["ke"]), np.asarray(hf["ke"]))
+    g_mid = jax.jit(jax.grad(lambda t: fw(t)[1]["ke"][4]))(th)[NU]
+    g_short = jax.jit(jax.grad(lambda t: short(t)[1]["ke"][4]))(th)[NU]
+    assert float(g_mid) == pytest.approx(float(g_short), rel=1e-10)
+    g_end = jax.jit(jax.grad(lambda t: fw(t)[1]["ke"][9]))(th)[NU]
+    g_whole = jax.jit(jax.grad(lambda t: full(t)[1]["ke"][9]))(th)[NU]
+    # the last window's own share: the same sign, a smaller magnitude (KE falls with nu
+    # over every window; measured 0.5 of the whole run's at nx = 16)
+    assert 0 < float(g_end) / float(g_whole) < 0.9
+    # forward mode windows the same way
+    _, g_fwd = jax.jit(value_and_grad(lambda t: fw(t)[1]["ke"][9], mode="forward"))(th)
+    assert float(g_fwd[NU]) == pytest.approx(float(g_end), rel=1e-7)
+    with pytest.raises(ParameterError, match="grad_window"):
+        scene_function("tgv", n_steps=10, grad_window=11, **kw)
