@@ -149,22 +149,22 @@ def test_a_gradient_window_restarts_the_sensitivities_and_keeps_the_values():
     run's."""
     obs = lambda s: {"ke": kinetic_energy(s)}  # noqa: E731
     kw = dict(wrt=(NU,), nx=16, cg_tol=1e-12, observe=obs)
-    fw, th = scene_function("tgv", n_steps=10, grad_window=5, **kw)
-    full, _ = scene_function("tgv", n_steps=10, **kw)
-    short, _ = scene_function("tgv", n_steps=5, **kw)
-    sw, hw = jax.jit(fw)(th)
-    sf, hf = jax.jit(full)(th)
-    np.testing.assert_array_equal(np.asarray(hw["ke"]), np.asarray(hf["ke"]))
-    g_mid = jax.jit(jax.grad(lambda t: fw(t)[1]["ke"][4]))(th)[NU]
-    g_short = jax.jit(jax.grad(lambda t: short(t)[1]["ke"][4]))(th)[NU]
-    assert float(g_mid) == pytest.approx(float(g_short), rel=1e-10)
-    g_end = jax.jit(jax.grad(lambda t: fw(t)[1]["ke"][9]))(th)[NU]
-    g_whole = jax.jit(jax.grad(lambda t: full(t)[1]["ke"][9]))(th)[NU]
+    fns = {"window": scene_function("tgv", n_steps=10, grad_window=5, **kw),
+           "whole": scene_function("tgv", n_steps=10, **kw),
+           "short": scene_function("tgv", n_steps=5, **kw)}
+    ke, dke = {}, {}
+    for k, (fn, th) in fns.items():  # forward mode: the whole history's derivative at once
+        tangent = {NU: jnp.ones_like(th[NU])}
+        ke[k], dke[k] = (np.asarray(a) for a in jax.jit(
+            lambda t, fn=fn: jax.jvp(lambda u: fn(u)[1]["ke"], (t,), (tangent,)))(th))
+    np.testing.assert_array_equal(ke["window"], ke["whole"])
+    assert dke["window"][4] == pytest.approx(dke["short"][4], rel=1e-10)
     # the last window's own share: the same sign, a smaller magnitude (KE falls with nu
-    # over every window; measured 0.5 of the whole run's at nx = 16)
-    assert 0 < float(g_end) / float(g_whole) < 0.9
-    # forward mode windows the same way
-    _, g_fwd = jax.jit(value_and_grad(lambda t: fw(t)[1]["ke"][9], mode="forward"))(th)
-    assert float(g_fwd[NU]) == pytest.approx(float(g_end), rel=1e-7)
+    # over every window; measured 0.51 of the whole run's at nx = 16)
+    assert 0 < dke["window"][9] / dke["whole"][9] < 0.9
+    # reverse mode windows the same way
+    fw, th = fns["window"]
+    g = jax.jit(jax.grad(lambda t: fw(t)[1]["ke"][9]))(th)[NU]
+    assert float(g) == pytest.approx(float(dke["window"][9]), rel=1e-7)
     with pytest.raises(ParameterError, match="grad_window"):
         scene_function("tgv", n_steps=10, grad_window=11, **kw)
