@@ -82,6 +82,12 @@ class Neighbors:
         positions), and a list that large would make every later step slower (a
         Rayleigh-Taylor run past its stable step sat for more than 13 minutes in such
         steps, 5 GB in memory, instead of stopping)."""
+        # first a host count of the particles per block of cells, before jax-md's cell
+        # list: allocating for a collapsed configuration itself takes O(N^2) memory (a
+        # rising bubble at four times its stable step grew past 4.6 GB in it)
+        peak_seen, peak_start = self.block_peak(x_seen), self.block_peak(x_start)
+        if peak_seen > CLUMP_LIMIT * peak_start:
+            raise Clumped(peak_seen, peak_start, "particles in one 3^d block of cells")
         seen = self.allocate(x_seen).max_occupancy
         need = max(seen, int(np.ceil(nbrs.max_occupancy * self.capacity_multiplier)) + 1)
         base = self.allocate(x_start)
@@ -91,6 +97,23 @@ class Neighbors:
             return base
         return self.allocate(x_start, extra_capacity=need - base.max_occupancy)
 
+    def block_peak(self, x) -> int:
+        """The most particles in any block of 3^d cells of side ``cutoff + skin`` (a cheap
+        host bound on a particle's neighbours); non-finite positions count as all N in
+        one block."""
+        x = np.asarray(x, dtype=float)
+        if not np.all(np.isfinite(x)):
+            return np.iinfo(np.int64).max
+        lo, side = np.asarray(self.domain.lo, float), np.asarray(self.domain.side, float)
+        cells = np.maximum((side // (self.cutoff + self.skin)).astype(int), 1)
+        c = np.clip(((x - lo) / side * cells).astype(int), 0, cells - 1)
+        grid = np.zeros(cells + 2, dtype=np.int64)  # one empty cell of padding each side
+        np.add.at(grid, tuple((c + 1).T), 1)
+        block = np.zeros(cells, dtype=np.int64)
+        for off in np.ndindex(*(3,) * len(cells)):
+            block += grid[tuple(slice(o, o + n) for o, n in zip(off, cells))]
+        return int(block.max())
+
 
 CLUMP_LIMIT = 4
 
@@ -98,8 +121,8 @@ CLUMP_LIMIT = 4
 class Clumped(Exception):
     """A configuration with more than ``CLUMP_LIMIT`` times the neighbours of the start."""
 
-    def __init__(self, seen: int, start: int):
-        super().__init__(f"{seen} neighbour slots needed against {start} at the chunk's start")
+    def __init__(self, seen: int, start: int, what: str = "neighbour slots needed"):
+        super().__init__(f"{seen} {what} against {start} at the chunk's start")
         self.seen, self.start = seen, start
 
 

@@ -72,7 +72,7 @@ def test_a_collapsed_configuration_is_a_clump_not_a_bigger_list():
     # 5 GB).  Above CLUMP_LIMIT times the start's neighbours, grow refuses.
     from isph_jax.neighbors import CLUMP_LIMIT, Clumped
 
-    dx = 1.0 / 20
+    dx = 1.0 / 40  # 12 x 12 cells: a 3 x 3 block holds about 100 of the 1600
     domain = Domain((0.0, 0.0), (1.0, 1.0), periodic=False)
     nb = Neighbors(domain=domain, cutoff=3 * dx, skin=0.3 * dx)
     x = jnp.asarray(lattice((0, 0), (1, 1), dx))
@@ -82,3 +82,8 @@ def test_a_collapsed_configuration_is_a_clump_not_a_bigger_list():
     with pytest.raises(Clumped) as err:
         nb.grow(nbrs, x, jnp.full_like(x, 0.5))
     assert err.value.seen > CLUMP_LIMIT * err.value.start
+    # the refusal comes from a host count before any list is built for the collapse
+    # (allocating one took O(N^2) memory), and non-finite positions are refused too
+    assert "block of cells" in str(err.value)
+    with pytest.raises(Clumped):
+        nb.grow(nbrs, x, x * jnp.nan)
