@@ -182,7 +182,12 @@ def viscosity_full(quick: bool, modes=(("neighbours frozen", ("neighbors",)),)) 
     return out
 
 
-def shift_full(quick: bool, mode=("shift frozen", ("shift",)), nx: int = 100) -> dict:
+SHIFT_MODES = {"window 10": dict(grad_window=10), "window 50": dict(grad_window=50),
+               "shift frozen": dict(frozen=("shift",))}
+
+
+def shift_full(quick: bool, mode: str = "window 10", nx: int = 100, grid_modes=None,
+               part: str = "both") -> dict:
     """(d) Xu's C over a whole tg-transport reversal (nx = 100 or ``--nx``, 400 + 400
     steps), on
     ``J(C) = (V_s(T)/V_s(0) - 1)^2 + (M_s(T)/V_s(0))^2 + <mean_i (n_i/n_0 - 1)^2>``: the
@@ -190,9 +195,29 @@ def shift_full(quick: bool, mode=("shift frozen", ("shift",)), nx: int = 100) ->
     (H_eps(-Phi_i) - H_eps(-Phi_exact(x_i)))^2`` (eps = dx) at the end, when the disc is
     back where it started, plus the uniformity penalty averaged over every step (without
     it C -> 0 would be optimal: an unshifted run returns to its lattice exactly).
-    Forward-mode gradients through all 800 steps; a brute-force sweep of C over the same
-    objective beside the Adam path."""
-    nx, steps, iters, grid_n = (20, 40, 6, 5) if quick else (nx, 400, 12, 7)
+
+    A brute-force sweep of C over the same objective, with the local derivative
+    ``d log J / d log C`` of each gradient mode in ``grid_modes`` at every grid point
+    (forward mode, one ``jax.jvp`` for the value and the derivative; by default both
+    modes up to nx = 50, ``mode`` alone above).  Then Adam on
+    ``log J`` (scale-free: J spans three decades over the sweep) over ``log C`` from
+    C = 0.01 with the gradient ``mode``:
+
+    * ``"window 10"``: the exact derivative, its sensitivities restarted every 10 steps
+      (``scene_function(grad_window=10)``): each step's uniformity is differentiated
+      through the 10 steps before it, the end state's terms through the last 10;
+    * ``"window 50"``: the same with 50-step windows;
+    * ``"shift frozen"``: every step differentiated, the shift's response to the
+      positions frozen (``frozen=("shift",)``).
+
+    The whole-run exact derivative grows 1e19 over these 800 steps
+    (``gradient_growth.py``) and is not a mode here.  ``part``: ``"grid"``, ``"fit"``
+    or ``"both"`` (the first two can run in two processes; :func:`main` merges them)."""
+    nx, steps, iters = (20, 40, 6) if quick else (nx, 400, 15)
+    if grid_modes is None:
+        grid_modes = ("window 10", "shift frozen") if nx <= 50 and mode == "window 10" else (mode,)
+    grid = (0.01, 0.04, 0.16) if quick else (0.005, 0.01, 0.02, 0.04, 0.08, 0.12, 0.16, 0.2,
+                                            0.25, 0.32)
     kw = dict(nx=nx, steps=steps, dt=0.5 / steps)
     setup, _ = build_scene("tg-transport", **kw)
     dx, kernel, region = setup.dx, setup.kernel, setup.case.phases[1].region
@@ -205,51 +230,73 @@ def shift_full(quick: bool, mode=("shift frozen", ("shift",)), nx: int = 100) ->
         return {"unif": jnp.mean(jnp.where(s.fluid, (n / n0 - 1.0) ** 2, 0.0))
                         * s.fluid.size / jnp.sum(s.fluid)}
 
-    label, frozen = mode
-    fn, _ = scene_function("tg-transport", wrt=(C,), n_steps=2 * steps, observe=observe,
-                           frozen=frozen, **kw)  # overflow is checked at every C below
+    # overflow is checked at every grid point and at the optimum (has_aux below)
+    fns = {m: scene_function("tg-transport", wrt=(C,), n_steps=2 * steps, observe=observe,
+                             **SHIFT_MODES[m], **kw)[0] for m in {mode, *grid_modes}}
 
-    def terms(c):
-        s, h = fn({C: c})
+    def terms(fn, log_c):
+        s, h = fn({C: jnp.exp(log_c)})
         exact = smoothed_heaviside(-region(s.x), dx)
         mis = jnp.sum(jnp.where(s.fluid, s.volume * (smoothed_heaviside(-s.phi, dx) - exact) ** 2,
                                 0.0))
-        return ((smoothed_phase_volume(s, eps=dx) / v0 - 1.0) ** 2, (mis / v0) ** 2,
-                jnp.mean(h["unif"]), s)
+        t = jnp.stack([(smoothed_phase_volume(s, eps=dx) / v0 - 1.0) ** 2, (mis / v0) ** 2,
+                       jnp.mean(h["unif"])])
+        return t, s.nbrs.did_buffer_overflow
+
+    def jvp(m):  # log C -> (terms, d terms / d log C, overflow)
+        return compilation.jit(lambda lc: jax.jvp(lambda x: terms(fns[m], x), (lc,),
+                                                  (jnp.ones_like(lc),), has_aux=True))
+
+    out = {"scene": "tg-transport", "nx": nx, "steps": 2 * steps, "dt": kw["dt"],
+           "objective": "(V_s(T)/V_s(0)-1)^2 + (M_s(T)/V_s(0))^2 + mean over steps of "
+                        "mean_i (n_i/n_0-1)^2, T the end of the reversal",
+           "mode_settings": {m: {k: list(v) if isinstance(v, tuple) else v
+                                 for k, v in SHIFT_MODES[m].items()} for m in SHIFT_MODES}}
+    if part in ("grid", "both"):
+        t0 = time.perf_counter()
+        scan = []
+        for c in grid:
+            row = {"C": float(c)}
+            for m in grid_modes:
+                tv, dt, ovf = jvp(m)(jnp.log(c))
+                row.update(volume_term=float(tv[0]), misclassified_term=float(tv[1]),
+                           uniformity_term=float(tv[2]), J=float(jnp.sum(tv)))
+                row[f"dlogJ_dlogC {m}"] = float(jnp.sum(dt) / jnp.sum(tv))
+                row["overflow"] = bool(ovf) or row.get("overflow", False)
+            scan.append(row)
+            print("shift-full grid", row, flush=True)
+        grid_s = time.perf_counter() - t0
+        # the grid's own slope of log J at each inner point (central secant in log C)
+        lc, lj = np.log([p["C"] for p in scan]), np.log([p["J"] for p in scan])
+        for i in range(1, len(scan) - 1):
+            scan[i]["dlogJ_dlogC grid secant"] = float((lj[i + 1] - lj[i - 1]) / (lc[i + 1] - lc[i - 1]))
+        out.update(grid=scan, grid_s=grid_s, grid_best=min(scan, key=lambda p: p["J"]))
+    if part == "grid":
+        return out
 
     def loss(th):
-        a, b, u, _ = terms(jnp.exp(th["log_c"]))
-        return a + b + u
+        return jnp.log(jnp.sum(terms(fns[mode], th["log_c"])[0]))
 
-    fterms = compilation.jit(terms)
     t0 = time.perf_counter()
-    scan = []
-    for c in np.geomspace(0.005, 0.32, grid_n):
-        a, b, u, s = fterms(c)
-        scan.append({"C": float(c), "volume_term": float(a), "misclassified_term": float(b),
-                     "uniformity_term": float(u), "J": float(a + b + u),
-                     "overflow": neighbor_overflow(s)})
-        print("shift-full grid", scan[-1], flush=True)
-    grid_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    th, hist = fit(loss, {"log_c": jnp.log(C_START)}, mode="forward",
-                   optimizer=optax.adam(optax.cosine_decay_schedule(0.3, iters)), steps=iters,
+    # clip: the exact derivative explodes where the shift itself goes unstable (C >= 0.25
+    # at nx = 50, measured); one such step must not throw the iterate out of range
+    opt = optax.chain(optax.clip(1.0), optax.adam(optax.cosine_decay_schedule(0.4, iters), b1=0.5))
+    th, hist = fit(loss, {"log_c": jnp.log(C_START)}, mode="forward", optimizer=opt,
+                   steps=iters,
                    callback=lambda k, t, v: print("shift-full fit", k,
-                                                  float(np.exp(t["log_c"])), float(v),
+                                                  float(np.exp(t["log_c"])), float(np.exp(v)),
                                                   flush=True))
     c_fit = float(np.exp(th["log_c"]))
-    a, b, u, s = fterms(c_fit)
-    best = min(scan, key=lambda p: p["J"])
-    return {"scene": "tg-transport", "nx": nx, "steps": 2 * steps, "dt": kw["dt"],
-            "gradient_mode": label, "frozen": list(frozen),
-            "objective": "(V_s(T)/V_s(0)-1)^2 + (M_s(T)/V_s(0))^2 + mean over steps of "
-                         "mean_i (n_i/n_0-1)^2, T the end of the reversal",
-            "C_start": C_START, "C_optimum": c_fit, "J_optimum": float(a + b + u),
-            "terms_optimum": {"volume": float(a), "misclassified": float(b), "uniformity": float(u)},
-            "grid_best": best, "overflow_at_optimum": neighbor_overflow(s),
-            "loss": hist["loss"], "C_path": [float(np.exp(t["log_c"])) for t in hist["theta"]],
-            "grid": scan, "grid_s": grid_s, "fit_s": time.perf_counter() - t0,
-            "optimizer": "adam(cosine decay from 0.3) on log(C), forward mode"}
+    tv, _, ovf = jvp(mode)(jnp.log(c_fit))
+    out.update(gradient_mode=mode, C_start=C_START, C_optimum=c_fit, J_optimum=float(jnp.sum(tv)),
+               terms_optimum={"volume": float(tv[0]), "misclassified": float(tv[1]),
+                              "uniformity": float(tv[2])},
+               overflow_at_optimum=bool(ovf), loss=[float(np.exp(v)) for v in hist["loss"]],
+               C_path=[float(np.exp(t["log_c"])) for t in hist["theta"]],
+               fit_s=time.perf_counter() - t0,
+               optimizer="clip(1) then adam(cosine decay from 0.4, b1 = 0.5) on log J over "
+                         "log C, forward mode")
+    return out
 
 
 def figure(res: dict, path: str) -> str:
@@ -310,13 +357,23 @@ def _figure_full(res: dict, ax) -> None:
         ax2.axhline(r["nu_true"], color="r", ls=":")
         ax2.set_ylabel("nu", color="r")
         ax[0].legend(fontsize=8)
-    if "shift_c_full" in res:
-        r = res["shift_c_full"]
-        ax[1].semilogy(r["loss"], "o-", ms=3)
-        ax[1].set(xlabel="Adam iteration", ylabel="J",
-                  title=f"(d) tg-transport nx={r['nx']}, {r['steps']} steps: C -> {r['C_optimum']:.3g}")
-        _grid_panel(ax[2], r, ("volume", "misclassified", "uniformity"),
-                    f"Adam path ({r['gradient_mode']})", "(d) whole-reversal objective against C")
+    keys = [k for k in res if k.startswith("shift_c_full")]
+    for k in keys:  # either part may be missing while the other runs
+        r = res[k]
+        if "C_path" in r:
+            ax[1].semilogy(r["C_path"], "o-", ms=3, label=f"nx={r['nx']}: C ({r['gradient_mode']})")
+        g = r.get("grid", [])
+        line, = ax[2].loglog([p["C"] for p in g], [p["J"] for p in g], ".-",
+                             label=f"nx={r['nx']}: J (grid, {r.get('gradient_mode', '')})")
+        if "C_path" in r:
+            ax[2].plot(r["C_path"], r["loss"], "x:", color=line.get_color(), ms=4, lw=0.8,
+                       label=f"nx={r['nx']}: Adam path")
+            ax[2].plot([r["C_optimum"]], [r["J_optimum"]], "*", color=line.get_color(), ms=12)
+    if keys:
+        ax[1].set(xlabel="Adam iteration", ylabel="C",
+                  title="(d) tg-transport, whole reversal: Xu's C per Adam iteration")
+        ax[1].legend(fontsize=8)
+        ax[2].set(xlabel="C", ylabel="J", title="(d) whole-reversal objective against C")
         ax[2].legend(fontsize=8)
 
 
@@ -326,6 +383,10 @@ def main(argv=None):
     ap.add_argument("--only", choices=("viscosity", "shift_c", "viscosity_full", "shift_c_full"))
     ap.add_argument("--out", default=RESULTS)
     ap.add_argument("--nx", type=int, default=100, help="shift_c_full: the resolution")
+    ap.add_argument("--mode", choices=tuple(SHIFT_MODES), default="window 10",
+                    help="shift_c_full: the gradient mode of the fit")
+    ap.add_argument("--part", choices=("grid", "fit", "both"), default="both",
+                    help="shift_c_full: the sweep, the Adam fit or both (two processes merge)")
     a = ap.parse_args(argv)
     res = {}
     if a.only in (None, "viscosity"):
@@ -340,15 +401,19 @@ def main(argv=None):
               f"{r['wall_s']:.0f} s")
     if a.only in (None, "viscosity_full"):
         res["viscosity_full"] = viscosity_full(a.quick)
+    merge = None
     if a.only in (None, "shift_c_full"):
-        res["shift_c_full"] = r = shift_full(a.quick, nx=a.nx)
-        print(f"shift_c_full: C -> {r['C_optimum']:.4g} (J {r['J_optimum']:.3g}); grid best "
-              f"C = {r['grid_best']['C']:.3g} (J {r['grid_best']['J']:.3g})")
+        merge = ("shift_c_full" + ("" if a.nx == 100 else f"_nx{a.nx}")
+                 + ("" if a.mode == "window 10" else "_" + a.mode.replace(" ", "_")))
+        res[merge] = r = shift_full(a.quick, nx=a.nx, part=a.part, mode=a.mode)
+        print("shift_c_full:", {k: r[k] for k in ("C_optimum", "J_optimum", "grid_best") if k in r})
     os.makedirs(a.out, exist_ok=True)
     path = os.path.join(a.out, "parameter_studies.json")
     if a.only is not None and os.path.exists(path):  # one study re-run: keep the others
         with open(path) as f:
             old = json.load(f)
+        if a.part != "both" and merge in old:  # the other part of the same study
+            res[merge] = {**old[merge], **res[merge]}
         res = {**{k: v for k, v in old.items() if k != "provenance"}, **res}
     return [write_json("parameter_studies.json", res, out_dir=a.out),
             figure(res, os.path.join(a.out, "parameter_studies.png"))]
