@@ -364,10 +364,10 @@ def _figure_full(res: dict, ax) -> None:
             ax[1].semilogy(r["C_path"], "o-", ms=3, label=f"nx={r['nx']}: C ({r['gradient_mode']})")
         g = r.get("grid", [])
         line, = ax[2].loglog([p["C"] for p in g], [p["J"] for p in g], ".-",
-                             label=f"nx={r['nx']}: J (grid, {r.get('gradient_mode', '')})")
+                             label=f"nx={r['nx']}: J (grid)" if g else None)
         if "C_path" in r:
             ax[2].plot(r["C_path"], r["loss"], "x:", color=line.get_color(), ms=4, lw=0.8,
-                       label=f"nx={r['nx']}: Adam path")
+                       label=f"nx={r['nx']}: Adam path ({r['gradient_mode']})")
             ax[2].plot([r["C_optimum"]], [r["J_optimum"]], "*", color=line.get_color(), ms=12)
     if keys:
         ax[1].set(xlabel="Adam iteration", ylabel="C",
