@@ -243,9 +243,10 @@ def shift_full(quick: bool, mode: str = "window 10", nx: int = 100, grid_modes=N
                        jnp.mean(h["unif"])])
         return t, s.nbrs.did_buffer_overflow
 
-    def jvp(m):  # log C -> (terms, d terms / d log C, overflow)
-        return compilation.jit(lambda lc: jax.jvp(lambda x: terms(fns[m], x), (lc,),
-                                                  (jnp.ones_like(lc),), has_aux=True))
+    # log C -> (terms, d terms / d log C, overflow), compiled once per mode
+    jvp = {m: compilation.jit(lambda lc, fn=fn: jax.jvp(lambda x: terms(fn, x), (lc,),
+                                                         (jnp.ones_like(lc),), has_aux=True))
+           for m, fn in fns.items()}
 
     out = {"scene": "tg-transport", "nx": nx, "steps": 2 * steps, "dt": kw["dt"],
            "objective": "(V_s(T)/V_s(0)-1)^2 + (M_s(T)/V_s(0))^2 + mean over steps of "
@@ -258,7 +259,7 @@ def shift_full(quick: bool, mode: str = "window 10", nx: int = 100, grid_modes=N
         for c in grid:
             row = {"C": float(c)}
             for m in grid_modes:
-                tv, dt, ovf = jvp(m)(jnp.log(c))
+                tv, dt, ovf = jvp[m](jnp.log(c))
                 row.update(volume_term=float(tv[0]), misclassified_term=float(tv[1]),
                            uniformity_term=float(tv[2]), J=float(jnp.sum(tv)))
                 row[f"dlogJ_dlogC {m}"] = float(jnp.sum(dt) / jnp.sum(tv))
@@ -287,7 +288,7 @@ def shift_full(quick: bool, mode: str = "window 10", nx: int = 100, grid_modes=N
                                                   float(np.exp(t["log_c"])), float(np.exp(v)),
                                                   flush=True))
     c_fit = float(np.exp(th["log_c"]))
-    tv, _, ovf = jvp(mode)(jnp.log(c_fit))
+    tv, _, ovf = jvp[mode](jnp.log(c_fit))
     out.update(gradient_mode=mode, C_start=C_START, C_optimum=c_fit, J_optimum=float(jnp.sum(tv)),
                terms_optimum={"volume": float(tv[0]), "misclassified": float(tv[1]),
                               "uniformity": float(tv[2])},

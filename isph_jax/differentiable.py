@@ -67,19 +67,14 @@ def rollout(step, state: State, *, n_steps: int,
     counted back from the end, so each observation and the final state are
     differentiated through at most the last W steps before them; the values are
     unchanged.  Returns ``(final_state, history)``."""
+    _check_steps(n_steps, checkpoint_every, grad_window)
     obs = observe or (lambda s: {})
     step = as_chain(step)
-    if grad_window is None:
-        restart = lambda i: False  # noqa: E731
-    elif not 1 <= grad_window <= n_steps:
-        raise ParameterError(f"grad_window: must be in [1, n_steps={n_steps}], got {grad_window}")
-    else:
-        restart = lambda i: (n_steps - i) % grad_window == 0  # noqa: E731
 
     @functools.partial(jax.checkpoint, policy=_saved_in_step)
     def body(sc, i):
         if grad_window is not None:
-            sc = _restart(sc, restart(i))
+            sc = _restart(sc, (n_steps - i) % grad_window == 0)
         s, c = step.apply(*sc)
         return (s, c), obs(s)
 
@@ -88,9 +83,6 @@ def rollout(step, state: State, *, n_steps: int,
     if checkpoint_every is None:
         (final, _), hist = jax.lax.scan(body, sc0, steps)
         return final, hist
-    if checkpoint_every < 1 or n_steps % checkpoint_every:
-        raise ParameterError(f"checkpoint_every: must divide n_steps={n_steps}, "
-                             f"got {checkpoint_every}")
 
     @jax.checkpoint
     def chunk(sc, idx):
@@ -98,6 +90,15 @@ def rollout(step, state: State, *, n_steps: int,
 
     (final, _), hist = jax.lax.scan(chunk, sc0, steps.reshape(-1, checkpoint_every))
     return final, jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), hist)
+
+
+def _check_steps(n_steps: int, checkpoint_every, grad_window) -> None:
+    """``checkpoint_every`` must divide ``n_steps``; ``grad_window`` lie in [1, n_steps]."""
+    if checkpoint_every is not None and (checkpoint_every < 1 or n_steps % checkpoint_every):
+        raise ParameterError(f"checkpoint_every: must divide n_steps={n_steps}, "
+                             f"got {checkpoint_every}")
+    if grad_window is not None and not 1 <= grad_window <= n_steps:
+        raise ParameterError(f"grad_window: must be in [1, n_steps={n_steps}], got {grad_window}")
 
 
 def _restart(sc, cut):
@@ -185,10 +186,7 @@ def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
         extra = int((capacity_factor - 1.0) * nbrs.max_occupancy) + 1
         nbrs = setup.neighbors.allocate(setup.state.x, extra_capacity=extra)
 
-    if grad_window is not None and not 1 <= grad_window <= n:
-        raise ParameterError(f"grad_window: must be in [1, n_steps={n}], got {grad_window}")
-    if checkpoint_every is not None and (checkpoint_every < 1 or n % checkpoint_every):
-        raise ParameterError(f"checkpoint_every: must divide n_steps={n}, got {checkpoint_every}")
+    _check_steps(n, checkpoint_every, grad_window)  # now, before anything is traced
 
     def fn(theta):
         state, step = setup.make(theta)
