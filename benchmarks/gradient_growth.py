@@ -2,6 +2,7 @@
 stay meaningful over a whole run).
 
     python benchmarks/gradient_growth.py [--quick] [--only growth|nu|horizon [--nx N]]
+        [--rows LABEL] [--add-smooth]
 
 ``growth``: Benettin's method on ``tgv`` nx = 50 over its 1000 steps (t = 1) and on
 ``tg-transport`` nx = 50 over 400 steps: a random tangent of the fluid particles'
@@ -13,7 +14,10 @@ its growth per step, summed, gives the finite-time Lyapunov exponent
 (:func:`isph_jax.stages.chain.freeze`: its Jacobian in the state replaced by the
 identity), and so are two parts inside a stage that are not stages of their own:
 ``V_max`` in Xu's alpha (4.2) and the Φ limiter of (5.3) (both by ``stop_gradient``,
-patched in this script only).  Same seed of the tangent for every variant.
+patched in this script only).  The derivative surrogates of
+``scene_function(smooth=...)`` (:mod:`isph_jax.surrogate`: the soft maximum for
+``V_max``, the soft clip for the limiter, width 0.05) are variants too.  Same seed of
+the tangent for every variant.
 
 ``nu``: forward-mode d KE(step n) / d nu for every step of the whole ``tgv`` nx = 50 run
 (one ``jax.jvp`` of the run gives the whole curve), per frozen variant, beside the
@@ -22,6 +26,10 @@ smooth decay's ``-16 pi^2 t KE``.
 ``horizon``: d KE(t = 1) / d nu of the whole tgv run (nx = 50, or ``--nx``) per gradient
 mode (exact, and with links frozen, ``scene_function(frozen=...)``), against central
 differences of the whole run with large steps, over an ensemble of starts.
+
+``--rows LABEL`` re-runs only the growth variants whose label contains LABEL (merged
+into the JSON); ``--add-smooth`` adds the smoothed-V_max mode to the horizon starts
+already in the JSON.
 
 Writes benchmarks/results/gradient_growth.{json,png}.
 """
@@ -42,8 +50,9 @@ from common import RESULTS, write_json  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 import isph_jax.stages.shifting as shifting  # noqa: E402
-from isph_jax.api import build_scene  # noqa: E402
-from isph_jax.differentiable import freeze_links, scene_function  # noqa: E402
+from isph_jax.api import build_scene, resolve_case  # noqa: E402
+from isph_jax.differentiable import freeze_links, scene_function, with_smoothing  # noqa: E402
+from isph_jax.setup import build  # noqa: E402
 
 import matplotlib  # noqa: E402
 
@@ -51,6 +60,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 NU = "phases.0.mu"
+SMOOTH_WIDTH = 0.05  # scene_function's default smooth_width
 
 
 @contextlib.contextmanager
@@ -62,18 +72,19 @@ def frozen_part(part):
     name = {"vmax": "_v_max", "limiter": "_limit"}[part]
     orig = getattr(shifting, name)
     if part == "vmax":  # V_max a constant of the differentiation
-        setattr(shifting, name, lambda s: jax.lax.stop_gradient(orig(s)))
+        setattr(shifting, name, lambda s, soft=0.0: jax.lax.stop_gradient(orig(s, soft)))
     else:  # the clip's correction a constant: identity derivative through the limiter
-        setattr(shifting, name,
-                lambda f, lo, hi: f + jax.lax.stop_gradient(orig(f, lo, hi) - f))
+        setattr(shifting, name, lambda f, lo, hi, soft=0.0:
+                f + jax.lax.stop_gradient(orig(f, lo, hi, soft) - f))
     try:
         yield
     finally:
         setattr(shifting, name, orig)
 
 
-def _prepared(scene, nx, capacity=1.5, **kw):
-    setup, _ = build_scene(scene, nx=nx, **kw)
+def _prepared(scene, nx, capacity=1.5, smooth=(), **kw):
+    case, config = resolve_case(scene, {"nx": nx, **kw})
+    setup = build(with_smoothing(case, smooth, width=SMOOTH_WIDTH), config=config)
     state = setup.state
     if state.nbrs is not None:
         extra = int((capacity - 1.0) * state.nbrs.max_occupancy) + 1
@@ -85,9 +96,10 @@ def _is_float(a):
     return jnp.issubdtype(jnp.asarray(a).dtype, jnp.inexact)
 
 
-def tangent_growth(scene, *, nx, n_steps, frozen=(), part=None, seed=0, **kw):
-    """log growth per step of a random (x, v) tangent; renormalised every step."""
-    setup, state = _prepared(scene, nx, **kw)
+def tangent_growth(scene, *, nx, n_steps, frozen=(), part=None, smooth=(), seed=0, **kw):
+    """log growth per step of a random (x, v) tangent; renormalised every step;
+    ``smooth``: the derivative surrogates of ``scene_function(smooth=...)``."""
+    setup, state = _prepared(scene, nx, smooth=smooth, **kw)
     step = freeze_links(setup.step, frozen) if frozen else setup.step
     sc0 = (state, step.init(state))
     leaves, tdef = jax.tree_util.tree_flatten(sc0)
@@ -170,7 +182,7 @@ def nu_sensitivity(*, nx, frozen=(), part=None, n_steps=None):
             "wall_s": wall}
 
 
-TGV_VARIANTS = (  # (label, frozen links, frozen part)
+TGV_VARIANTS = (  # (label, frozen links, frozen part[, smoothed parts])
     ("nothing frozen", (), None),
     ("advection (update_positions)", ("update_positions",), None),
     ("viscosity (viscous)", ("viscous",), None),
@@ -179,6 +191,7 @@ TGV_VARIANTS = (  # (label, frozen links, frozen part)
     ("neighbour refresh (neighbors)", ("neighbors",), None),
     ("V_max in Xu's alpha", (), "vmax"),
     ("shift and neighbours", ("shift", "neighbors"), None),
+    ("smoothed: V_max (soft max)", (), None, ("v_max",)),
 )
 TRANSPORT_VARIANTS = (
     ("nothing frozen", (), None),
@@ -188,18 +201,30 @@ TRANSPORT_VARIANTS = (
     ("Phi correction (correct_phi)", ("correct_phi",), None),
     ("V_max in Xu's alpha", (), "vmax"),
     ("the Phi limiter", (), "limiter"),
+    ("smoothed: V_max (soft max)", (), None, ("v_max",)),
+    ("smoothed: the Phi limiter (soft clip)", (), None, ("limiter",)),
+    ("smoothed: V_max and the limiter", (), None, ("v_max", "limiter")),
 )
 
 
-def growth(quick):
+def growth(quick, rows_like=None, earlier=None):
+    """Every variant's tangent growth; ``rows_like``: only the variants whose label
+    contains it, merged (by label) into the ``earlier`` result."""
     nx, n_tgv, n_tr = (20, 100, 60) if quick else (50, 1000, 400)
     out = {}
     for scene, variants, n in (("tgv", TGV_VARIANTS, n_tgv),
                                ("tg-transport", TRANSPORT_VARIANTS, n_tr)):
+        old = {r["variant"]: r for r in (earlier or {}).get(scene, {}).get("rows", [])}
         rows = []
-        for label, frozen, part in variants:
-            r = tangent_growth(scene, nx=nx, n_steps=n, frozen=frozen, part=part)
-            rows.append({"variant": label, "frozen": list(frozen), "part": part, **r})
+        for label, frozen, part, *smooth in variants:
+            smooth = tuple(smooth[0]) if smooth else ()
+            if rows_like is not None and rows_like not in label:
+                if label in old:
+                    rows.append(old[label])
+                continue
+            r = tangent_growth(scene, nx=nx, n_steps=n, frozen=frozen, part=part, smooth=smooth)
+            rows.append({"variant": label, "frozen": list(frozen), "part": part,
+                         "smooth": list(smooth), **r})
             print(scene, label, f"FTLE {r['ftle']:.3g}, growth 1e{r['total_log10_growth']:.1f}"
                   f" in {n} steps, {r['wall_s']:.1f} s", flush=True)
         out[scene] = {"nx": nx, "n_steps": n, "rows": rows}
@@ -223,6 +248,30 @@ def nu_curves(quick):
 
 HORIZON_MODES = (("exact (default)", ()), ("shift frozen", ("shift",)),
                  ("neighbours frozen", ("neighbors",)))  # (shift and neighbours: as neighbours)
+SMOOTH_MODES = (("V_max smoothed", (), ("v_max",)),)  # (label, frozen, smooth)
+
+
+def mode_derivative(nx, start, frozen=(), smooth=()):
+    """Forward-mode d KE(t = 1) / d nu of the whole tgv run in one gradient mode, and
+    its wall time."""
+    f2, th = scene_function("tgv", wrt=(NU,), nx=nx, frozen=frozen, smooth=smooth, **start)
+    run = jax.jit(lambda nu: kinetic_energy(f2({NU: nu})[0]))
+    t0 = time.perf_counter()
+    _, g = jax.jvp(run, (th[NU],), (1.0,))
+    return float(g), time.perf_counter() - t0
+
+
+def add_modes(result, modes=SMOOTH_MODES):
+    """The gradient ``modes`` added to every start of a committed horizon ``result``
+    (its differences and other modes kept), with the statistics recomputed."""
+    for row in result["members"]:
+        for label, frozen, smooth in modes:
+            g, wall = mode_derivative(result["nx"], row["start"], frozen, smooth)
+            row["modes"][label] = g
+            row.setdefault("jvp_s", {})[label] = wall
+            print("horizon", row["start"], label, g, f"({wall:.0f} s)", flush=True)
+    result["stats"] = _horizon_stats(result["members"])
+    return result
 
 
 def horizon(quick, nx=None, members=None, deltas=(0.05, 0.1, 0.2), lattice=True,
@@ -248,12 +297,8 @@ def horizon(quick, nx=None, members=None, deltas=(0.05, 0.1, 0.2), lattice=True,
             row["fd"][str(d)] = float((final_ke(nu0 * (1 + d)) - final_ke(nu0 * (1 - d)))
                                       / (2 * d * nu0))
         for label, frozen in modes:
-            f2, _ = scene_function("tgv", wrt=(NU,), nx=nx, frozen=frozen, **start)
-            run = jax.jit(lambda nu: kinetic_energy(f2({NU: nu})[0]))
-            t0 = time.perf_counter()
-            _, g = jax.jvp(run, (nu0,), (1.0,))
-            row["modes"][label] = float(g)
-            row.setdefault("jvp_s", {})[label] = time.perf_counter() - t0
+            row["modes"][label], wall = mode_derivative(nx, start, frozen)
+            row.setdefault("jvp_s", {})[label] = wall
         setup, _ = build_scene("tgv", nx=nx, **start)
         row["t"] = setup.n_steps * setup.dt
         row["smooth"] = -16 * np.pi**2 * row["t"] * row["ke"]
@@ -314,6 +359,10 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--only", choices=("growth", "nu", "horizon"))
     ap.add_argument("--nx", type=int, help="horizon: the resolution (default 50)")
+    ap.add_argument("--add-smooth", action="store_true",
+                    help="horizon: add the smoothed-V_max mode to the starts in the JSON")
+    ap.add_argument("--rows", help="growth: only the variants whose label contains this, "
+                    "merged into the rows already in the JSON (e.g. 'smoothed')")
     ap.add_argument("--reduced", action="store_true",
                     help="horizon: one displaced start, the 0.2 step, the exact and the "
                          "frozen-neighbours modes (for nx = 100)")
@@ -328,13 +377,18 @@ def main(argv=None):
         with open(path) as f:
             res = {k: v for k, v in json.load(f).items() if k != "provenance"}
     if a.only in (None, "growth"):
-        res["growth"] = growth(a.quick)
+        res["growth"] = growth(a.quick, a.rows, res.get("growth"))
     if a.only in (None, "nu"):
         res["nu"] = nu_curves(a.quick)
         setup, _ = build_scene("tgv", nx=res["nu"]["nx"])
         res["nu"]["dt"] = setup.dt
     if a.only in (None, "horizon"):
         key = f"horizon_nx{a.nx or (20 if a.quick else 50)}"
+        if a.add_smooth:
+            res[key] = add_modes(res[key])
+            write_json(name, res)
+            figure(res, path.replace(".json", ".png"))
+            return 0
         kw = dict(members=1, deltas=(0.2,), lattice=False,
                   modes=(HORIZON_MODES[0], HORIZON_MODES[2])) if a.reduced else {}
         if a.reduced and a.seeds:

@@ -183,7 +183,8 @@ def viscosity_full(quick: bool, modes=(("neighbours frozen", ("neighbors",)),)) 
 
 
 SHIFT_MODES = {"window 10": dict(grad_window=10), "window 50": dict(grad_window=50),
-               "shift frozen": dict(frozen=("shift",))}
+               "shift frozen": dict(frozen=("shift",)),
+               "window 10 smoothed": dict(grad_window=10, smooth=("v_max", "limiter"))}
 
 
 def shift_full(quick: bool, mode: str = "window 10", nx: int = 100, grid_modes=None,
@@ -208,7 +209,9 @@ def shift_full(quick: bool, mode: str = "window 10", nx: int = 100, grid_modes=N
       through the 10 steps before it, the end state's terms through the last 10;
     * ``"window 50"``: the same with 50-step windows;
     * ``"shift frozen"``: every step differentiated, the shift's response to the
-      positions frozen (``frozen=("shift",)``).
+      positions frozen (``frozen=("shift",)``);
+    * ``"window 10 smoothed"``: ``"window 10"`` with the derivative surrogates of V_max
+      and the Φ limiter (``smooth=("v_max", "limiter")``).
 
     The whole-run exact derivative grows 1e19 over these 800 steps
     (``gradient_growth.py``) and is not a mode here.  ``part``: ``"grid"``, ``"fit"``

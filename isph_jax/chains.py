@@ -50,13 +50,14 @@ def shifting_stages(shifting: Xu | Fickian | None, *, interface, phi: bool, dt: 
         shift = shift_particles(displacement=law, domain=domain, constrain=constrain, band=band)
     else:
         shift = shift_xu(c=shifting.c, dt=dt, domain=domain, constrain=constrain,
-                         classes=sweep_classes(n, shifting.classes), band=band)
+                         classes=sweep_classes(n, shifting.classes), band=band,
+                         soft_v_max=shifting.soft_v_max)
     stages = [refresh, shift, confinement]
     stages += [taylor_correct(field) for field in carried]
     if interface is not None:
         limit = None if interface.limit_radius is None else interface.limit_radius * dx
         stages.append(correct_phi(limit_radius=limit, renormalise=interface.renormalise,
-                                  order=interface.order))
+                                  order=interface.order, soft_limiter=interface.soft_limiter))
         if interface.conservative:
             stages.append(conserve_volume(band=kernel.support))
         if interface.redistance_every:

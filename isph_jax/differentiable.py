@@ -39,15 +39,19 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import compilation
-from .api import build_scene
+from .api import resolve_case
+from .case import with_settings
+from .options import TaylorPhi, Xu
 from .params import ParameterError
 from .run import as_chain
+from .setup import build
 from .stages.chain import Chain, freeze
 from .stages.neighbors import NEIGHBOR_LIST
 from .state import State
 
 __all__ = ["rollout", "scene_function", "freeze_links", "smoothed_heaviside", "smoothed_phase_volume",
-           "neighbor_overflow", "ensemble", "ensemble_value_and_grad", "fit", "value_and_grad"]
+           "neighbor_overflow", "ensemble", "ensemble_value_and_grad", "fit", "value_and_grad",
+           "with_smoothing"]
 
 
 def rollout(step, state: State, *, n_steps: int,
@@ -126,7 +130,7 @@ def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
                    observe: Callable[[State], dict] | None = None,
                    checkpoint_every: int | None = None, capacity_factor: float = 1.5,
                    grad_window: int | None = None, frozen: tuple[str, ...] = (),
-                   **params):
+                   smooth: tuple[str, ...] = (), smooth_width: float = 0.05, **params):
     """A scene (by name, with its flat parameters) or a Case (with setting overrides by
     path) as a function of its continuous settings.
 
@@ -170,8 +174,19 @@ def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
       run realised, and the shift is frozen with it.  It is the whole-run mode that
       follows the physics for objectives on the fields (KE, Φ, the phase volume).
 
+    ``smooth``: the non-smooth parts whose derivative is replaced by that of a smooth
+    stand-in of relative width ``smooth_width`` (in (0, 1]), values unchanged
+    (:mod:`isph_jax.surrogate`): ``"v_max"``, the maximum speed in Xu's
+    ``alpha = V_max dt`` (4.2), by a soft maximum (the setting
+    ``solver.shifting.soft_v_max``); ``"limiter"``, the clip of the Φ limiter (5.3), by
+    a soft clip (``solver.interface.soft_limiter``).  They approximate the exact
+    derivative away from the switches (the maximum moving to another particle, a value
+    reaching the limiter's bound) and remove its jumps there; they do not change the
+    exponential growth over a whole run (``benchmarks/RESULTS.md``).
+
     ``benchmarks/RESULTS.md`` ("Gradients over a whole run") has the measurements."""
-    setup, _ = build_scene(target, **params)
+    case, config = resolve_case(target, params)
+    setup = build(with_smoothing(case, smooth, width=smooth_width), config=config)
     frozen = _names("frozen", frozen, setup.step.names, "the chain's links ")
     wrt = _names("wrt", wrt, sorted(setup.differentiable), "", f" for {setup.case.name!r}")
     theta0 = {w: (jnp.asarray(v) if isinstance(v, tuple) else v)
@@ -198,6 +213,35 @@ def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
                        checkpoint_every=checkpoint_every, grad_window=grad_window)
 
     return fn, theta0
+
+
+SMOOTHABLE = {"v_max": ("shifting", Xu, "soft_v_max", "Xu shifting"),
+              "limiter": ("interface", TaylorPhi, "soft_limiter", "the Phi limiter (two phases, "
+                          "TaylorPhi with a limit_radius)")}
+
+
+def with_smoothing(case, smooth, *, width: float = 0.05):
+    """``case`` with the derivative surrogates ``smooth`` (names of :data:`SMOOTHABLE`)
+    of relative width ``width`` set, each checked against the case's solver."""
+    smooth = _names("smooth", smooth, tuple(SMOOTHABLE), "")
+    if not smooth:
+        return case
+    if not (isinstance(width, (int, float)) and not isinstance(width, bool)
+            and 0.0 < width <= 1.0):
+        raise ParameterError(f"smooth_width: must be a number in (0, 1], got {width!r}")
+    changes = {}
+    for name in smooth:
+        field, cls, setting, needs = SMOOTHABLE[name]
+        opt = getattr(case.solver, field, None)
+        has = f"solver.{field} = {opt!r}"
+        if cls is TaylorPhi and len(case.phases) != 2:
+            opt, has = None, "one phase (no Phi)"
+        elif cls is TaylorPhi and isinstance(opt, cls) and opt.limit_radius is None:
+            opt = None
+        if not isinstance(opt, cls):
+            raise ParameterError(f"smooth: {name!r} needs {needs}; case {case.name!r} has {has}")
+        changes[f"solver.{field}.{setting}"] = float(width)
+    return with_settings(case, changes)
 
 
 def _names(what: str, value, allowed, kind: str, where: str = "") -> tuple:

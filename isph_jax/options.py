@@ -119,13 +119,20 @@ class Xu(Options):
 
     ``classes = k > 1`` sweeps the particles in ``k`` random classes in turn, each
     class shifted on the positions the classes before it left (a k-colour Gauss-Seidel
-    sweep that breaks a lattice's symmetry, :func:`isph_jax.stages.shift_xu`)."""
+    sweep that breaks a lattice's symmetry, :func:`isph_jax.stages.shift_xu`).
+
+    ``soft_v_max > 0`` changes only derivatives: ``V_max`` keeps its value and takes
+    the derivative of a soft maximum (:mod:`isph_jax.surrogate`); see
+    :func:`isph_jax.scene_function`'s ``smooth``."""
 
     c: float = setting(0.04, "the constant C of (4.1)", low=0.0, high=1.0, low_open=True,
                        kind=float)
     classes: int = setting(1, "random particle classes the shift sweeps in turn", low=1,
                            high=64, kind=int, static=True)
     near_interface: str = _near_interface()
+    soft_v_max: float = setting(0.0, "relative width of the soft maximum whose derivative "
+                                "V_max takes (0: the exact maximum's; values unchanged)",
+                                low=0.0, high=1.0, kind=float, static=True)
 
 
 @options
@@ -154,7 +161,8 @@ class TaylorPhi(Options):
     within the kernel support of its zero level by the one constant that restores the
     phase-1 volume (the count of ``Phi < 0`` particles times their volumes) to its start
     value, found by bisection; ``redistance_every = k`` restores Φ to a signed distance
-    every k steps from the zero crossings near the interface."""
+    every k steps from the zero crossings near the interface.  ``soft_limiter > 0``
+    changes only derivatives (:mod:`isph_jax.surrogate`)."""
 
     limit_radius: float | None = setting(1.5, "limiter radius in units of dx (None: off)",
                                          low=0.0, high=3.0, low_open=True, kind=float,
@@ -168,6 +176,9 @@ class TaylorPhi(Options):
                                  static=True)
     redistance_every: int = setting(0, "restore Phi to a signed distance every k steps "
                                     "(0: never)", low=0, high=10**6, kind=int, static=True)
+    soft_limiter: float = setting(0.0, "relative width of the soft clip whose derivative "
+                                  "the limiter takes (0: the clip's; values unchanged)",
+                                  low=0.0, high=1.0, kind=float, static=True)
 
 
 @options

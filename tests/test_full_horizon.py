@@ -168,3 +168,64 @@ def test_a_gradient_window_restarts_the_sensitivities_and_keeps_the_values():
     assert float(g) == pytest.approx(float(dke["window"][9]), rel=1e-7)
     with pytest.raises(ParameterError, match="grad_window"):
         scene_function("tgv", n_steps=10, grad_window=11, **kw)
+
+
+def test_soft_surrogates_keep_the_value_and_spread_the_derivative():
+    from isph_jax.surrogate import clip_with_soft_derivative, max_with_soft_derivative
+    q = jnp.asarray([1.0, 0.99, 0.5, 0.0])
+    dq = jnp.asarray([1.0, 2.0, 3.0, 4.0])
+    v, d = jax.jvp(lambda a: max_with_soft_derivative(a, 0.05), (q,), (dq,))
+    assert float(v) == 1.0
+    w = jax.nn.softmax((q - 1.0) / 0.05)  # the soft maximum's weights, tau = width * max
+    assert float(d) == pytest.approx(float(jnp.sum(w * dq)), rel=1e-14)
+    assert 1.0 < float(d) < 2.0  # shared by the two values within the width
+    _, d0 = jax.jvp(lambda a: max_with_soft_derivative(a, 1e-6), (q,), (dq,))
+    assert float(d0) == pytest.approx(1.0, abs=1e-12)  # width -> 0: the one-hot derivative
+    g = jax.grad(lambda a: max_with_soft_derivative(a, 0.05))(q)  # reverse mode transposes it
+    np.testing.assert_allclose(g, w, rtol=1e-14)
+
+    lo, hi = jnp.zeros(3), jnp.ones(3)
+    f = jnp.asarray([0.5, -3.0, 1.0])  # inside, far below, on the upper bound
+    out, t = jax.jvp(lambda a, b, c: clip_with_soft_derivative(a, b, c, 0.05),
+                     (f, lo, hi), (jnp.ones(3), 2 * jnp.ones(3), 3 * jnp.ones(3)))
+    np.testing.assert_array_equal(out, jnp.clip(f, lo, hi))
+    # inside: df; far below: dlo; on the bound: half of df and half of dhi; the inside
+    # value sits 10 widths from either bound, so sigmoid(-10) = 4.5e-5 of each leaks in
+    np.testing.assert_allclose(t, [1.0, 2.0, 2.0], atol=2e-4)
+
+
+def test_smoothed_runs_are_the_same_runs_with_a_nearby_derivative():
+    """``smooth=("v_max", "limiter")`` changes no value of a run, and over a short
+    horizon its derivative stays near the exact one (the exact agrees with finite
+    differences to 1e-9 here)."""
+    obj = lambda s: jnp.sum(jnp.where(s.fluid, s.phi**2, 0.0))  # noqa: E731
+    kw = dict(wrt=(C,), nx=20, n_steps=40)
+    runs = {m: scene_function("tg-transport", smooth=m, **kw) for m in
+            ((), ("v_max",), ("v_max", "limiter"))}
+    vals, ders = {}, {}
+    for m, (fn, th) in runs.items():
+        vals[m], ders[m] = (float(a) for a in jax.jit(
+            lambda c, fn=fn: jax.jvp(lambda u: obj(fn({C: u})[0]), (c,), (1.0,)))(th[C]))
+    assert len(set(vals.values())) == 1  # bit for bit
+    exact = ders[()]
+    for m in runs:
+        if m:  # measured over 40 steps: 2.1e-5 (V_max), 5.7e-2 (both); a surrogate
+            # differs from the one-hot / step derivative only where a value sits within
+            # the width (0.05) of a switch.  Bounds: it acts (not the exact derivative
+            # to round-off) and stays within 10 % (a 2x margin on the limiter's share)
+            rel = abs(ders[m] - exact) / abs(exact)
+            assert 1e-9 < rel < 0.1, (m, rel)
+    fn, th = runs[("v_max", "limiter")]  # reverse mode takes the same surrogate
+    g = jax.jit(jax.grad(lambda t: obj(fn(t)[0])))(th)[C]
+    assert float(g) == pytest.approx(ders[("v_max", "limiter")], rel=1e-8)
+
+
+def test_smoothing_is_checked_against_the_case_before_tracing():
+    with pytest.raises(ParameterError, match="smooth: 'limiter' needs the Phi limiter"):
+        scene_function("tgv", wrt=(NU,), nx=16, n_steps=2, smooth=("limiter",))
+    with pytest.raises(ParameterError, match="smooth: must be among"):
+        scene_function("tgv", wrt=(NU,), nx=16, n_steps=2, smooth=("vmax",))
+    with pytest.raises(ParameterError, match=r"smooth_width: must be a number in \(0, 1\]"):
+        scene_function("tgv", wrt=(NU,), nx=16, n_steps=2, smooth=("v_max",), smooth_width=0)
+    with pytest.raises(ParameterError, match="smooth: 'v_max' needs Xu shifting"):
+        scene_function("tgv", wrt=(NU,), nx=16, n_steps=2, smooth="v_max", shifting="fickian")

@@ -12,6 +12,7 @@ from typing import Callable
 from ..domain import Domain
 from ..operators import correction_matrix, gradient
 from ..state import State
+from ..surrogate import clip_with_soft_derivative, max_with_soft_derivative
 from .chain import Stage
 
 
@@ -23,24 +24,32 @@ def _xu_sum(xij, r, mask):
     return xbar[:, None] ** 2 * jnp.einsum("nk,nkd->nd", m / r**3, xij)
 
 
-def _v_max(state: State):
-    # max of the squared speeds, then the root: differentiable where a speed is zero
-    return jnp.sqrt(jnp.max(jnp.where(state.fluid, jnp.sum(state.v**2, axis=1), 0.0)))
+def _v_max(state: State, soft: float = 0.0):
+    """``V_max`` of (4.2) over the fluid: the max of the squared speeds, then the root
+    (differentiable where a speed is zero); ``soft > 0``: the same value with the
+    derivative of a soft maximum of relative width ``soft`` in the speed
+    (:func:`isph_jax.surrogate.max_with_soft_derivative` on the squares, width
+    ``2 soft``)."""
+    q = jnp.where(state.fluid, jnp.sum(state.v**2, axis=1), 0.0)
+    return jnp.sqrt(max_with_soft_derivative(q, 2.0 * soft) if soft else jnp.max(q))
 
 
-def _limit(f, lo, hi):
-    # the Φ limiter of (5.3) (see correct_phi): a clip to the neighbours' range
-    return jnp.clip(f, lo, hi)
+def _limit(f, lo, hi, soft: float = 0.0):
+    """The Φ limiter of (5.3) (see :func:`correct_phi`): a clip to the neighbours'
+    range; ``soft > 0``: the same value with the derivative of a soft clip of relative
+    width ``soft`` (:func:`isph_jax.surrogate.clip_with_soft_derivative`)."""
+    return clip_with_soft_derivative(f, lo, hi, soft) if soft else jnp.clip(f, lo, hi)
 
 
-def xu_displacement(state: State, *, c: float, dt: float):
+def xu_displacement(state: State, *, c: float, dt: float, soft_v_max: float = 0.0):
     """Xu shift (4.1)–(4.2): ``dx_i = C alpha X_i`` with ``alpha = V_max dt``,
     ``X_i = sum_j (xbar_i^2 / r_ij^2) n_ij``, ``n_ij = x_ij / r_ij``,
     ``xbar_i = (1/M_i) sum_j r_ij`` over the ``M_i`` neighbours inside the kernel
-    support (wall particles included).  Zero for wall particles.  Returns (N, d)."""
+    support (wall particles included).  Zero for wall particles.  ``soft_v_max``: see
+    :func:`_v_max`.  Returns (N, d)."""
     p = state.pairs
     x_vec = _xu_sum(p.xij, p.r, p.mask)
-    return jnp.where(state.fluid[:, None], c * _v_max(state) * dt * x_vec, 0.0)
+    return jnp.where(state.fluid[:, None], c * _v_max(state, soft_v_max) * dt * x_vec, 0.0)
 
 
 def sweep_classes(n: int, k: int, *, seed: int = 0) -> np.ndarray | None:
@@ -111,7 +120,7 @@ def shift_particles(*, displacement: Callable, domain: Domain,
 
 def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None = None,
              classes: np.ndarray | None = None, band: float | None = None,
-             name: str = "shift") -> Stage:
+             soft_v_max: float = 0.0, name: str = "shift") -> Stage:
     """Shift fluid particles by the Xu displacement; the carry is the displacement
     (N, d) of this step, which the Taylor corrections read.
 
@@ -119,7 +128,9 @@ def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None 
     it).  ``constrain(x, dxs) -> dxs`` removes the wall-normal component of the shift of
     particles near a wall (:meth:`isph_jax.walls.Boundaries.constrain_shift`), so the
     shift never pushes fluid through a wall.  ``band``: the shift is
-    :func:`tangential` within ``band`` of ``Phi = 0`` (None: free).
+    :func:`tangential` within ``band`` of ``Phi = 0`` (None: free).  ``soft_v_max > 0``:
+    ``V_max`` takes the derivative of a soft maximum of that relative width (values
+    unchanged; :func:`_v_max`).
 
     ``classes`` (N,) int (:func:`sweep_classes`), or None: all particles move at once
     (a Jacobi sweep).  With classes ``0 … k-1`` the shift sweeps them in turn, each
@@ -133,7 +144,8 @@ def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None 
     every class after the first are recomputed from the moved positions.
     """
     if classes is None:
-        return shift_particles(displacement=lambda s: xu_displacement(s, c=c, dt=dt),
+        return shift_particles(displacement=lambda s: xu_displacement(s, c=c, dt=dt,
+                                                                      soft_v_max=soft_v_max),
                                domain=domain, constrain=constrain, band=band, name=name)
     init = lambda s: jnp.zeros_like(s.x)  # noqa: E731
     classes = np.asarray(classes)
@@ -142,7 +154,7 @@ def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None 
 
     def apply(state: State, carry, links):
         p = state.pairs
-        scale = c * _v_max(state) * dt
+        scale = c * _v_max(state, soft_v_max) * dt
         x, dxs = state.x, jnp.zeros_like(state.x)
         normal = None if band is None else interface_normal(state)
         for k, r in enumerate(rows):
@@ -164,7 +176,8 @@ def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None 
 
 
 def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float | None = None,
-                   order: int = 1, shift: str = "shift", name: str | None = None) -> Stage:
+                   order: int = 1, soft_limiter: float = 0.0, shift: str = "shift",
+                   name: str | None = None) -> Stage:
     """First-order Taylor correction of a carried field after a shift (4.3):
     ``f_i' = f_i + dx_i . grad(f)_i``, with the gradient (2.6) at the pre-shift positions
     (``state.pairs``) and ``dx_i`` the displacement in the carry of the link named
@@ -176,7 +189,9 @@ def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float 
     truncated support next to a wall.
 
     ``limit_radius``: if set, clip the corrected value to the range of the particle's own
-    value and those of its fluid neighbours closer than this (see :func:`correct_phi`).
+    value and those of its fluid neighbours closer than this (see :func:`correct_phi`);
+    ``soft_limiter > 0``: the clip takes the derivative of a soft clip of that relative
+    width (values unchanged; :func:`_limit`).
 
     ``order = 2`` (scalar fields) adds ``dx_i^T H_i dx_i / 2`` with the SPH Hessian
     ``H_i``: the same gradient applied to ``grad(f)`` and symmetrised.
@@ -205,7 +220,7 @@ def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float 
             fj = f[p.j]
             lo = jnp.minimum(f, jnp.min(jnp.where(near, fj, jnp.inf), axis=1))
             hi = jnp.maximum(f, jnp.max(jnp.where(near, fj, -jnp.inf), axis=1))
-            fc = _limit(fc, lo, hi)
+            fc = _limit(fc, lo, hi, soft_limiter)
         fluid = state.fluid.reshape((-1,) + (1,) * (f.ndim - 1))
         return state.replace(**{field: jnp.where(fluid, fc, f)}), carry
 
@@ -213,7 +228,7 @@ def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float 
 
 
 def correct_phi(*, limit_radius: float | None, renormalise: bool = True, order: int = 1,
-                shift: str = "shift") -> Stage:
+                soft_limiter: float = 0.0, shift: str = "shift") -> Stage:
     """The paper's interface correction (5.3): ``Phi_i' = Phi_i + dx_i . grad(Phi)_i``
     after every shift; the phase is then ``sign(Phi')`` (``Phi < 0``: phase 1).
 
@@ -224,6 +239,7 @@ def correct_phi(*, limit_radius: float | None, renormalise: bool = True, order: 
     noise in Φ: in the two-phase cavity (nx = 30, t = 8) ``|grad Phi|`` grew to 5e6 and
     the phases scattered (23 % interface outliers, 16 % volume error; limited: 6 %, 2 %).
     In the reversal tests, where shifts are few and Φ stays smooth, the limiter changes
-    nothing (tg-transport nx = 100: identical counts)."""
+    nothing (tg-transport nx = 100: identical counts).  ``soft_limiter``: as in
+    :func:`taylor_correct`."""
     return taylor_correct("phi", renormalise=renormalise, limit_radius=limit_radius,
-                          order=order, shift=shift)
+                          order=order, soft_limiter=soft_limiter, shift=shift)
