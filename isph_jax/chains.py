@@ -85,11 +85,14 @@ def flow_chain(solver: ISPH, *, dt: float, dx: float, kernel: Kernel, domain: Do
     refresh = refresh_neighbors(neighbors=neighbors, kernel=kernel)
     walls = [] if motion is None else [wall_velocity(motion=motion, dt=dt)]
     harmonic = solver.viscosity_mean == "harmonic"
+    full = phi and solver.viscous_stress == "full"  # one phase: mu uniform, the term 0
     v = solver.viscous
-    viscous = (viscous_predict(dt=dt, h=h, gravity=gravity, harmonic=harmonic)
+    viscous = (viscous_predict(dt=dt, h=h, gravity=gravity, harmonic=harmonic,
+                               full_stress=full)
                if isinstance(v, Explicit) else
                implicit_viscous_predict(dt=dt, h=h, gravity=gravity, harmonic=harmonic,
-                                        theta=v.theta, tol=v.tol, maxiter=v.maxiter))
+                                        theta=v.theta, tol=v.tol, maxiter=v.maxiter,
+                                        full_stress=full))
     box = None if boundaries is None else boundaries.box
     confinement = None if box is None else confine(walls=box)
     cg = solver.cg

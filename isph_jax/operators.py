@@ -7,6 +7,8 @@ shape (N,).
 """
 from __future__ import annotations
 
+import dataclasses
+
 import jax.numpy as jnp
 
 from .domain import Domain
@@ -20,6 +22,7 @@ __all__ = [
     "correction_matrix",
     "divergence",
     "viscous_morris",
+    "viscous_transpose",
     "laplacian_cleary",
     "ETA2",
     "laplacian_coefficients",
@@ -137,6 +140,22 @@ def viscous_morris(v, pairs: Pairs, *, volume, rho, mu, h, harmonic: bool = Fals
     coef = volume[pairs.j] * mu_ij * xdw * _inv_r2(pairs, h) / rho[:, None]
     vij = v[:, None, :] - v[pairs.j]
     return jnp.einsum("nk,nkd->nd", coef, vij)
+
+
+def viscous_transpose(v, pairs: Pairs, *, volume, rho, mu, fluid):
+    """The part of the viscous stress that the Morris term (2.7) leaves out where the
+    viscosity varies: ``(1/rho_i) div(mu (grad v)^T)``, which for a solenoidal ``v`` is
+    ``(1/rho_i) sum_a (d_a mu) (d_b v_a)``, with both gradients the renormalised
+    difference form (2.6); ``grad mu`` over fluid neighbours only (a wall's ``mu`` is
+    not a phase's).  Zero where ``mu`` is uniform.  With the Morris term it makes the
+    full stress ``div(mu (grad v + grad v^T))``, whose jump across an interface carries
+    twice the normal viscous stress ``2 mu d_n v_n`` (the Morris term alone gives
+    ``mu d_n v_n``).  v: (N, d); rho, mu: (N,); fluid: (N,) bool.  Returns (N, d)."""
+    corr = correction_matrix(pairs, volume=volume)
+    gv = gradient(v, pairs, volume=volume, correction=corr)  # (N, a, b) = d_b v_a
+    fp = dataclasses.replace(pairs, gw=jnp.where(fluid[pairs.j][..., None], pairs.gw, 0.0))
+    gmu = gradient(mu, fp, volume=volume, correction=correction_matrix(fp, volume=volume))
+    return jnp.einsum("na,nab->nb", gmu, gv) / rho[:, None]
 
 
 def laplacian_coefficients(pairs: Pairs, *, volume, rho, h):

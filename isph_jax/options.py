@@ -236,7 +236,10 @@ class ISPH(Options):
     source of stabilised ISPH (0: the paper's divergence-only PPE);
     ``velocity_correction``: Taylor-correct velocity and pressure after shifting (4.3);
     ``viscosity_mean``: ``mu_ij`` of the Morris term, arithmetic ``mu_i + mu_j`` or
-    harmonic ``4 mu_i mu_j / (mu_i + mu_j)``; ``csf_width``: the half-width of the smoothed
+    harmonic ``4 mu_i mu_j / (mu_i + mu_j)``; ``viscous_stress``: the Morris term alone
+    (``"morris"``, the paper's (2.7)), or with the transpose part of the stress where
+    the phases' viscosities differ (``"full"``,
+    :func:`isph_jax.operators.viscous_transpose`); ``csf_width``: the half-width of the smoothed
     delta of the surface-tension force (:mod:`isph_jax.stages.surface_tension`), in
     units of ``dx``."""
 
@@ -248,6 +251,9 @@ class ISPH(Options):
                            types=(Explicit, Implicit))
     viscosity_mean: str = setting("arithmetic", "mu_ij across pairs",
                                   choices=("arithmetic", "harmonic"), kind=str, static=True)
+    viscous_stress: str = setting("morris", "the viscous term: 'morris' (2.7), div(mu grad u) "
+                                  "/ rho; 'full' adds div(mu grad u^T) / rho (two phases)",
+                                  choices=("morris", "full"), kind=str, static=True)
     pressure_gradient: str = setting("difference", "the pressure gradient of (3.4)",
                                      choices=("difference", "symmetric"), kind=str, static=True)
     density_relaxation: float = setting(0.0, "alpha of the density-invariance PPE source",

@@ -87,3 +87,31 @@ def test_implicit_viscosity_lifts_the_viscous_limit_in_tgv(tgv_re10):
     cn, be = tgv_re10["crank-nicolson"], tgv_re10["implicit"]
     assert cn["vel_l1_error"] < 1.25 * ex["vel_l1_error"], (cn, ex)
     assert be["vel_l1_error"] > 1.3 * cn["vel_l1_error"], (be, cn)
+
+
+def test_the_transpose_stress_is_the_viscosity_jump_times_the_shear_across_it():
+    """``viscous_transpose`` (``ISPH(viscous_stress="full")``) is ``div(mu grad v^T) /
+    rho``: zero for a uniform viscosity; for ``v = (0, sin 2 pi x)`` across the
+    layered-couette interface (mu 0.1 below y = 0.5, 20 above) its x-component is
+    ``(d_y mu) 2 pi cos 2 pi x``, so ``sum_i V_i a_x cos(2 pi x_i)`` over the band
+    ``|y - 0.5| < 0.25`` is ``pi Delta mu``, and its y-component is zero."""
+    from isph_jax.api import build_scene  # float64: tests/conftest.py
+
+    setup, _ = build_scene("layered-couette", nx=20)
+    s = setup.state
+    s = s.replace(pairs=op.pair_geometry(s.x, s.nbrs.idx, domain=setup.domain,
+                                         kernel=setup.kernel))
+    v = jnp.stack([jnp.zeros(s.x.shape[0]), jnp.sin(2 * np.pi * s.x[:, 0])], axis=1)
+    one = jnp.ones_like(s.mu)
+    a = np.asarray(op.viscous_transpose(v, s.pairs, volume=s.volume, rho=one, mu=s.mu,
+                                        fluid=s.fluid))
+    x, fluid = np.asarray(s.x), np.asarray(s.fluid)
+    band = fluid & (np.abs(x[:, 1] - 0.5) < 0.25)
+    got = np.sum(np.asarray(s.volume)[band] * a[band, 0] * np.cos(2 * np.pi * x[band, 0]))
+    # measured -2.4 % at nx = 20 and -0.6 % at nx = 40 (the step of mu spread over the
+    # kernel's support by the renormalised gradient); 5 % is twice the nx = 20 error
+    assert got == pytest.approx(np.pi * (20.0 - 0.1), rel=0.05)
+    assert np.max(np.abs(a[band, 1])) < 1e-10
+    uniform = op.viscous_transpose(v, s.pairs, volume=s.volume, rho=one, mu=3.0 * one,
+                                   fluid=s.fluid)
+    assert float(jnp.max(jnp.abs(uniform))) == 0.0

@@ -36,7 +36,7 @@ OWN = [
 
 
 def case(*, nx=40, t_end=3.0,
-         solver=ISPH(density_relaxation=0.05, viscosity_mean="harmonic",
+         solver=ISPH(density_relaxation=0.05, viscosity_mean="harmonic", viscous_stress="full",
                      interface=TaylorPhi(conservative=True, redistance_every=10)),
          numerics=Numerics(), save_every=None) -> Case:
     """``u_ref = 0.5``, about twice the bubble's largest rise velocity.

@@ -15,7 +15,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from ..linalg import solve_spd
-from ..operators import ETA2, viscous_morris
+from ..operators import ETA2, viscous_morris, viscous_transpose
 from ..state import State
 from .chain import Stage
 
@@ -30,15 +30,23 @@ def body_acceleration(gravity, s: State, dtype):
     return jnp.asarray(gravity, dtype=dtype)
 
 
+def _transpose(s: State):
+    return viscous_transpose(s.v, s.pairs, volume=s.volume, rho=s.rho, mu=s.mu, fluid=s.fluid)
+
+
 def viscous_predict(*, dt: float, h: float, gravity=None, harmonic: bool = False,
-                    name: str = "viscous") -> Stage:
+                    full_stress: bool = False, name: str = "viscous") -> Stage:
     """Explicit ``v* = v^n + dt (visc(v^n) + g)`` (3.2), Morris term on the pairs of
-    ``x*``; ``harmonic`` selects the harmonic viscosity mean.  Fluid only.
+    ``x*``; ``harmonic`` selects the harmonic viscosity mean; ``full_stress`` adds
+    :func:`~isph_jax.operators.viscous_transpose`, the rest of ``div(mu (grad v +
+    grad v^T)) / rho`` where the viscosity varies.  Fluid only.
     ``gravity``: see :func:`body_acceleration`."""
 
     def apply(s: State, carry, links):
         acc = viscous_morris(s.v, s.pairs, volume=s.volume, rho=s.rho, mu=s.mu, h=h,
                              harmonic=harmonic)
+        if full_stress:
+            acc = acc + _transpose(s)
         g = body_acceleration(gravity, s, acc.dtype)
         if g is not None:
             acc = acc + g
@@ -49,7 +57,7 @@ def viscous_predict(*, dt: float, h: float, gravity=None, harmonic: bool = False
 
 def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: bool = False,
                              theta: float = 1.0, tol: float = 1e-8, maxiter: int = 1000,
-                             name: str = "viscous") -> Stage:
+                             full_stress: bool = False, name: str = "viscous") -> Stage:
     """Theta-method viscous step ``(I - theta dt visc) v* = v^n + (1 - theta) dt visc(v^n)
     + dt g`` on fluid particles (``theta`` in (0, 1]: 1 backward Euler, 1/2 Crank–Nicolson).
 
@@ -61,7 +69,9 @@ def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: boo
     (``dt`` above stands for ``theta dt``; the explicit part ``(1 - theta) dt visc(v^n)``
     uses the same weights, wall neighbours included);
     both velocity components are solved together (block-diagonal system), warm-started
-    from ``v^n``; its iteration count is the carry, observed as ``visc_iters``."""
+    from ``v^n``; its iteration count is the carry, observed as ``visc_iters``.
+    ``full_stress``: :func:`~isph_jax.operators.viscous_transpose` of ``v^n`` joins the
+    right-hand side explicitly (``dt`` times it)."""
     if not 0.0 < theta <= 1.0:
         raise ValueError(f"theta must be in (0, 1], got {theta}")
     a = theta * dt  # the implicit share of the step
@@ -80,6 +90,8 @@ def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: boo
         mass = s.rho * s.volume
         g = body_acceleration(gravity, s, s.v.dtype)
         rhs = s.v if g is None else s.v + dt * g
+        if full_stress:
+            rhs = rhs + dt * _transpose(s)
         if theta < 1.0:  # explicit share: (1 - theta) dt sum_j k_ij (v_j - v_i)
             rhs = rhs + (dt - a) * jnp.einsum("nk,nkd->nd", k, s.v[p.j] - s.v[:, None, :])
         wall_v = jnp.where(fluid_j[..., None], 0.0, s.v[p.j])
