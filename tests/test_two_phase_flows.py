@@ -181,7 +181,7 @@ def test_free_slip_wall_mirrors_the_normal_component_only():
 
 def test_rising_bubble_coarse_and_short():
     # nx = 20 to t = 0.5 (24 steps): the bubble rises.  Measured at nx = 20 to t = 3:
-    # rise velocity 0.28 at t = 0.8 against Hysing's 0.2417 at 0.92; here only that it
+    # rise velocity 0.255 at t = 1.0 against Hysing's 0.2417 at 0.92; here only that it
     # accelerates upward at a plausible rate (buoyancy (1 - 100/1000) g = 0.88 at rest,
     # the published curve passes 0.15 near t = 0.25) and the centroid climbs.
     setup, _ = build_scene("rising-bubble", nx=20, t_end=0.5)

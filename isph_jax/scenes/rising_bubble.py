@@ -44,10 +44,13 @@ def case(*, nx=40, t_end=3.0,
     The Φ correction keeps the bubble's volume (``conservative``) and Φ a distance
     (``redistance_every = 10``): the curvature ``k / (1 - Phi k)`` and the surface
     delta's width assume a distance, and the flow stretches an advected Φ to
-    ``|grad Phi|`` of 0.26-2.9 within the delta's band by t = 1 (nx = 40).  Measured at
-    nx = 80 to t = 3 (benchmarks/RESULTS.md, 2026-12-18): with these settings max rise
-    velocity +4.1 %, centroid -0.6 %, circularity 0.85 against 0.90; with the plain
-    correction +6.9 %, +1.5 %, 0.57; without any, the run blew up at t = 2.59."""
+    ``|grad Phi|`` of 0.26-2.9 within the delta's band by t = 1 (nx = 40).  The viscous
+    term is the full stress (``viscous_stress="full"``): with the Morris term alone the
+    normal viscous stress across the viscosity jump is half what it should be, and the
+    bubble deformed too much.  Measured at nx = 80 to t = 3 (benchmarks/RESULTS.md,
+    2026-12-18): max rise velocity +2.3 %, centroid -0.55 %, circularity 0.886 against
+    0.9013 (-1.7 %); with the Morris term alone +4.1 %, -0.6 %, 0.842; without the Φ
+    correction the run blows up (t = 2.86)."""
     dx = 1.0 / nx
     eps = solver.csf_width * dx
 
