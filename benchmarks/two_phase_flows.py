@@ -467,7 +467,11 @@ MAP_KEYS = ("steps_total", "dt", "volume_error_max", "cg_iters_mean", "cg_iters_
 
 def _hysing2(nx, t_end):
     """Hysing et al.'s test case 2 (density 1000 / 1, viscosity 10 / 0.1, sigma = 1.96):
-    the ``rising-bubble`` case with its phases and sigma replaced."""
+    the ``rising-bubble`` case with its phases and sigma replaced, and the Morris viscous
+    term alone: with the full stress (the scene's default) it blew up at every time step
+    of the map (nx = 20: steps 330, 74, 12, 5; nx = 40, 0.5x and 1x: steps 893, 346;
+    benchmarks/RESULTS.md): the explicit transpose term ``(grad u)^T grad mu / rho``
+    gives a light particle (rho = 1) the heavy phase's viscosity jump."""
     import dataclasses
 
     from isph_jax.scenes import rising_bubble
@@ -475,7 +479,8 @@ def _hysing2(nx, t_end):
     c = rising_bubble.case(nx=nx, t_end=t_end)
     return dataclasses.replace(c, phases=[dataclasses.replace(c.phases[0], rho=1000.0, mu=10.0),
                                           dataclasses.replace(c.phases[1], rho=1.0, mu=0.1)],
-                               surface_tension=1.96)
+                               surface_tension=1.96,
+                               solver=dataclasses.replace(c.solver, viscous_stress="morris"))
 
 
 def failure_map(out_dir, quick):
