@@ -233,12 +233,9 @@ def with_smoothing(case, smooth, *, width: float = 0.05):
     for name in smooth:
         field, cls, setting, needs = SMOOTHABLE[name]
         opt = getattr(case.solver, field, None)
-        has = f"solver.{field} = {opt!r}"
-        if cls is TaylorPhi and len(case.phases) != 2:
-            opt, has = None, "one phase (no Phi)"
-        elif cls is TaylorPhi and isinstance(opt, cls) and opt.limit_radius is None:
-            opt = None
-        if not isinstance(opt, cls):
+        one_phase = cls is TaylorPhi and len(case.phases) != 2
+        if one_phase or not isinstance(opt, cls) or getattr(opt, "limit_radius", 1) is None:
+            has = "one phase (no Phi)" if one_phase else f"solver.{field} = {opt!r}"
             raise ParameterError(f"smooth: {name!r} needs {needs}; case {case.name!r} has {has}")
         changes[f"solver.{field}.{setting}"] = float(width)
     return with_settings(case, changes)

@@ -148,9 +148,9 @@ def viscous_transpose(v, pairs: Pairs, *, volume, rho, mu, fluid):
     ``(1/rho_i) sum_a (d_a mu) (d_b v_a)``, with both gradients the renormalised
     difference form (2.6); ``grad mu`` over fluid neighbours only (a wall's ``mu`` is
     not a phase's).  Zero where ``mu`` is uniform.  With the Morris term it makes the
-    full stress ``div(mu (grad v + grad v^T))``, whose jump across an interface carries
-    twice the normal viscous stress ``2 mu d_n v_n`` (the Morris term alone gives
-    ``mu d_n v_n``).  v: (N, d); rho, mu: (N,); fluid: (N,) bool.  Returns (N, d)."""
+    full stress ``div(mu (grad v + grad v^T))``, whose jump across an interface is that
+    of the normal viscous stress ``2 mu d_n v_n`` (the Morris term alone gives half of
+    it).  v: (N, d); rho, mu: (N,); fluid: (N,) bool.  Returns (N, d)."""
     corr = correction_matrix(pairs, volume=volume)
     gv = gradient(v, pairs, volume=volume, correction=corr)  # (N, a, b) = d_b v_a
     fp = dataclasses.replace(pairs, gw=jnp.where(fluid[pairs.j][..., None], pairs.gw, 0.0))
