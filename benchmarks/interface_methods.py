@@ -3,16 +3,19 @@
 
     python benchmarks/interface_methods.py [--only SCENE] [--quick]
     python benchmarks/interface_methods.py --failure [--quick]
-    python benchmarks/interface_methods.py --couette [--nx 40,80] [--quick]
+    python benchmarks/interface_methods.py --couette [--nx 40,80] [--variants A,B] [--quick]
 
-Combinations (24 per scene):
+Combinations (28 per scene):
 * shifting law: ``xu`` (4.1), ``fickian`` (Lind et al. 2012, A = 2);
-* its form within the kernel support of ``Phi = 0``: ``free`` or ``tangential``;
+* its form within the kernel support of ``Phi = 0``: ``free`` or ``tangential``, with
 * Φ: ``none`` (carried, uncorrected), ``taylor`` (5.3), ``conservative`` ((5.3) + the
   volume offset), ``taylor+redist`` and ``conservative+redist`` (re-distancing every
-  10 steps), ``taylor2`` (second-order Taylor).
+  10 steps), ``taylor2`` (second-order Taylor);
+* and the form ``frozen`` (no shift there) with Φ ``none`` and ``taylor`` only (no
+  shift reaches the band where Φ's sign could change: the offset is 0 and the other
+  variants have nothing to follow there).
 
-Scenes and sizes (each row's ``params``; 144 runs, so small ones): ``tg-transport``
+Scenes and sizes (each row's ``params``; 168 runs, so small ones): ``tg-transport``
 nx = 50 (its 400 steps to the reversal at t = 0.5); ``single-vortex`` nx = 40, 400
 steps of 0.0025 (reversal at t = 1); ``zalesak`` nx = 40, 1000 steps of 0.001 (one
 revolution); ``two-phase-cavity`` nx = 24 to t = 8; ``rayleigh-taylor`` nx = 24 to
@@ -34,13 +37,15 @@ scene and combination).
 redrawn for the best combinations: misclassified particles against the reversal time
 (``steps x dt``, dt = 0.00125, T = 0.25 ... 2) on ``tg-transport`` at nx = 50 and 100,
 for Xu alone (the colour carried), the paper's Xu + (5.3), Xu + (5.3) + the volume
-offset, and the tangential Xu shift + (5.3); each with its volume error.  The goal
+offset, the tangential and the frozen Xu shift + (5.3); each with its volume error (a
+row that lacks a combination gets it run).  The goal
 (issue 17): at every T up to 2 the best one cuts Xu alone's count 5x or more with a
 volume error of at most 1 %.  Writes ``interface_failure.json/.png``.
 
 ``--couette``: ``layered-couette`` (the flat interface at y = 0.5 that must not move)
 at viscosity ratio 10 and 200 to t = 20 at each ``--nx``, for every Φ variant with the
-free Xu shift and for the tangential shift with (5.3) and with the offset: the zero
+free Xu shift, for the tangential shift with (5.3) and with the offset, and for the
+frozen shift with (5.3): the zero
 level's offset from y = 0.5 (final and largest, in dx; goal 0.1 dx), the particles that
 changed phase (goal 0), the velocity profile's L2 error (goal: that of the run without
 correction).  Writes ``interface_couette.json``.
@@ -97,6 +102,12 @@ PHI = {
 }
 LAWS = ("xu", "fickian")
 FORMS = ("free", "tangential")
+# The frozen form (no shift within the kernel support of Phi = 0) with Φ uncorrected and
+# with (5.3) only: no shift reaches the band where Φ's sign could change, so the volume
+# keeps without the offset (the offset is 0), and a re-distancing or second-order step
+# has no shift to follow there.
+COMBOS = (list(itertools.product(LAWS, FORMS, PHI))
+          + list(itertools.product(LAWS, ("frozen",), ("none", "taylor"))))
 KEYS = ("misclassified", "misclassified_deep", "volume_error_max", "volume_error_final",
         "E_V_final", "interface_outliers", "heavy_front_t3", "light_front_t3",
         "rise_velocity_max", "rise_velocity_max_t", "centroid_y_end", "circularity_min",
@@ -118,6 +129,8 @@ def one(scene, params, law, form, phi):
     kw = dict(params, shifting=law, shift_interface=form, **PHI[phi])
     row = {"scene": scene, "params": params, "shifting": law, "shift_interface": form, "phi": phi}
     setup, _ = build_scene(scene, **kw)
+    if hasattr(setup.case.solver, "viscous_stress") and setup.case.phases[1:]:
+        row["viscous_stress"] = setup.case.solver.viscous_stress  # the scene's own choice
     t0 = time.perf_counter()
     try:
         state, m = run_scene(setup, figures=False)
@@ -168,7 +181,8 @@ BEST = {"xu": dict(shifting="xu", phi_correction=False),
         "xu+taylor": dict(shifting="xu", phi_correction=True),
         "xu+conservative": dict(shifting="xu", phi_correction=True, phi_conservative=True),
         "xu/tangential+taylor": dict(shifting="xu", shift_interface="tangential",
-                                     phi_correction=True)}
+                                     phi_correction=True),
+        "xu/frozen+taylor": dict(shifting="xu", shift_interface="frozen", phi_correction=True)}
 
 
 def failure_outputs(rows, out_dir, *, dt, command):
@@ -179,8 +193,9 @@ def failure_outputs(rows, out_dir, *, dt, command):
     for ax, nx in zip(axes[0], nxs):
         r = [x for x in rows if x["nx"] == nx]
         T = [x["t_reverse"] for x in r]
-        for (name, style) in zip(BEST, ("r-s", "b-^", "g-o", "m-D")):
-            ax.plot(T, [max(x[name], 0.5) for x in r], style, label=name)
+        for (name, style) in zip(BEST, ("r-s", "b-^", "g-o", "m-D", "k-v")):
+            ax.plot(T, [max(x[name], 0.5) if name in x else np.nan for x in r], style,
+                    label=name)
         ax.set_yscale("log")
         ax.set_xlabel("reversal time  steps x dt")
         ax.set_ylabel("misclassified particles (0 drawn at 0.5)")
@@ -198,29 +213,25 @@ def failure(out_dir, quick):
     times = (0.25, 0.5) if quick else (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)
     path = os.path.join(out_dir, "interface_failure.json")
     rows = json.load(open(path))["rows"] if os.path.exists(path) and not quick else []
-    done = {(r["nx"], r["t_reverse"]) for r in rows if r.get("dt") == dt}
-    for row in rows:  # rows from before the count was recorded: the xu run gives it
-        if "xu_exact_count_change" not in row and row.get("dt") == dt:
-            _, m = run_scene("tg-transport", nx=row["nx"], dt=dt, steps=row["steps"],
-                             figures=False, **BEST["xu"])
-            row["xu_exact_count_change"] = m["exact_count_change"]
-            row["xu_rerun_misclassified"] = m["misclassified"]
-            print("failure count", row["nx"], row["t_reverse"], m["exact_count_change"],
-                  m["misclassified"], row["xu"], flush=True)
     for nx in nxs:
         for T in times:
-            if (nx, T) in done:  # a stopped study goes on where it stopped
-                continue
             steps = int(round(T / dt))
-            row = {"nx": nx, "t_reverse": T, "steps": steps, "dt": dt}
-            for name, kw in BEST.items():
-                _, m = run_scene("tg-transport", nx=nx, dt=dt, steps=steps, figures=False, **kw)
+            row = next((r for r in rows if (r["nx"], r["t_reverse"], r.get("dt")) == (nx, T, dt)),
+                       None)
+            if row is None:
+                row = {"nx": nx, "t_reverse": T, "steps": steps, "dt": dt}
+                rows.append(row)
+            missing = [name for name in BEST if name not in row]
+            if not missing:  # a stopped study goes on where it stopped
+                continue
+            for name in missing:
+                _, m = run_scene("tg-transport", nx=nx, dt=dt, steps=steps, figures=False,
+                                 **BEST[name])
                 row[name] = m["misclassified"]
                 row[f"{name}_deep"] = m["misclassified_deep"]
                 row[f"{name}_exact_count_change"] = m["exact_count_change"]
                 row[f"{name}_volume_error_max"] = m["volume_error_max"]
                 row[f"{name}_wall_s"] = m["wall_s"]
-            rows.append(row)
             rows.sort(key=lambda r: (r["nx"], r["t_reverse"]))
             print("failure", row, flush=True)
             # written after every row: a stopped study keeps what it measured
@@ -231,33 +242,46 @@ def failure(out_dir, quick):
 
 COUETTE = {**{f"xu/free {k}": dict(PHI[k], shifting="xu") for k in PHI},
            "xu/tangential taylor": dict(PHI["taylor"], shift_interface="tangential"),
-           "xu/tangential conservative": dict(PHI["conservative"], shift_interface="tangential")}
+           "xu/tangential conservative": dict(PHI["conservative"], shift_interface="tangential"),
+           "xu/frozen taylor": dict(PHI["taylor"], shift_interface="frozen")}
 COUETTE_KEYS = ("interface_offset_dx", "interface_offset_max_dx", "changed_phase",
                 "profile_l2_error", "profile_max_error", "mean_height_drift", "wall_s")
 
 
-def couette(out_dir, quick, nxs):
+def couette(out_dir, quick, nxs, variants=None):
     t_end = 1.0 if quick else 20.0
     nxs = (16,) if quick else nxs
     path = os.path.join(out_dir, "interface_couette.json")
-    rows = json.load(open(path))["rows"] if os.path.exists(path) and not quick else []
-    done = {(r["viscosity_ratio"], r["nx"], r["variant"]) for r in rows}
+
+    def stored():
+        return json.load(open(path))["rows"] if os.path.exists(path) and not quick else []
+
+    key = lambda r: (r["viscosity_ratio"], r["nx"], r["variant"])  # noqa: E731
+    done = {key(r) for r in stored()}
+    mine = []
+
+    def merged():  # re-read before writing: studies of other variants may run beside this one
+        ours = {key(r) for r in mine}
+        order = list(COUETTE)
+        return sorted([r for r in stored() if key(r) not in ours] + mine,
+                      key=lambda r: (r["nx"], r["viscosity_ratio"], order.index(r["variant"])))
+
     for nx in nxs:
         for ratio in (10.0, 200.0):
             for name, kw in COUETTE.items():
-                if (ratio, nx, name) in done:
+                if (ratio, nx, name) in done or name not in (variants or COUETTE):
                     continue
                 _, m = run_scene("layered-couette", nx=nx, viscosity_ratio=ratio, t_end=t_end,
                                  figures=False, **kw)
                 row = {"viscosity_ratio": ratio, "nx": nx, "variant": name,
                        **{k: m[k] for k in COUETTE_KEYS}}
-                rows.append(row)
+                mine.append(row)
                 print("couette", row, flush=True)
                 write_json("interface_couette.json",
-                           {"rows": rows, "t_end": t_end, "variants": COUETTE,
+                           {"rows": merged(), "t_end": t_end, "variants": COUETTE,
                             "command": "python benchmarks/interface_methods.py --couette"
                             + (" --quick" if quick else "")}, out_dir)
-    return rows
+    return merged()
 
 
 def main(argv=None):
@@ -267,13 +291,19 @@ def main(argv=None):
     ap.add_argument("--failure", action="store_true", help="the failure chart instead")
     ap.add_argument("--couette", action="store_true", help="the layered-couette study instead")
     ap.add_argument("--nx", default="40", help="--couette: resolutions, comma-separated")
+    ap.add_argument("--variants", help="--couette: only these variants, comma-separated"
+                    f" (of {', '.join(COUETTE)})")
     ap.add_argument("--out", default=RESULTS)
     a = ap.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
     if a.failure:
         return failure(a.out, a.quick)
     if a.couette:
-        return couette(a.out, a.quick, tuple(int(n) for n in a.nx.split(",")))
+        variants = a.variants.split(",") if a.variants else None
+        unknown = set(variants or ()) - set(COUETTE)
+        if unknown:
+            ap.error(f"--variants: unknown {sorted(unknown)}; allowed: {', '.join(COUETTE)}")
+        return couette(a.out, a.quick, tuple(int(n) for n in a.nx.split(",")), variants)
     sizes = QUICK if a.quick else SCENES
     path = os.path.join(a.out, "interface_methods.json")
     rows = json.load(open(path))["rows"] if os.path.exists(path) else []
@@ -284,7 +314,7 @@ def main(argv=None):
     for scene, params in sizes.items():
         if a.only not in (None, scene):
             continue
-        for law, form, phi in itertools.product(LAWS, FORMS, PHI):
+        for law, form, phi in COMBOS:
             probe = {"scene": scene, "params": params, "shifting": law, "shift_interface": form,
                      "phi": phi}
             if key(probe) in done:

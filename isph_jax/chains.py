@@ -33,8 +33,9 @@ def shifting_stages(shifting: Xu | Fickian | None, *, interface, phi: bool, dt: 
                     boundaries: Boundaries | None, n: int, confinement: Stage | None = None,
                     carried=(), materials: Stage | None = None):
     """The links after the particles moved: ``refresh`` (the chain's neighbour stage),
-    the shift (Xu (4.1) or Fickian, constrained at walls, tangential near ``Phi = 0``
-    if its ``near_interface`` says so and the case has Φ, ``phi``, corrected or not),
+    the shift (Xu (4.1) or Fickian, constrained at walls, tangential or frozen near
+    ``Phi = 0`` if its ``near_interface`` says so and the case has Φ, ``phi``, corrected
+    or not),
     ``confinement``, the Taylor
     corrections (4.3) of the ``carried`` fields, then, if ``interface`` is a
     :class:`~isph_jax.options.TaylorPhi`: the Φ correction (5.3) of its order, the
@@ -44,13 +45,15 @@ def shifting_stages(shifting: Xu | Fickian | None, *, interface, phi: bool, dt: 
     if shifting is None:
         return []
     constrain = None if boundaries is None else boundaries.constrain_shift
-    band = kernel.support if phi and shifting.near_interface == "tangential" else None
+    form = shifting.near_interface if phi else "free"
+    band = None if form == "free" else kernel.support
     if isinstance(shifting, Fickian):
         law = lambda s: fickian_displacement(s, a=shifting.a, h=kernel.h, dt=dt)  # noqa: E731
-        shift = shift_particles(displacement=law, domain=domain, constrain=constrain, band=band)
+        shift = shift_particles(displacement=law, domain=domain, constrain=constrain, band=band,
+                                form=form)
     else:
         shift = shift_xu(c=shifting.c, dt=dt, domain=domain, constrain=constrain,
-                         classes=sweep_classes(n, shifting.classes), band=band,
+                         classes=sweep_classes(n, shifting.classes), band=band, form=form,
                          soft_v_max=shifting.soft_v_max)
     stages = [refresh, shift, confinement]
     stages += [taylor_correct(field) for field in carried]

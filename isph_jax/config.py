@@ -62,8 +62,8 @@ _SHIFT = [
          "class sees the classes before it shifted, a k-colour Gauss-Seidel sweep that "
          "breaks a lattice's symmetry)"),
     Flag("shift_interface", "shifting.near_interface",
-         "the shift within the kernel support of Phi = 0: free, or tangential (its "
-         "component along grad Phi removed)"),
+         "the shift within the kernel support of Phi = 0: free, tangential (its "
+         "component along grad Phi removed), or frozen (no shift there)"),
 ]
 _PHI = Flag("phi_correction", "interface", "Taylor correction of Phi after each shift (5.3)",
             choices={"true": _keep(TaylorPhi), "false": lambda old: None},

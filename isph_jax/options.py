@@ -107,9 +107,9 @@ def options(cls):
 
 def _near_interface():
     """The shifting laws' ``near_interface`` setting."""
-    return setting("free", "the shift within the kernel support of Phi = 0: 'free', or "
-                   "'tangential' (its component along grad Phi removed)",
-                   choices=("free", "tangential"), kind=str, static=True)
+    return setting("free", "the shift within the kernel support of Phi = 0: 'free', "
+                   "'tangential' (its component along grad Phi removed), or 'frozen' (none)",
+                   choices=("free", "tangential", "frozen"), kind=str, static=True)
 
 
 @options

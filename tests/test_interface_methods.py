@@ -13,7 +13,8 @@ from isph_jax import build_scene, run_scene
 from isph_jax.operators import correction_matrix, gradient, pair_geometry
 from isph_jax.stages import taylor_correct
 from isph_jax.stages.phi_correction import conserve_volume, phase_volume, redistance
-from isph_jax.stages.shifting import fickian_displacement, interface_normal, tangential
+from isph_jax.stages.shifting import (fickian_displacement, frozen, interface_normal,
+                                     near_interface, tangential)
 
 DX = 1.0 / 20
 
@@ -104,6 +105,33 @@ def test_tangential_shift_has_no_component_along_grad_phi(droplet):
     t = np.stack([-n[:, 1], n[:, 0]], axis=1)
     np.testing.assert_allclose(np.sum(out * t, 1)[near], np.sum(np.asarray(dxs) * t, 1)[near],
                                atol=1e-12)
+
+
+def test_frozen_shift_is_zero_near_the_interface_and_free_elsewhere(droplet):
+    _, s = droplet
+    rng = np.random.default_rng(1)
+    dxs = jnp.asarray(rng.normal(scale=0.05 * DX, size=np.asarray(s.x).shape))
+    out = np.asarray(frozen(dxs, s, band=3 * DX))
+    near = np.abs(np.asarray(s.phi)) < 3 * DX
+    assert near.sum() > 50 and (~near).sum() > 50
+    assert np.all(out[near] == 0.0)
+    np.testing.assert_array_equal(out[~near], np.asarray(dxs)[~near])
+    np.testing.assert_array_equal(np.asarray(near_interface(dxs, s, band=3 * DX, form="frozen")),
+                                  out)
+    np.testing.assert_array_equal(np.asarray(near_interface(dxs, s, band=None, form="frozen")),
+                                  np.asarray(dxs))
+
+
+def test_frozen_shift_keeps_the_phases_of_a_transport_run():
+    # tg-transport nx = 16, 40 steps: no particle near Phi = 0 is shifted, so none is
+    # pushed across it and the count volume cannot change (exactly 0); the free shift
+    # with (5.3) changes it by one particle (measured 3.2 %; both misclassify 0 here).
+    _, m = run_scene("tg-transport", nx=16, steps=40, dt=0.005, figures=False,
+                     shift_interface="frozen")
+    assert m["volume_error_max"] == 0.0
+    _, free = run_scene("tg-transport", nx=16, steps=40, dt=0.005, figures=False)
+    assert free["volume_error_max"] > 0.0
+    assert m["misclassified"] <= free["misclassified"]
 
 
 def test_fickian_shift_leaves_a_lattice_and_spreads_a_clump(droplet):

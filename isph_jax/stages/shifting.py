@@ -97,20 +97,40 @@ def _drop_normal(d, n, near):
     return jnp.where(near[:, None], d - jnp.sum(d * n, axis=1, keepdims=True) * n, d)
 
 
+def frozen(dxs, state: State, *, band: float):
+    """No shift for the particles within ``band`` of the interface (``|Phi_i| < band``):
+    they move with the flow alone, so their Φ needs no correction (5.3) and no shift
+    can carry them across ``Phi = 0``; in a prescribed flow they follow its exact
+    trajectories.  The price: nothing regularises the particle distribution there."""
+    return jnp.where((jnp.abs(state.phi) < band)[:, None], 0.0, dxs)
+
+
+def near_interface(dxs, state: State, *, band: float | None, form: str, normal=None):
+    """The shift's interface-aware form (``Xu.near_interface``): ``dxs`` unchanged for
+    ``band = None`` or ``form = "free"``, else :func:`tangential` or :func:`frozen`
+    within ``band`` of ``Phi = 0``.  (M, d) rows of ``state``'s particles."""
+    if band is None or form == "free":
+        return dxs
+    if form == "frozen":
+        return frozen(dxs, state, band=band)
+    if form == "tangential":
+        return tangential(dxs, state, band=band, normal=normal)
+    raise ValueError(f"near_interface: one of 'free', 'tangential', 'frozen', got {form!r}")
+
+
 def shift_particles(*, displacement: Callable, domain: Domain,
                     constrain: Callable | None = None, band: float | None = None,
-                    name: str = "shift") -> Stage:
+                    form: str = "tangential", name: str = "shift") -> Stage:
     """Shift fluid particles by ``displacement(state) -> (N, d)`` (:func:`xu_displacement`
     or :func:`fickian_displacement` with their constants bound); the carry is the
     displacement of this step, which the Taylor corrections read.  ``constrain`` as in
-    :func:`shift_xu`; ``band``: if set, the shift is :func:`tangential` within ``band``
-    of ``Phi = 0`` (two-phase cases)."""
+    :func:`shift_xu`; ``band``: if set, the shift takes the interface-aware ``form``
+    (``"tangential"`` or ``"frozen"``, :func:`near_interface`) within ``band`` of
+    ``Phi = 0`` (two-phase cases)."""
     init = lambda s: jnp.zeros_like(s.x)  # noqa: E731
 
     def apply(state: State, carry, links):
-        dxs = displacement(state)
-        if band is not None:
-            dxs = tangential(dxs, state, band=band)
+        dxs = near_interface(displacement(state), state, band=band, form=form)
         if constrain is not None:
             dxs = constrain(state.x, dxs)
         return state.replace(x=domain.shift(state.x, dxs)), dxs
@@ -120,15 +140,16 @@ def shift_particles(*, displacement: Callable, domain: Domain,
 
 def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None = None,
              classes: np.ndarray | None = None, band: float | None = None,
-             soft_v_max: float = 0.0, name: str = "shift") -> Stage:
+             form: str = "tangential", soft_v_max: float = 0.0, name: str = "shift") -> Stage:
     """Shift fluid particles by the Xu displacement; the carry is the displacement
     (N, d) of this step, which the Taylor corrections read.
 
     Needs ``state.pairs`` of the current positions (a ``refresh_neighbors`` stage before
     it).  ``constrain(x, dxs) -> dxs`` removes the wall-normal component of the shift of
     particles near a wall (:meth:`isph_jax.walls.Boundaries.constrain_shift`), so the
-    shift never pushes fluid through a wall.  ``band``: the shift is
-    :func:`tangential` within ``band`` of ``Phi = 0`` (None: free).  ``soft_v_max > 0``:
+    shift never pushes fluid through a wall.  ``band``: the shift takes the
+    interface-aware ``form`` (:func:`near_interface`: ``"tangential"`` or ``"frozen"``)
+    within ``band`` of ``Phi = 0`` (None: free).  ``soft_v_max > 0``:
     ``V_max`` takes the derivative of a soft maximum of that relative width (values
     unchanged; :func:`_v_max`).
 
@@ -146,7 +167,8 @@ def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None 
     if classes is None:
         return shift_particles(displacement=lambda s: xu_displacement(s, c=c, dt=dt,
                                                                       soft_v_max=soft_v_max),
-                               domain=domain, constrain=constrain, band=band, name=name)
+                               domain=domain, constrain=constrain, band=band, form=form,
+                               name=name)
     init = lambda s: jnp.zeros_like(s.x)  # noqa: E731
     classes = np.asarray(classes)
     rows = [np.flatnonzero(classes == k) for k in range(int(classes.max()) + 1)]
@@ -156,7 +178,7 @@ def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None 
         p = state.pairs
         scale = c * _v_max(state, soft_v_max) * dt
         x, dxs = state.x, jnp.zeros_like(state.x)
-        normal = None if band is None else interface_normal(state)
+        normal = interface_normal(state) if band is not None and form == "tangential" else None
         for k, r in enumerate(rows):
             if k == 0:  # nothing has moved yet: the cached pair geometry
                 xij, dist = p.xij[r], p.r[r]
@@ -165,7 +187,9 @@ def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None 
                 dist = jnp.where(p.mask[r], jnp.sqrt(jnp.sum(xij**2, axis=-1)), 1.0)
             d = jnp.where(state.fluid[r][:, None], scale * _xu_sum(xij, dist, p.mask[r]), 0.0)
             if band is not None:
-                d = _drop_normal(d, normal[r], jnp.abs(state.phi[r]) < band)
+                near = jnp.abs(state.phi[r]) < band
+                d = (jnp.where(near[:, None], 0.0, d) if form == "frozen"
+                     else _drop_normal(d, normal[r], near))
             if constrain is not None:
                 d = constrain(x[r], d)
             x = x.at[r].set(domain.shift(x[r], d))
