@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from common import RESULTS, write_json  # noqa: E402
+from common import RESULTS, provenance, write_json  # noqa: E402
 
 import matplotlib  # noqa: E402
 
@@ -119,6 +119,15 @@ LATTICE_STARTS = (  # (nx, scene overrides): candidate defaults for a lattice st
     *[(100, kw) for kw in ({}, *[{"perturb": 1e-6, "seed": k} for k in range(4)],
                            *[{"perturb": 1e-9, "seed": k} for k in range(2)],
                            {"shifting": "fickian"})],
+    # the Taylor correction of v and p after the shift (4.3), and with half the step
+    *[(nx, {"velocity_correction": True, **kw}) for nx, kw in (
+        (50, {}), (50, {"perturb": 1e-6, "seed": 0}), (50, {"perturb": 1e-6, "seed": 1}),
+        (100, {"perturb": 1e-6, "seed": 0}))],
+    *[(nx, {"velocity_correction": True, "cfl": 0.5, **kw}) for nx, kw in (
+        (25, {}), (25, {"perturb": 1e-6, "seed": 0}), (50, {}),
+        *[(50, {"perturb": 1e-6, "seed": k}) for k in range(4)],
+        (100, {}), *[(100, {"perturb": 1e-6, "seed": k}) for k in range(2)])],
+    *[(nx, {"cfl": 0.5, "perturb": 1e-6, "seed": 0}) for nx in (50, 100)],
 )
 
 
@@ -126,14 +135,28 @@ def lattice_start(out_dir, quick):
     """tgv Re = 100 to t = 1: which start or shift could be the default (issue 17 item 5:
     nx = 50 needs L1 <= 1.5 % and u_max <= 1 %; nx = 100 must stay at or under 0.41 % /
     0.11 %).  One run per row: the exact lattice, lattices displaced by 1e-6, 1e-9 and
-    1e-12 dx (several seeds), a sweep in 4 classes, the Fickian shift."""
-    rows = []
+    1e-12 dx (several seeds), a sweep in 4 classes, the Fickian shift, the Taylor
+    correction of v and p (4.3) with the stable step and with half of it.  A row already
+    in the JSON is not run again."""
+    path = os.path.join(out_dir, "lattice_start.json")
+    rows = json.load(open(path))["rows"] if os.path.exists(path) and not quick else []
+    metrics = ("vel_l1_error", "umax_rel_error", "umax_rms_error", "wall_s", "measured")
+    key = lambda r: json.dumps({k: v for k, v in r.items() if k not in metrics},  # noqa: E731
+                               sort_keys=True)
+    done = {key(r) for r in rows}
     for nx, kw in (((16, {}), (16, {"perturb": 1e-6})) if quick else LATTICE_STARTS):
+        if key({"nx": nx, **kw}) in done:
+            continue
         _, m = run_scene("tgv", nx=nx, t_end=0.25 if quick else 1.0, figures=False, **kw)
-        rows.append({"nx": nx, **kw, **{k: m[k] for k in ("vel_l1_error", "umax_rel_error",
-                                                          "umax_rms_error", "wall_s")}})
+        rows.append({"nx": nx, **kw, **{k: m[k] for k in metrics[:-1]},
+                     "measured": provenance()["date"]})
         print("lattice-start", rows[-1], flush=True)
-    write_json("lattice_start.json", {"re": 100.0, "t_end": 1.0, "rows": rows}, out_dir)
+        write_json("lattice_start.json", {"re": 100.0, "t_end": 1.0, "rows": rows,
+                                          "source": "run_scene('tgv', nx=..., figures=False, "
+                                          "**row), the calls of this function; a row without "
+                                          "'measured' is of 2026-12-17.  Wall times share "
+                                          "the machine with other benchmarks: not comparable"},
+                   out_dir)
 
 
 SWEEP_VARIANTS = (  # (label, scene overrides)

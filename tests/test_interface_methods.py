@@ -190,16 +190,18 @@ def test_tangential_shift_keeps_a_flat_interface_in_place():
     # layered-couette, ratio 200, nx = 16, t = 1 (the benchmark's quick size): with the
     # free shift the correction books every normal shift as permanent and the zero level
     # moves (measured +0.0114 dx, growing linearly: 0.68 dx by t = 20 at nx = 40); the
-    # tangential shift leaves it at -0.0005 dx (0.0003 dx at t = 20).  Bounds: the drift
-    # is real (> 0.005 dx) and the tangential one at least 5x smaller.
+    # tangential shift leaves it at -0.0005 dx (0.0003 dx at t = 20), the frozen one at
+    # -0.0005 dx too.  Bounds: the drift is real (> 0.005 dx) and the interface-aware
+    # ones at least 5x smaller.
     offsets = {}
-    for form in ("free", "tangential"):
+    for form in ("free", "tangential", "frozen"):
         _, m = run_scene("layered-couette", nx=16, viscosity_ratio=200.0, t_end=1.0,
                          figures=False, shift_interface=form)
         offsets[form] = m["interface_offset_dx"]
         assert m["changed_phase"] == 0
     assert abs(offsets["free"]) > 0.005
     assert abs(offsets["tangential"]) < 0.2 * abs(offsets["free"])
+    assert abs(offsets["frozen"]) < 0.2 * abs(offsets["free"])
 
 
 def test_a_count_keeping_correction_misses_at_least_the_exact_count_change():
