@@ -263,8 +263,9 @@ def couette(out_dir, quick, nxs, variants=None):
     def merged():  # re-read before writing: studies of other variants may run beside this one
         ours = {key(r) for r in mine}
         order = list(COUETTE)
+        rank = lambda v: order.index(v) if v in order else len(order)  # noqa: E731
         return sorted([r for r in stored() if key(r) not in ours] + mine,
-                      key=lambda r: (r["nx"], r["viscosity_ratio"], order.index(r["variant"])))
+                      key=lambda r: (r["nx"], r["viscosity_ratio"], rank(r["variant"])))
 
     for nx in nxs:
         for ratio in (10.0, 200.0):

@@ -122,7 +122,7 @@ LATTICE_STARTS = (  # (nx, scene overrides): candidate defaults for a lattice st
     # the Taylor correction of v and p after the shift (4.3), and with half the step
     *[(nx, {"velocity_correction": True, **kw}) for nx, kw in (
         (50, {}), (50, {"perturb": 1e-6, "seed": 0}), (50, {"perturb": 1e-6, "seed": 1}),
-        (100, {"perturb": 1e-6, "seed": 0}))],
+        *[(100, {"perturb": 1e-6, "seed": k}) for k in range(3)])],
     *[(nx, {"velocity_correction": True, "cfl": 0.5, **kw}) for nx, kw in (
         (25, {}), (25, {"perturb": 1e-6, "seed": 0}), (50, {}),
         *[(50, {"perturb": 1e-6, "seed": k}) for k in range(4)],
