@@ -53,7 +53,6 @@ correction).  Writes ``interface_couette.json``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import itertools
 import json
 import os
@@ -68,10 +67,9 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-import jax.numpy as jnp  # noqa: E402
-
 from isph_jax import SimulationError, build_scene, run_scene  # noqa: E402
-from isph_jax.operators import correction_matrix, gradient, pair_geometry  # noqa: E402
+from isph_jax.operators import (correction_matrix, fluid_pairs, gradient,  # noqa: E402
+                                pair_geometry)
 
 SCENES = {
     "tg-transport": dict(nx=50),
@@ -118,7 +116,7 @@ def grad_phi_drift(setup, state):
     """(mean, max) of ``| |grad Phi| - 1 |`` over fluid particles with ``|Phi| < 2 dx``,
     with the renormalised gradient (2.6) over fluid neighbours at the final positions."""
     p = pair_geometry(state.x, state.nbrs.idx, domain=setup.domain, kernel=setup.kernel)
-    p = dataclasses.replace(p, gw=jnp.where(state.fluid[p.j][..., None], p.gw, 0.0))
+    p = fluid_pairs(p, state.fluid)
     g = gradient(state.phi, p, volume=state.volume, correction=correction_matrix(p, volume=state.volume))
     e = np.abs(np.linalg.norm(np.asarray(g), axis=1) - 1.0)
     near = np.asarray(state.fluid) & (np.abs(np.asarray(state.phi)) < 2 * setup.dx)

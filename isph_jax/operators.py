@@ -20,6 +20,7 @@ __all__ = [
     "interpolate",
     "gradient",
     "correction_matrix",
+    "fluid_pairs",
     "divergence",
     "viscous_morris",
     "viscous_transpose",
@@ -72,6 +73,14 @@ def correction_matrix(pairs: Pairs, *, volume):
     """
     vj = volume[pairs.j]
     return -jnp.einsum("nk,nka,nkb->nab", vj, pairs.gw, pairs.xij)
+
+
+def fluid_pairs(pairs: Pairs, fluid) -> Pairs:
+    """``pairs`` with the kernel gradients of wall neighbours set to 0, so that the sums
+    (2.6) run over fluid neighbours only (a wall's carried Φ or μ is boundary data, not
+    a phase's; the renormalisation makes up for the truncated support).  fluid: (N,)
+    bool."""
+    return dataclasses.replace(pairs, gw=jnp.where(fluid[pairs.j][..., None], pairs.gw, 0.0))
 
 
 def gradient(f, pairs: Pairs, *, volume, correction=None):
@@ -153,7 +162,7 @@ def viscous_transpose(v, pairs: Pairs, *, volume, rho, mu, fluid):
     it).  v: (N, d); rho, mu: (N,); fluid: (N,) bool.  Returns (N, d)."""
     corr = correction_matrix(pairs, volume=volume)
     gv = gradient(v, pairs, volume=volume, correction=corr)  # (N, a, b) = d_b v_a
-    fp = dataclasses.replace(pairs, gw=jnp.where(fluid[pairs.j][..., None], pairs.gw, 0.0))
+    fp = fluid_pairs(pairs, fluid)
     gmu = gradient(mu, fp, volume=volume, correction=correction_matrix(fp, volume=volume))
     return jnp.einsum("na,nab->nb", gmu, gv) / rho[:, None]
 

@@ -1,7 +1,6 @@
 """The interface methods beyond the paper's correction (issue 17), at reduced size: the
 volume-conserving offset, re-distancing, the second-order Taylor step, Fickian and
 tangential shifting, and the flags that switch them on."""
-import dataclasses
 import math
 
 import jax
@@ -10,7 +9,7 @@ import numpy as np
 import pytest
 
 from isph_jax import build_scene, run_scene
-from isph_jax.operators import correction_matrix, gradient, pair_geometry
+from isph_jax.operators import correction_matrix, fluid_pairs, gradient, pair_geometry
 from isph_jax.stages import taylor_correct
 from isph_jax.stages.phi_correction import conserve_volume, phase_volume, redistance
 from isph_jax.stages.shifting import (fickian_displacement, frozen, interface_normal,
@@ -32,7 +31,7 @@ def droplet():
 def _grad_norm_error(s, phi, band):
     """Mean and max of ``| |grad Phi| - 1 |`` over fluid particles within ``band`` of
     the interface (the exact distance ``r - 0.25``)."""
-    p = dataclasses.replace(s.pairs, gw=jnp.where(s.fluid[s.pairs.j][..., None], s.pairs.gw, 0.0))
+    p = fluid_pairs(s.pairs, s.fluid)
     grad = gradient(jnp.asarray(phi), p, volume=s.volume,
                     correction=correction_matrix(p, volume=s.volume))
     x = np.asarray(s.x)

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 
 from ..domain import Domain
 from ..kernels import Kernel
-from ..operators import correction_matrix, gradient
+from ..operators import correction_matrix, fluid_pairs, gradient
 from ..state import State
 from .chain import Stage
 
@@ -114,8 +114,7 @@ def interface_points(s: State, xij, gw, *, reach: float):
     the offset ``x_j - q_j`` (so a periodic wrap needs no care), with the unit normal
     ``g_j / |g_j|`` of the renormalised gradient (2.6) over fluid neighbours at the
     geometry ``xij``, ``gw``."""
-    pairs = dataclasses.replace(s.pairs, xij=xij, gw=gw)
-    pairs = dataclasses.replace(pairs, gw=jnp.where(s.fluid[pairs.j][..., None], pairs.gw, 0.0))
+    pairs = fluid_pairs(dataclasses.replace(s.pairs, xij=xij, gw=gw), s.fluid)
     g = gradient(s.phi, pairs, volume=s.volume, correction=correction_matrix(pairs, volume=s.volume))
     g2 = jnp.sum(g * g, axis=1)
     phik = s.phi[pairs.j]

@@ -2,7 +2,6 @@
 that follow it: (4.3) for carried fields and the paper's own (5.3) for Φ (§5)."""
 from __future__ import annotations
 
-import dataclasses
 
 import jax.numpy as jnp
 import numpy as np
@@ -10,7 +9,7 @@ import numpy as np
 from typing import Callable
 
 from ..domain import Domain
-from ..operators import correction_matrix, gradient
+from ..operators import correction_matrix, fluid_pairs, gradient
 from ..state import State
 from ..surrogate import clip_with_soft_derivative, max_with_soft_derivative
 from .chain import Stage
@@ -76,7 +75,7 @@ def interface_normal(state: State):
     """(N, d): ``grad Phi / |grad Phi|`` at the current pairs, with the renormalised
     gradient (2.6) over fluid neighbours only (as :func:`taylor_correct` takes it)."""
     p = state.pairs
-    p = dataclasses.replace(p, gw=jnp.where(state.fluid[p.j][..., None], p.gw, 0.0))
+    p = fluid_pairs(p, state.fluid)
     g = gradient(state.phi, p, volume=state.volume,
                  correction=correction_matrix(p, volume=state.volume))
     return g / jnp.maximum(jnp.linalg.norm(g, axis=1, keepdims=True), 1e-12)
@@ -97,12 +96,18 @@ def _drop_normal(d, n, near):
     return jnp.where(near[:, None], d - jnp.sum(d * n, axis=1, keepdims=True) * n, d)
 
 
+def _apply_form(d, near, form: str, normal=None):
+    """``d`` (M, d) rows with the interface-aware ``form`` where ``near`` (M,):
+    ``"frozen"``, no shift; ``"tangential"``, its part along ``normal`` (M, d) removed."""
+    return jnp.where(near[:, None], 0.0, d) if form == "frozen" else _drop_normal(d, normal, near)
+
+
 def frozen(dxs, state: State, *, band: float):
     """No shift for the particles within ``band`` of the interface (``|Phi_i| < band``):
     they move with the flow alone, so their Φ needs no correction (5.3) and no shift
     can carry them across ``Phi = 0``; in a prescribed flow they follow its exact
     trajectories.  The price: nothing regularises the particle distribution there."""
-    return jnp.where((jnp.abs(state.phi) < band)[:, None], 0.0, dxs)
+    return _apply_form(dxs, jnp.abs(state.phi) < band, "frozen")
 
 
 def near_interface(dxs, state: State, *, band: float | None, form: str, normal=None):
@@ -187,9 +192,8 @@ def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None 
                 dist = jnp.where(p.mask[r], jnp.sqrt(jnp.sum(xij**2, axis=-1)), 1.0)
             d = jnp.where(state.fluid[r][:, None], scale * _xu_sum(xij, dist, p.mask[r]), 0.0)
             if band is not None:
-                near = jnp.abs(state.phi[r]) < band
-                d = (jnp.where(near[:, None], 0.0, d) if form == "frozen"
-                     else _drop_normal(d, normal[r], near))
+                d = _apply_form(d, jnp.abs(state.phi[r]) < band, form,
+                                None if normal is None else normal[r])
             if constrain is not None:
                 d = constrain(x[r], d)
             x = x.at[r].set(domain.shift(x[r], d))
@@ -229,7 +233,7 @@ def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float 
         f = getattr(state, field)
         dx_shift = links[shift]
         p = state.pairs
-        p = dataclasses.replace(p, gw=jnp.where(state.fluid[p.j][..., None], p.gw, 0.0))
+        p = fluid_pairs(p, state.fluid)
         corr = correction_matrix(p, volume=state.volume) if renormalise else None
         g = gradient(f, p, volume=state.volume, correction=corr)
         df = jnp.einsum("n...d,nd->n...", g, dx_shift)
