@@ -9,6 +9,9 @@ import subprocess
 
 RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
 PEERS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "peers")
+# tgv as the paper's plain ISPH from the exact lattice: the scene's defaults before its
+# lattice-start defaults (README, "The tgv defaults"); studies measured on it name it
+TGV_PLAIN = {"perturb": 0.0, "velocity_correction": False, "courant": 0.25}
 
 
 def provenance() -> dict:

@@ -46,7 +46,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from common import RESULTS, write_json  # noqa: E402
+from common import RESULTS, TGV_PLAIN, write_json  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 import isph_jax.stages.shifting as shifting  # noqa: E402
@@ -170,7 +170,7 @@ def kinetic_energy(s):
 
 def nu_sensitivity(*, nx, frozen=(), part=None, n_steps=None):
     """dKE(step n)/dnu for every step n of a whole tgv run, by one forward-mode pass."""
-    fn, th = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps, frozen=frozen,
+    fn, th = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps, frozen=frozen, **TGV_PLAIN,
                             observe=lambda s: {"ke": kinetic_energy(s)})
     with frozen_part(part):
         run = jax.jit(lambda nu: fn({NU: nu})[1]["ke"])
@@ -222,7 +222,8 @@ def growth(quick, rows_like=None, earlier=None):
                 if label in old:
                     rows.append(old[label])
                 continue
-            r = tangent_growth(scene, nx=nx, n_steps=n, frozen=frozen, part=part, smooth=smooth)
+            r = tangent_growth(scene, nx=nx, n_steps=n, frozen=frozen, part=part, smooth=smooth,
+                               **(TGV_PLAIN if scene == "tgv" else {}))
             rows.append({"variant": label, "frozen": list(frozen), "part": part,
                          "smooth": list(smooth), **r})
             print(scene, label, f"FTLE {r['ftle']:.3g}, growth 1e{r['total_log10_growth']:.1f}"
@@ -254,7 +255,8 @@ SMOOTH_MODES = (("V_max smoothed", (), ("v_max",)),)  # (label, frozen, smooth)
 def mode_derivative(nx, start, frozen=(), smooth=()):
     """Forward-mode d KE(t = 1) / d nu of the whole tgv run in one gradient mode, and
     its wall time."""
-    f2, th = scene_function("tgv", wrt=(NU,), nx=nx, frozen=frozen, smooth=smooth, **start)
+    f2, th = scene_function("tgv", wrt=(NU,), nx=nx, frozen=frozen, smooth=smooth,
+                            **{**TGV_PLAIN, **start})
     run = jax.jit(lambda nu: kinetic_energy(f2({NU: nu})[0]))
     t0 = time.perf_counter()
     _, g = jax.jvp(run, (th[NU],), (1.0,))
@@ -288,7 +290,7 @@ def horizon(quick, nx=None, members=None, deltas=(0.05, 0.1, 0.2), lattice=True,
     starts = [{}] * lattice + [{"perturb": 1e-6, "seed": k} for k in seeds]
     rows = [r for r in earlier if r["start"] not in starts]
     for start in starts:
-        fn, th = scene_function("tgv", wrt=(NU,), nx=nx, **start)
+        fn, th = scene_function("tgv", wrt=(NU,), nx=nx, **{**TGV_PLAIN, **start})
         final_ke = jax.jit(lambda nu: kinetic_energy(fn({NU: nu})[0]))
         nu0 = float(th[NU])
         row = {"start": start, "nu": nu0, "modes": {}, "fd": {}}
@@ -299,7 +301,7 @@ def horizon(quick, nx=None, members=None, deltas=(0.05, 0.1, 0.2), lattice=True,
         for label, frozen in modes:
             row["modes"][label], wall = mode_derivative(nx, start, frozen)
             row.setdefault("jvp_s", {})[label] = wall
-        setup, _ = build_scene("tgv", nx=nx, **start)
+        setup, _ = build_scene("tgv", nx=nx, **{**TGV_PLAIN, **start})
         row["t"] = setup.n_steps * setup.dt
         row["smooth"] = -16 * np.pi**2 * row["t"] * row["ke"]
         rows.append(row)
@@ -380,7 +382,7 @@ def main(argv=None):
         res["growth"] = growth(a.quick, a.rows, res.get("growth"))
     if a.only in (None, "nu"):
         res["nu"] = nu_curves(a.quick)
-        setup, _ = build_scene("tgv", nx=res["nu"]["nx"])
+        setup, _ = build_scene("tgv", nx=res["nu"]["nx"], **TGV_PLAIN)
         res["nu"]["dt"] = setup.dt
     if a.only in (None, "horizon"):
         key = f"horizon_nx{a.nx or (20 if a.quick else 50)}"

@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from common import RESULTS, provenance, write_json  # noqa: E402
+from common import RESULTS, TGV_PLAIN, provenance, write_json  # noqa: E402
 
 import matplotlib  # noqa: E402
 
@@ -37,6 +37,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from isph_jax import SimulationError, build_scene, run_scene, simulate  # noqa: E402
 from isph_jax.scenes.tgv import umax_error_samples  # noqa: E402
 
+PLAIN = TGV_PLAIN  # the paper's plain ISPH from the exact lattice
 TGV_KEYS = ("n_particles", "steps_total", "dt", "vel_l1_error", "umax_rel_error", "ke_rel_error",
             "cg_iters_mean", "cg_iters_max", "cg_not_converged", "neighbor_rebuilds",
             "compile_s", "wall_s", "ms_per_step")
@@ -51,29 +52,34 @@ def tgv_split(nx, quick):
 
 
 def tgv(out_dir, quick):
+    """tgv Re = 100 at its defaults, with and without shifting, at each nx; at the middle
+    nx also the paper's plain ISPH (:data:`PLAIN`: exact lattice, no (4.3) corrections,
+    the library's advective bound 0.25 h / U), the defaults before issue 17."""
     nxs = (16, 24) if quick else (25, 50, 100)
     t_end = 0.25 if quick else 1.0
     rows, hist = [], {}
     for nx in nxs:
-        for sh in ("xu", "none"):
-            for vc in ((False, True) if (sh == "xu" and nx == nxs[1]) else (False,)):
-                setup, prm = build_scene("tgv", nx=nx, t_end=t_end, shifting=sh, velocity_correction=vc)
-                res = simulate(setup, save_every=max(1, setup.n_steps // 4))
-                m = setup.summarize(res)
-                row = {"nx": nx, "shifting": sh, "velocity_correction": vc,
-                       **{k: m[k] for k in TGV_KEYS}}
-                rows.append(row)
-                hist[(nx, sh, vc)] = (np.arange(res.history["vel_l1"].size) * setup.dt,
-                                      res.history["vel_l1"])
-                print("tgv", row, flush=True)
-    xu = [r for r in rows if r["shifting"] == "xu" and not r["velocity_correction"]]
+        for variant, kw in (("default", {"shifting": "xu"}), ("no shifting", {"shifting": "none"}),
+                            *((("plain", {"shifting": "xu", **PLAIN}),) if nx == nxs[1] else ())):
+            setup, prm = build_scene("tgv", nx=nx, t_end=t_end, **kw)
+            res = simulate(setup, save_every=max(1, setup.n_steps // 4))
+            m = setup.summarize(res)
+            row = {"nx": nx, "variant": variant, "shifting": kw["shifting"],
+                   "velocity_correction": prm["velocity_correction"],
+                   "perturb": prm["perturb"], "courant": prm["courant"],
+                   **{k: m[k] for k in TGV_KEYS}}
+            rows.append(row)
+            hist[(nx, variant)] = (np.arange(res.history["vel_l1"].size) * setup.dt,
+                                   res.history["vel_l1"])
+            print("tgv", row, flush=True)
+    xu = [r for r in rows if r["variant"] == "default"]
     dxs = np.array([1.0 / r["nx"] for r in xu])
     order = {k: float(np.polyfit(np.log(dxs), np.log([r[k] for r in xu]), 1)[0])
              for k in ("vel_l1_error", "umax_rel_error")}
     fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
-    for (nx, sh, vc), (t, e) in hist.items():
-        ax.plot(t, e, ("-" if sh == "xu" else "--"),
-                label=f"nx={nx} {sh}" + (" +v-corr" if vc else ""))
+    for (nx, variant), (t, e) in hist.items():
+        ax.plot(t, e, {"default": "-", "no shifting": "--", "plain": ":"}[variant],
+                label=f"nx={nx} {variant}")
     ax.set_yscale("log")
     ax.set_xlabel("t")
     ax.set_ylabel("relative L1 velocity error")
@@ -87,18 +93,18 @@ def tgv(out_dir, quick):
 
 
 def tgv_spread(out_dir, quick):
-    """How much of the end-time error is chaos: the same tgv run from lattices displaced
-    by 1e-6 dx (seeds 0..9; a change far below any modelling error), float64 and
-    float32.  The spread of the members is the resolution to which two runs (or two
+    """How much of the end-time error is chaos: the same tgv run (its defaults) from
+    lattices displaced by 1e-6 dx (seeds 0..9; a change far below any modelling error;
+    seed 0 is the default start) and from the exact lattice, float64 and float32.  The spread of the members is the resolution to which two runs (or two
     codes) can be compared at all."""
     nx, members = (16, 3) if quick else (50, 10)
     t_end = 0.25 if quick else 1.0
     rows, stats = [], {}
     for dtype in ("float64", "float32"):
         for seed in [None, *range(members)]:
-            kw = {} if seed is None else {"perturb": 1e-6, "seed": seed}
+            kw = {"perturb": 0.0} if seed is None else {"perturb": 1e-6, "seed": seed}
             _, m = run_scene("tgv", nx=nx, t_end=t_end, dtype=dtype, figures=False, **kw)
-            row = {"dtype": dtype, "seed": seed, "perturb": kw.get("perturb", 0.0),
+            row = {"dtype": dtype, "seed": seed, "perturb": kw["perturb"],
                    **{k: m[k] for k in ("vel_l1_error", "umax_rel_error", "ke_rel_error",
                                         "cg_iters_mean", "wall_s")}}
             rows.append(row)
@@ -128,6 +134,9 @@ LATTICE_STARTS = (  # (nx, scene overrides): candidate defaults for a lattice st
         *[(50, {"perturb": 1e-6, "seed": k}) for k in range(4)],
         (100, {}), *[(100, {"perturb": 1e-6, "seed": k}) for k in range(2)])],
     *[(nx, {"cfl": 0.5, "perturb": 1e-6, "seed": 0}) for nx in (50, 100)],
+    # the default chosen (tgv's defaults since): (4.3), 1e-6 dx, advective bound 0.125 h / U
+    *[(nx, {"velocity_correction": True, "courant": 0.125, "perturb": 1e-6, "seed": k})
+      for nx, k in ((25, 0), *[(50, k) for k in range(4)], *[(100, k) for k in range(3)])],
 )
 
 
@@ -136,8 +145,9 @@ def lattice_start(out_dir, quick):
     nx = 50 needs L1 <= 1.5 % and u_max <= 1 %; nx = 100 must stay at or under 0.41 % /
     0.11 %).  One run per row: the exact lattice, lattices displaced by 1e-6, 1e-9 and
     1e-12 dx (several seeds), a sweep in 4 classes, the Fickian shift, the Taylor
-    correction of v and p (4.3) with the stable step and with half of it.  A row already
-    in the JSON is not run again."""
+    correction of v and p (4.3) with the stable step and with half of it, and the
+    default chosen.  Each row's settings are overrides of :data:`PLAIN` (the defaults
+    when the study began).  A row already in the JSON is not run again."""
     path = os.path.join(out_dir, "lattice_start.json")
     rows = json.load(open(path))["rows"] if os.path.exists(path) and not quick else []
     metrics = ("vel_l1_error", "umax_rel_error", "umax_rms_error", "wall_s", "measured")
@@ -147,29 +157,34 @@ def lattice_start(out_dir, quick):
     for nx, kw in (((16, {}), (16, {"perturb": 1e-6})) if quick else LATTICE_STARTS):
         if key({"nx": nx, **kw}) in done:
             continue
-        _, m = run_scene("tgv", nx=nx, t_end=0.25 if quick else 1.0, figures=False, **kw)
+        _, m = run_scene("tgv", nx=nx, t_end=0.25 if quick else 1.0, figures=False,
+                         **{**PLAIN, **kw})
         rows.append({"nx": nx, **kw, **{k: m[k] for k in metrics[:-1]},
                      "measured": provenance()["date"]})
         print("lattice-start", rows[-1], flush=True)
         write_json("lattice_start.json", {"re": 100.0, "t_end": 1.0, "rows": rows,
                                           "source": "run_scene('tgv', nx=..., figures=False, "
-                                          "**row), the calls of this function; a row without "
+                                          "**PLAIN, **row), the calls of this function; a row without "
                                           "'measured' is of 2026-12-17.  Wall times share "
                                           "the machine with other benchmarks: not comparable"},
                    out_dir)
 
 
 SWEEP_VARIANTS = (  # (label, scene overrides)
-    ("all at once (shift_classes=1)", {}),
-    ("4 classes in turn (shift_classes=4)", {"shift_classes": 4}),
+    ("default (all at once, lattice displaced 1e-6 dx)", {}),
+    ("all at once, exact lattice", {"perturb": 0.0}),
+    ("4 classes in turn, exact lattice", {"perturb": 0.0, "shift_classes": 4}),
     ("all at once, lattice displaced 1e-3 dx", {"perturb": 1e-3}),
+    ("plain ISPH, all at once, exact lattice", PLAIN),
+    ("plain ISPH, 4 classes in turn, exact lattice", {**PLAIN, "shift_classes": 4}),
 )
 
 
 def shift_sweep(out_dir, quick):
     """tgv Re = 100 to t = 1 from the lattice: the simultaneous Xu shift keeps the
     lattice's symmetry and at nx = 50 the vortex breaks up late and hard (t = 0.1-0.4);
-    a sweep in classes (or a displaced start) breaks the symmetry.  u_max's signed error
+    a sweep in classes (or a displaced start) breaks the symmetry.  At tgv's defaults
+    and, for the exact lattice, with the paper's plain ISPH (:data:`PLAIN`).  u_max's signed error
     and L1 at ten times of the run, per nx and variant."""
     nxs, t_end = ((16,), 0.25) if quick else ((25, 50, 100), 1.0)
     rows = []

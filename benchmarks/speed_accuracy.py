@@ -199,6 +199,17 @@ def jaxsph_points(a, script, nxs, args, skipped):
     return rows
 
 
+def carried_rows(path, code):
+    """The rows of ``code`` in an earlier ``speed_accuracy.json``, each marked with the
+    date it was measured (``carried_from``): a peer's points do not depend on this
+    engine's defaults, and its wall times are of that run (not comparable with this
+    run's to better than the machine's drift)."""
+    old = json.load(open(path))
+    date = old["provenance"]["date"]
+    return [{**r, "carried_from": r.get("carried_from", date)} for r in old["rows"]
+            if r["code"] == code]
+
+
 def head_to_head(pysph_venv, *, nx, t_end, repeats):
     """The speed goal's ratio, measured interleaved: ``repeats`` rounds of (this engine
     float64, float32, PySPH ISPH + Xu) at the same nx, so that the machine's drift
@@ -303,6 +314,8 @@ def main(argv=None):
     ap.add_argument("--pysph-venv", default=DEFAULT_PYSPH)
     ap.add_argument("--jaxsph-venv", default=DEFAULT_JAXSPH)
     ap.add_argument("--jaxsph-checkout", default=None)
+    ap.add_argument("--carry-jaxsph", action="store_true",
+                    help="without JAX-SPH's environment, keep its rows of the earlier JSON")
     ap.add_argument("--repeats", type=int, default=3,
                     help="rounds of the interleaved nx = 50 head-to-head with PySPH (tgv)")
     a = ap.parse_args(argv)
@@ -327,6 +340,9 @@ def main(argv=None):
         else:
             skipped["PySPH"] = f"no PySPH in {a.pysph_venv} (benchmarks/peers/install_pysph.sh)"
         rows += jaxsph_points(a, "jaxsph_tgv.py", peer_nxs, ("--tf", str(t_end)), skipped)
+        if a.carry_jaxsph and "JAX-SPH" in skipped:
+            rows += carried_rows(os.path.join(a.out, "speed_accuracy.json"), "JAX-SPH 0.1.0")
+            skipped["JAX-SPH"] += "; its rows are carried from the earlier run (carried_from)"
         # a second pass, after the peers, of this engine and of PySPH's ISPH (the
         # front the goal is measured against): each point keeps its faster run
         again = engine_points(nxs, t_end)

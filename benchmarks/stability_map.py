@@ -1,5 +1,7 @@
 """Where methods fail: the Taylor–Green vortex at Re in {100, 1000} with time steps from
-0.5x to 4x the default (``cfl``), with and without Xu shifting, run to t = 2.
+0.5x to 4x the library's advective bound 0.25 h / U (``cfl`` with ``courant=0.25``;
+tgv's own default step is 0.5x), with and without Xu shifting, run to t = 2, at tgv's
+other defaults (1e-6 dx displaced start, the (4.3) corrections).
 
     python benchmarks/stability_map.py [--quick]
 
@@ -84,8 +86,8 @@ def main(argv=None):
             for cfl in cfls:
                 row = {"re": re, "shifting": sh, "cfl": cfl, "nx": nx, "t_end": t_end}
                 try:
-                    s, m = run_scene("tgv", nx=nx, re=re, shifting=sh, cfl=cfl, t_end=t_end,
-                                     figures=False)
+                    s, m = run_scene("tgv", nx=nx, re=re, shifting=sh, cfl=cfl, courant=0.25,
+                                     t_end=t_end, figures=False)
                     dmin = min_distance(np.asarray(s.x, np.float64)) * nx
                     row.update(status="clumped" if dmin < CLUMP else "ok", dt=m["dt"],
                                min_distance_dx=dmin, vel_l1_error=m["vel_l1_error"],
@@ -128,7 +130,7 @@ def plot(rows, path):
                 ax.text(j, i, txt, ha="center", va="center", fontsize=7)
         ax.set_xticks(range(len(cfls)), [f"{c:g}x" for c in cfls])
         ax.set_yticks(range(len(methods)), [LABELS[m] for m in methods])
-        ax.set_xlabel("time step / default")
+        ax.set_xlabel("time step / (0.25 h / U)")
         ax.set_title(f"tgv Re = {re:g}, nx = {nx}, t = {t_end:g}\n"
                      "green: ok (L1 error); amber: clumped; red: blew up", fontsize=10)
     fig.savefig(path, dpi=120)

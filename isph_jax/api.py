@@ -82,10 +82,15 @@ def _suggestion(err: SimulationError, setup: Setup) -> str | None:
         nu = None
         if isinstance(case.solver, ISPH) and isinstance(case.solver.viscous, Explicit):
             nu = max(p.mu / p.rho for p in case.phases) or None
-        dt_max = stable_dt(h=setup.kernel.h, u_ref=max(vmax, setup.u_ref), nu_max=nu)
+        dt_max = stable_dt(h=setup.kernel.h, u_ref=max(vmax, setup.u_ref), nu_max=nu,
+                           courant=case.numerics.courant)
+        vc = isinstance(case.solver, ISPH) and case.solver.velocity_correction
         return (f"the stability limit at the last good state (V_max = {vmax:.3g}"
                 + ("" if nu is None else f", nu_max = {nu:.3g}") + f") is dt <= {dt_max:.3g}; "
-                f"this run used dt = {setup.dt:.3g}: set a smaller dt (or cfl)")
+                f"this run used dt = {setup.dt:.3g}: set a smaller dt (or cfl)"
+                + ("; the velocity correction (4.3) narrows the stable steps (tgv Re = 1000, "
+                   "nx = 32: it blew up from 2x 0.25 h / U, where without it the run "
+                   "lasted to 4x): velocity_correction=false widens them" if vc else ""))
     if err.quantity == "cg_residual":
         return ("the pressure solve stalled: raise cg_maxiter (CG.maxiter), use the two-level "
                 "preconditioner, or look for a blow-up (umax in the history) just before")

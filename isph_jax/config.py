@@ -94,6 +94,8 @@ def _prefixed(flags, prefix):
 FLOW_FLAGS = [
     Flag("dt", "numerics.dt", "time step (default: the advective/viscous limit)"),
     Flag("cfl", "numerics.cfl", "fraction of the stable time step used when dt is not set"),
+    Flag("courant", "numerics.courant",
+         "advective Courant number C of the stable step dt <= C h / u_ref (scaled by cfl)"),
     Flag("viscous", "solver.viscous",
          "viscous predictor (3.2): explicit Euler (time step <= 0.125 h^2 / nu), or a second "
          "CG per step: backward Euler ('implicit') or Crank-Nicolson, which lift the viscous "

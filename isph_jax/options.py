@@ -292,8 +292,9 @@ class Numerics(Options):
     neighbour-list head room, floating-point precision, and the time-step rule.
 
     The time step is ``dt`` if given (the run takes ``round(t_end / dt)`` steps of
-    exactly that size), else the stable one: ``cfl x min(0.25 h / u_ref,
-    0.125 h^2 / nu_max, sqrt(rho_mean h^3 / (2 pi sigma)))`` (the viscous limit only with
+    exactly that size), else the stable one: ``cfl x min(courant h / u_ref,
+    0.125 h^2 / nu_max, sqrt(rho_mean h^3 / (2 pi sigma)))`` (``courant`` = 0.25 unless
+    a scene sets it; the viscous limit only with
     the explicit viscous step, ``nu_max`` including a pair across the interface under the
     arithmetic mean; the capillary limit only with surface tension; no sound speed:
     this is ISPH), shortened so that a whole number of steps lands on ``t_end``."""
@@ -309,5 +310,7 @@ class Numerics(Options):
                          static=True)
     dt: float | None = setting(None, "fixed time step (None: the stable one)", low=0.0,
                                high=1.0, low_open=True, kind=float, static=True)
+    courant: float = setting(0.25, "advective Courant number C of dt <= C h / u_ref", low=0.0,
+                             high=1.0, low_open=True, kind=float, static=True)
     cfl: float = setting(1.0, "fraction of the stable time step", low=0.0, high=4.0,
                          low_open=True, kind=float, static=True)

@@ -53,10 +53,12 @@ def ensure_dtype(dtype: str):
         jax.config.update("jax_enable_x64", True)
 
 
-def stable_dt(*, h: float, u_ref: float, nu_max: float | None) -> float:
-    """``dt <= 0.25 h / V_max`` (advective) and ``dt <= 0.125 h^2 / nu_max`` (viscous;
-    ``nu_max=None`` for an implicit viscous step); no sound speed: this is ISPH."""
-    adv = 0.25 * h / u_ref
+def stable_dt(*, h: float, u_ref: float, nu_max: float | None,
+              courant: float = 0.25) -> float:
+    """``dt <= courant h / V_max`` (advective, 0.25 by default) and ``dt <= 0.125 h^2 /
+    nu_max`` (viscous; ``nu_max=None`` for an implicit viscous step); no sound speed:
+    this is ISPH."""
+    adv = courant * h / u_ref
     return adv if nu_max is None else min(adv, 0.125 * h * h / nu_max)
 
 
@@ -470,7 +472,8 @@ def _time_step(case: Case, lay: _Layout, u_ref: float) -> tuple[float, int]:
             a, b = case.phases
             nu_max = max(nu_max, 0.5 * (a.mu + b.mu) / min(a.rho, b.rho))
         nu_max = None if nu_max == 0 else nu_max
-    dt_max = num.cfl * stable_dt(h=lay.kernel.h, u_ref=u_ref, nu_max=nu_max)
+    dt_max = num.cfl * stable_dt(h=lay.kernel.h, u_ref=u_ref, nu_max=nu_max,
+                                 courant=num.courant)
     sigma = case.surface_tension
     if not is_traced(sigma) and sigma > 0:  # the capillary limit (Brackbill et al. 1992)
         rho_mean = 0.5 * sum(p.rho for p in case.phases)

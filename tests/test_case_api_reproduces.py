@@ -35,18 +35,23 @@ from isph_jax import run_scene, scene_function, smoothed_phase_volume
 
 REF = json.load(open(os.path.join(os.path.dirname(__file__), "data",
                                   "pre_case_api_reference.json")))
+# tgv's defaults changed after the reference was written (a 1e-6 dx displaced start,
+# the (4.3) corrections, the advective bound 0.125 h / U); its rows name the defaults
+# of then, so that they still check the same arithmetic
+TGV_THEN = dict(perturb=0.0, velocity_correction=False, courant=0.25)
 CONFIGS = {
     "tg-transport/none": ("tg-transport", dict(nx=24, steps=30, dt=0.005, shifting="none")),
     "tg-transport/xu+phi": ("tg-transport", dict(nx=24, steps=30, dt=0.005)),
     "tg-transport/xu-classes": ("tg-transport", dict(nx=24, steps=30, dt=0.005,
                                                      phi_correction=False, shift_classes=3)),
     "single-vortex/xu+phi": ("single-vortex", dict(nx=24, steps=30, dt=0.004)),
-    "tgv/default": ("tgv", dict(nx=16, t_end=0.125)),
+    "tgv/default": ("tgv", dict(nx=16, t_end=0.125, **TGV_THEN)),
     "tgv/options": ("tgv", dict(nx=16, t_end=0.125, shifting="none", viscous="crank-nicolson",
                                 pressure_gradient="symmetric", preconditioner="jacobi",
-                                perturb=0.2)),
-    "tgv/velocity-correction": ("tgv", dict(nx=16, t_end=0.125, velocity_correction=True,
-                                            shift_classes=2, dtype="float32")),
+                                **{**TGV_THEN, "perturb": 0.2})),
+    "tgv/velocity-correction": ("tgv", dict(nx=16, t_end=0.125, shift_classes=2,
+                                            dtype="float32",
+                                            **{**TGV_THEN, "velocity_correction": True})),
     "cavity/default": ("cavity", dict(nx=16, t_end=0.3125)),
     "two-phase-cavity/default": ("two-phase-cavity", dict(nx=16, t_end=0.1875)),
     "two-phase-cavity/options": ("two-phase-cavity",
@@ -108,7 +113,8 @@ def test_gradients_reproduce_the_pre_case_api_ones():
     # the old names "nu", "shift_c", "lid_speed" are now setting paths; the old lid speed
     # scaled the lid's velocity (1, 0), so its derivative is the first component's
     got = {}
-    fn, th = scene_function("tgv", wrt=("phases.0.mu",), nx=16, n_steps=5, cg_tol=1e-10)
+    fn, th = scene_function("tgv", wrt=("phases.0.mu",), nx=16, n_steps=5, cg_tol=1e-10,
+                            **TGV_THEN)
     v, g = jax.jit(jax.value_and_grad(lambda t: _ke(fn(t)[0])))(th)
     got["tgv/dKE/dnu"] = [float(v), float(g["phases.0.mu"])]
     fn, th = scene_function("tg-transport", wrt=("solver.shifting.c",), nx=20, n_steps=10)

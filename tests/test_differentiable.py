@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from isph_jax import build_scene
 from isph_jax.differentiable import (ensemble, neighbor_overflow, rollout, scene_function,
                                      smoothed_phase_volume)
 from isph_jax.params import ParameterError
@@ -70,7 +71,6 @@ def test_grad_smoothed_volume_wrt_shift_c_matches_finite_differences():
 def test_grad_wrt_initial_velocity_through_ten_solves():
     # directional derivative of KE after 10 ISPH steps along a perturbation of v0
     fn, th0 = scene_function("tgv", wrt=("phases.0.mu",), nx=16, n_steps=10, cg_tol=1e-12)
-    from isph_jax import build_scene
     setup, _ = build_scene("tgv", nx=16, cg_tol=1e-12)
     s0, step = setup.make(th0)
     rng = np.random.default_rng(0)
@@ -102,7 +102,7 @@ def test_grad_wrt_body_force_matches_finite_differences():
     f = jax.jit(mean_u)
     fd = float((f(0.05 + 1e-5) - f(0.05 - 1e-5)) / 2e-5)
     assert abs(g - fd) / abs(fd) < 1e-4, (g, fd)
-    dt = 1.0 / 16 * 0.25
+    dt = build_scene("tgv", nx=16)[0].dt
     assert abs(g / (10 * dt) - 1) < 0.05
 
 

@@ -43,9 +43,11 @@ def test_shift_sweep_breaks_the_lattice_symmetry():
     # same dt): from the exact lattice the simultaneous shift keeps the symmetry and the
     # vortex breaks up (L1 measured 9.6 % at t = 0.2); a sweep in 4 random classes does
     # not (1.9 %), nor does PySPH's in-place shift (2.1 %).  The thresholds sit halfway
-    # in log: a regression of either path moves it across.
-    m1 = run_scene("tgv", nx=50, t_end=0.2, figures=False)[1]
-    m4 = run_scene("tgv", nx=50, t_end=0.2, shift_classes=4, figures=False)[1]
+    # in log: a regression of either path moves it across.  Measured with the paper's
+    # plain ISPH (tgv's defaults before they changed to avoid exactly this), pinned here
+    plain = dict(perturb=0.0, velocity_correction=False, courant=0.25, figures=False)
+    m1 = run_scene("tgv", nx=50, t_end=0.2, **plain)[1]
+    m4 = run_scene("tgv", nx=50, t_end=0.2, shift_classes=4, **plain)[1]
     assert m1["vel_l1_error"] > 0.05, m1
     assert m4["vel_l1_error"] < 0.035, m4
 
@@ -58,3 +60,15 @@ def test_two_phase_cavity_reduced(tmp_path):
     assert m["interface_outliers"] < 0.15
     assert (tmp_path / "snapshots.png").stat().st_size > 10000
     assert np.isfinite(m["volume_error_max"])
+
+
+def test_default_tgv_meets_its_targets_at_nx50():
+    # the full-size target itself (16 s): tgv's defaults (1e-6 dx displaced start, the
+    # (4.3) corrections, advective bound 0.125 h / U) at nx = 50, t = 1 must give
+    # L1 <= 1.5 % and u_max <= 1 %.  Measured 1.00 % / 0.44 % (seed 0); seeds 0-3 spread
+    # over 0.98-1.01 % / 0.38-0.59 % (benchmarks/results/lattice_start.json).  From the
+    # exact lattice at the library's bound it was 2.64 % / 0.19 %.
+    m = run_scene("tgv", nx=50, figures=False)[1]
+    assert m["steps_total"] == 400, m["dt"]  # 0.125 h / U = 0.0025
+    assert m["vel_l1_error"] <= 0.015, m["vel_l1_error"]
+    assert m["umax_rel_error"] <= 0.01, m["umax_rel_error"]

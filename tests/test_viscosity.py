@@ -67,8 +67,10 @@ def test_theta_out_of_range_is_refused():
 @pytest.fixture(scope="module")
 def tgv_re10():
     # Re = 10, nx = 24: the viscous limit 0.125 h^2 / nu = 0.0022 is 4.8x below the
-    # advective 0.25 h / U = 0.0104
-    kw = dict(nx=24, re=10.0, t_end=0.2, figures=False)
+    # advective 0.25 h / U = 0.0104 (the library's advective bound: tgv's own default is
+    # half of it; the paper's plain ISPH from the exact lattice, as measured below)
+    kw = dict(nx=24, re=10.0, t_end=0.2, figures=False, courant=0.25, perturb=0.0,
+              velocity_correction=False)
     return {v: run_scene("tgv", viscous=v, **kw)[1]
             for v in ("explicit", "implicit", "crank-nicolson")}
 

@@ -67,19 +67,34 @@ OWN = [
     Param("nx", int, 50, "particles per side of the unit square", 8, 1000),
     Param("re", float, 100.0, "Reynolds number U L / nu", 1.0, 1e5),
     Param("t_end", float, 1.0, "end time", 0.0, 100.0, low_open=True),
-    Param("perturb", float, 0.0, "random initial displacement of the lattice, in units of dx "
+    Param("perturb", float, 1e-6, "random initial displacement of the lattice, in units of dx "
           "(uniform in [-perturb, perturb] per coordinate; velocity and pressure are the "
           "exact fields at the displaced positions)", 0.0, 0.5),
     Param("seed", int, 0, "seed of the initial displacement", 0, 2**31 - 1),
 ]
 
 
-def case(*, nx=50, re=100.0, t_end=1.0, perturb=0.0, seed=0, solver=ISPH(),
-         numerics=Numerics(neighbor_capacity=1.5), save_every=50) -> Case:
-    """The vortex at ``U = 1``.  The neighbour list has 1.5x head room, not 1.25x: with
-    1.25 it overflowed within the first 50 steps at nx = 50 (46 neighbours within cutoff
-    + skin against 45 slots), the chunk re-ran on a grown list, and the run to t = 1 took
-    6.5 s instead of 4.7 s."""
+def case(*, nx=50, re=100.0, t_end=1.0, perturb=1e-6, seed=0,
+         solver=ISPH(velocity_correction=True),
+         numerics=Numerics(neighbor_capacity=1.5, courant=0.125), save_every=50) -> Case:
+    """The vortex at ``U = 1``.
+
+    Its defaults differ from the library's in four ways, each measured (README,
+    "The tgv defaults"):
+
+    - the start is the lattice displaced by ``perturb`` = 1e-6 dx (seeded): from the
+      exact lattice the simultaneous Xu shift keeps the lattice's symmetry to round-off
+      and the vortex breaks up late (L1 2.6 % at nx = 50, t = 1);
+    - ``velocity_correction``: v and p are Taylor-corrected after each shift (4.3);
+    - ``courant`` = 0.125: the advective bound is 0.125 h / U, half the library's (the
+      viscous bound 0.125 h^2 / nu is unchanged, and sets the step from nx = 100 at
+      Re = 100); with both, L1 is about 1 % at nx = 50 against 2.1 % at 0.25 h / U;
+    - the neighbour list has 1.5x head room, not 1.25x: with 1.25 it overflowed within
+      the first 50 steps at nx = 50 (46 neighbours within cutoff + skin against 45
+      slots) and the chunk re-ran on a grown list.
+
+    ``tgv(perturb=0.0, velocity_correction=False, courant=0.25)`` is the plain ISPH of
+    the paper's §3-4 from the exact lattice."""
     nu = 1.0 / re
 
     def l1(s):
