@@ -63,7 +63,7 @@ import subprocess
 import sys
 import tempfile
 
-from common import RESULTS, write_json  # noqa: E402
+from common import RESULTS, TGV_PLAIN, write_json  # noqa: E402
 
 import matplotlib  # noqa: E402
 
@@ -210,16 +210,22 @@ def carried_rows(path, code):
             if r["code"] == code]
 
 
+# the head-to-head's variants: the two defaults, and the paper's plain ISPH, whose step
+# (0.25 h / U, 200 steps at nx = 50) is PySPH's: the same work per run
+HEAD_TO_HEAD = (*ENGINE_VARIANTS[:2],
+                ("ISPH + Xu, float64, the paper's plain ISPH", {"shifting": "xu", **TGV_PLAIN}))
+
+
 def head_to_head(pysph_venv, *, nx, t_end, repeats):
     """The speed goal's ratio, measured interleaved: ``repeats`` rounds of (this engine
-    float64, float32, PySPH ISPH + Xu) at the same nx, so that the machine's drift
+    float64, float32, the plain ISPH float64, PySPH ISPH + Xu) at the same nx, so that the machine's drift
     during the long chart run (a shared machine) affects both codes alike.  Reports every
     wall time, and the median of the per-round ratios PySPH / this engine."""
     py = os.path.join(pysph_venv, "bin", "python")
     rounds = []
     for k in range(repeats):
         r = {}
-        for label, prm in ENGINE_VARIANTS[:2]:
+        for label, prm in HEAD_TO_HEAD:
             _, m = run_scene("tgv", nx=nx, t_end=t_end, figures=False, **prm)
             r[label] = m["wall_s"]
         peer = _peer([py, os.path.join(PEERS, "pysph_tgv.py"), "--scheme", "isph", "--nx",
@@ -228,7 +234,7 @@ def head_to_head(pysph_venv, *, nx, t_end, repeats):
         rounds.append(r)
         print("head-to-head", k, json.dumps(r), flush=True)
     out = {"nx": nx, "t_end": t_end, "rounds": rounds}
-    for label, _ in ENGINE_VARIANTS[:2]:
+    for label, _ in HEAD_TO_HEAD:
         ratios = sorted(r["PySPH ISPH + Xu shifting"] / r[label] for r in rounds)
         out[f"pysph_over_ours {label}"] = {"per_round": ratios,
                                            "median": ratios[len(ratios) // 2]}
@@ -288,7 +294,9 @@ def plot(rows, path, *, panels, title):
             pts = sorted((r for r in pts if r.get(key) is not None), key=lambda r: r["nx"])
             xs = [max(r["wall_s"], 1e-3) for r in pts]
             ys = [max(r[key], 1e-5) for r in pts]
-            ax.plot(xs, ys, marker=marker, color=colour, label=f"{code}: {method}")
+            carried = sorted({r["carried_from"] for r in pts if "carried_from" in r})
+            ax.plot(xs, ys, marker=marker, color=colour, label=f"{code}: {method}"
+                    + (f" (run {', '.join(carried)})" if carried else ""))
             for r, x, y in zip(pts, xs, ys):
                 ax.annotate(str(r["nx"]), (x, y), textcoords="offset points", xytext=(4, 3),
                             fontsize=7, color=colour)
@@ -316,6 +324,8 @@ def main(argv=None):
     ap.add_argument("--jaxsph-checkout", default=None)
     ap.add_argument("--carry-jaxsph", action="store_true",
                     help="without JAX-SPH's environment, keep its rows of the earlier JSON")
+    ap.add_argument("--only-head-to-head", action="store_true",
+                    help="re-run the nx = 50 head-to-head alone into the existing JSON")
     ap.add_argument("--repeats", type=int, default=3,
                     help="rounds of the interleaved nx = 50 head-to-head with PySPH (tgv)")
     a = ap.parse_args(argv)
@@ -325,6 +335,14 @@ def main(argv=None):
     if a.case == "cavity":
         return cavity_main(a)
     t_end = 0.1 if a.quick else 1.0
+    if a.only_head_to_head:
+        path = os.path.join(a.out, "speed_accuracy.json")
+        old = {k: v for k, v in json.load(open(path)).items() if k != "provenance"}
+        old["head_to_head"] = head_to_head(a.pysph_venv, nx=50, t_end=t_end,
+                                           repeats=a.repeats)
+        old["head_to_head"]["run"] = "alone, after the rows (--only-head-to-head)"
+        write_json("speed_accuracy.json", old, out_dir=a.out)
+        return
     nxs = [16] if a.quick else [int(v) for v in a.nx.split(",")]
     peer_nxs = [int(v) for v in a.peer_nx.split(",")]
     rows = engine_points(nxs, t_end)
