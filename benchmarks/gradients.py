@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from common import RESULTS, TGV_PLAIN, write_json  # noqa: E402
+from common import RESULTS, write_json  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 from isph_jax import compilation  # noqa: E402
@@ -48,7 +48,7 @@ def _fd(f, x, rel=1e-4):
 def gradient_checks(quick: bool) -> list[dict]:
     rows = []
     # (i) d KE(step 20) / d nu, tgv nx = 20 (20 CG solves, implicit adjoint)
-    fn, th = scene_function("tgv", wrt=(NU,), **TGV_PLAIN, nx=20, n_steps=20, cg_tol=1e-12)
+    fn, th = scene_function("tgv", wrt=(NU,), nx=20, n_steps=20, cg_tol=1e-12)
     plain = lambda t: kinetic_energy(fn(t)[0])  # noqa: E731
     loss = compilation.jit(plain)  # (compiler options go on the outermost jit only)
     g = float(compilation.jit(jax.grad(plain))(th)[NU])
@@ -91,7 +91,7 @@ def memory(quick: bool) -> dict:
     nx, n_steps, every = (20, 100, 10) if quick else (50, 1000, 20)
     out = {"scene": "tgv", "nx": nx, "n_steps": n_steps}
     for label, ck in (("plain", None), ("checkpointed", every)):
-        fn, th = scene_function("tgv", wrt=(NU,), **TGV_PLAIN, nx=nx, n_steps=n_steps, checkpoint_every=ck)
+        fn, th = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps, checkpoint_every=ck)
         grad = compilation.jit(jax.grad(lambda t: kinetic_energy(fn(t)[0])))
         t0 = time.perf_counter()
         compiled = grad.lower(th).compile()
@@ -148,7 +148,7 @@ def speed(quick: bool) -> dict:
     temporary buffers of the compiled program."""
     nx, n_steps = (20, 20) if quick else (50, 100)
     out = {"scene": "tgv", "nx": nx, "n_steps": n_steps, "modes": {}}
-    fn, th = scene_function("tgv", wrt=(NU,), **TGV_PLAIN, nx=nx, n_steps=n_steps)
+    fn, th = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps)
     fwd = compilation.jit(lambda t: kinetic_energy(fn(t)[0]))
     out["forward_s"] = _timed(fwd, th)
     for label, frozen, mode in (("reverse", (), "reverse"),
@@ -159,7 +159,7 @@ def speed(quick: bool) -> dict:
                                 ("forward, shift frozen", ("shift",), "forward"),
                                 ("forward, neighbours frozen", ("neighbors",), "forward")):
         with (_stored_intermediates() if "before" in label else contextlib.nullcontext()):
-            f2, _ = scene_function("tgv", wrt=(NU,), **TGV_PLAIN, nx=nx, n_steps=n_steps, frozen=frozen)
+            f2, _ = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps, frozen=frozen)
             vg = compilation.jit(value_and_grad(lambda t: kinetic_energy(f2(t)[0]), mode=mode))
             temp = vg.lower(th).compile().memory_analysis().temp_size_in_bytes / 1e9
             tg = _timed(vg, th)  # (traced here, inside the context)
@@ -215,14 +215,14 @@ def profile(quick: bool) -> dict:
 
     nx, n_steps = (20, 10) if quick else (50, 20)
     out = {"scene": "tgv", "nx": nx, "n_steps": n_steps}
-    fn, th = scene_function("tgv", wrt=(NU,), **TGV_PLAIN, nx=nx, n_steps=n_steps)
+    fn, th = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps)
     programs = [("forward run", contextlib.nullcontext, None),
                 ("reverse", contextlib.nullcontext, "reverse"),
                 ("reverse, intermediates stored (before)", _stored_intermediates, "reverse")]
     with tempfile.TemporaryDirectory() as tmp:
         for label, context, mode in programs:
             with context():
-                f2, _ = scene_function("tgv", wrt=(NU,), **TGV_PLAIN, nx=nx, n_steps=n_steps)
+                f2, _ = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps)
                 loss = lambda t: kinetic_energy(f2(t)[0])  # noqa: E731
                 f = compilation.jit(loss if mode is None else value_and_grad(loss, mode=mode))
                 hlo = f.lower(th).compile().as_text()
@@ -235,7 +235,7 @@ def profile(quick: bool) -> dict:
 
 def ensembles(quick: bool) -> dict:
     nx, n_steps, b = (16, 10, 4) if quick else (30, 50, 8)
-    fn, th = scene_function("tgv", wrt=(NU,), **TGV_PLAIN, nx=nx, n_steps=n_steps)
+    fn, th = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps)
     f1 = compilation.jit(lambda t: kinetic_energy(fn(t)[0]))
     nus = jnp.linspace(0.005, 0.02, b)
     t_single = sum(_timed(f1, {NU: nu}, reps=1) for nu in nus)

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from common import RESULTS, TGV_PLAIN, write_json  # noqa: E402
+from common import RESULTS, write_json  # noqa: E402
 
 import matplotlib  # noqa: E402
 
@@ -60,7 +60,7 @@ def viscosity_study(quick: bool) -> dict:
     # and an unstable run has a meaningless gradient
     nx, dt, n_steps, iters = (16, 0.01, 20, 15) if quick else (30, 0.0025, 100, 40)
     nu_true = 0.01
-    fn, _ = scene_function("tgv", wrt=(NU,), **TGV_PLAIN, nx=nx, n_steps=n_steps, dt=dt,
+    fn, _ = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps, dt=dt,
                            observe=lambda s: {"ke": kinetic_energy(s)})
     target = compilation.jit(fn)({NU: jnp.asarray(nu_true)})[1]["ke"]
 
@@ -155,7 +155,7 @@ def viscosity_full(quick: bool, modes=(("neighbours frozen", ("neighbors",)),)) 
            "optimizer": "adam(cosine decay from 0.1, b1=0.5, b2=0.9) on log(nu), forward mode",
            "modes": {}}
     for label, frozen in modes:
-        fn, _ = scene_function("tgv", wrt=(NU,), **TGV_PLAIN, nx=nx, n_steps=n_steps, dt=dt, frozen=frozen,
+        fn, _ = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps, dt=dt, frozen=frozen,
                                observe=lambda s: {"ke": kinetic_energy(s)})
         final, hist = compilation.jit(fn)({NU: jnp.asarray(nu_true)})
         target = hist["ke"]

@@ -37,7 +37,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 from isph_jax import SimulationError, build_scene, run_scene, simulate  # noqa: E402
 from isph_jax.scenes.tgv import umax_error_samples  # noqa: E402
 
-PLAIN = TGV_PLAIN  # the paper's plain ISPH from the exact lattice
 TGV_KEYS = ("n_particles", "steps_total", "dt", "vel_l1_error", "umax_rel_error", "ke_rel_error",
             "cg_iters_mean", "cg_iters_max", "cg_not_converged", "neighbor_rebuilds",
             "compile_s", "wall_s", "ms_per_step")
@@ -53,14 +52,15 @@ def tgv_split(nx, quick):
 
 def tgv(out_dir, quick):
     """tgv Re = 100 at its defaults, with and without shifting, at each nx; at the middle
-    nx also the paper's plain ISPH (:data:`PLAIN`: exact lattice, no (4.3) corrections,
-    the library's advective bound 0.25 h / U), the defaults before issue 17."""
+    nx also the paper's plain ISPH (:data:`common.TGV_PLAIN`: exact lattice, no (4.3)
+    corrections, the library's advective bound 0.25 h / U), the defaults before."""
     nxs = (16, 24) if quick else (25, 50, 100)
     t_end = 0.25 if quick else 1.0
     rows, hist = [], {}
     for nx in nxs:
-        for variant, kw in (("default", {"shifting": "xu"}), ("no shifting", {"shifting": "none"}),
-                            *((("plain", {"shifting": "xu", **PLAIN}),) if nx == nxs[1] else ())):
+        plain = (("plain", {"shifting": "xu", **TGV_PLAIN}),) if nx == nxs[1] else ()
+        for variant, kw in (("default", {"shifting": "xu"}),
+                            ("no shifting", {"shifting": "none"}), *plain):
             setup, prm = build_scene("tgv", nx=nx, t_end=t_end, **kw)
             res = simulate(setup, save_every=max(1, setup.n_steps // 4))
             m = setup.summarize(res)
@@ -95,8 +95,9 @@ def tgv(out_dir, quick):
 def tgv_spread(out_dir, quick):
     """How much of the end-time error is chaos: the same tgv run (its defaults) from
     lattices displaced by 1e-6 dx (seeds 0..9; a change far below any modelling error;
-    seed 0 is the default start) and from the exact lattice, float64 and float32.  The spread of the members is the resolution to which two runs (or two
-    codes) can be compared at all."""
+    seed 0 is the default start) and from the exact lattice, float64 and float32.  The
+    spread of the members is the resolution to which two runs (or two codes) can be
+    compared at all."""
     nx, members = (16, 3) if quick else (50, 10)
     t_end = 0.25 if quick else 1.0
     rows, stats = [], {}
@@ -146,8 +147,8 @@ def lattice_start(out_dir, quick):
     0.11 %).  One run per row: the exact lattice, lattices displaced by 1e-6, 1e-9 and
     1e-12 dx (several seeds), a sweep in 4 classes, the Fickian shift, the Taylor
     correction of v and p (4.3) with the stable step and with half of it, and the
-    default chosen.  Each row's settings are overrides of :data:`PLAIN` (the defaults
-    when the study began).  A row already in the JSON is not run again."""
+    default chosen.  Each row's settings are overrides of :data:`common.TGV_PLAIN` (the
+    defaults when the study began).  A row already in the JSON is not run again."""
     path = os.path.join(out_dir, "lattice_start.json")
     rows = json.load(open(path))["rows"] if os.path.exists(path) and not quick else []
     metrics = ("vel_l1_error", "umax_rel_error", "umax_rms_error", "wall_s", "measured")
@@ -158,13 +159,14 @@ def lattice_start(out_dir, quick):
         if key({"nx": nx, **kw}) in done:
             continue
         _, m = run_scene("tgv", nx=nx, t_end=0.25 if quick else 1.0, figures=False,
-                         **{**PLAIN, **kw})
+                         **{**TGV_PLAIN, **kw})
         rows.append({"nx": nx, **kw, **{k: m[k] for k in metrics[:-1]},
                      "measured": provenance()["date"]})
         print("lattice-start", rows[-1], flush=True)
         write_json("lattice_start.json", {"re": 100.0, "t_end": 1.0, "rows": rows,
                                           "source": "run_scene('tgv', nx=..., figures=False, "
-                                          "**PLAIN, **row), the calls of this function; a row without "
+                                          "**TGV_PLAIN, **row), the calls of this "
+                                          "function; a row without "
                                           "'measured' is of 2026-12-17.  Wall times share "
                                           "the machine with other benchmarks: not comparable"},
                    out_dir)
@@ -175,8 +177,8 @@ SWEEP_VARIANTS = (  # (label, scene overrides)
     ("all at once, exact lattice", {"perturb": 0.0}),
     ("4 classes in turn, exact lattice", {"perturb": 0.0, "shift_classes": 4}),
     ("all at once, lattice displaced 1e-3 dx", {"perturb": 1e-3}),
-    ("plain ISPH, all at once, exact lattice", PLAIN),
-    ("plain ISPH, 4 classes in turn, exact lattice", {**PLAIN, "shift_classes": 4}),
+    ("plain ISPH, all at once, exact lattice", TGV_PLAIN),
+    ("plain ISPH, 4 classes in turn, exact lattice", {**TGV_PLAIN, "shift_classes": 4}),
 )
 
 
@@ -184,8 +186,8 @@ def shift_sweep(out_dir, quick):
     """tgv Re = 100 to t = 1 from the lattice: the simultaneous Xu shift keeps the
     lattice's symmetry and at nx = 50 the vortex breaks up late and hard (t = 0.1-0.4);
     a sweep in classes (or a displaced start) breaks the symmetry.  At tgv's defaults
-    and, for the exact lattice, with the paper's plain ISPH (:data:`PLAIN`).  u_max's signed error
-    and L1 at ten times of the run, per nx and variant."""
+    and, for the exact lattice, with the paper's plain ISPH (:data:`common.TGV_PLAIN`).
+    u_max's signed error and L1 at ten times of the run, per nx and variant."""
     nxs, t_end = ((16,), 0.25) if quick else ((25, 50, 100), 1.0)
     rows = []
     for nx in nxs:
