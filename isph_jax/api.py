@@ -88,9 +88,8 @@ def _suggestion(err: SimulationError, setup: Setup) -> str | None:
         return (f"the stability limit at the last good state (V_max = {vmax:.3g}"
                 + ("" if nu is None else f", nu_max = {nu:.3g}") + f") is dt <= {dt_max:.3g}; "
                 f"this run used dt = {setup.dt:.3g}: set a smaller dt (or cfl)"
-                + ("; the velocity correction (4.3) narrows the stable steps (tgv Re = 1000, "
-                   "nx = 32: it blew up from 2x 0.25 h / U, where without it the run "
-                   "lasted to 4x): velocity_correction=false widens them" if vc else ""))
+                + ("; the velocity correction (4.3) narrows the stable steps: "
+                   "velocity_correction=false widens them" if vc else ""))
     if err.quantity == "cg_residual":
         return ("the pressure solve stalled: raise cg_maxiter (CG.maxiter), use the two-level "
                 "preconditioner, or look for a blow-up (umax in the history) just before")

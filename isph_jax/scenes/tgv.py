@@ -86,8 +86,7 @@ def case(*, nx=50, re=100.0, t_end=1.0, perturb=1e-6, seed=0,
       exact lattice the simultaneous Xu shift keeps the lattice's symmetry to round-off
       and the vortex breaks up late (L1 2.6 % at nx = 50, t = 1);
     - ``velocity_correction``: v and p are Taylor-corrected after each shift (4.3); it
-      narrows the stable steps (at nx = 32, Re = 1000 it blew up from 2x 0.25 h / U,
-      where without it the run lasted to 4x);
+      narrows the range of stable steps (README, "The tgv defaults");
     - ``courant`` = 0.125: the advective bound is 0.125 h / U, half the library's (the
       viscous bound 0.125 h^2 / nu is unchanged, and sets the step from nx = 100 at
       Re = 100); with both, L1 is about 1 % at nx = 50 against 2.1 % at 0.25 h / U;
