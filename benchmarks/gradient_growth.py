@@ -4,7 +4,8 @@ stay meaningful over a whole run).
     python benchmarks/gradient_growth.py [--quick] [--only growth|nu|horizon [--nx N]]
         [--rows LABEL] [--add-smooth]
 
-``growth``: Benettin's method on ``tgv`` nx = 50 over its 1000 steps (t = 1) and on
+``growth``: Benettin's method on ``tgv`` nx = 50 over 1000 steps (t = 2.5 at the
+scene's default step) and on
 ``tg-transport`` nx = 50 over 400 steps: a random tangent of the fluid particles'
 positions and velocities (norm ``sqrt(sum (dx/dx0)^2 + (dv/U)^2 + (dPhi/dx0)^2)``, the
 last where the scene has Φ) is pushed through
@@ -27,7 +28,11 @@ smooth decay's ``-16 pi^2 t KE``.
 mode (exact, and with links frozen, ``scene_function(frozen=...)``), against central
 differences of the whole run with large steps, over an ensemble of starts.
 
-``--rows LABEL`` re-runs only the growth variants whose label contains LABEL (merged
+Every ``tgv`` run takes the scene's defaults (README "The tgv defaults": a 1e-6 dx
+displaced start, the (4.3) corrections, an advective bound of 0.125 h / U); the
+horizon's "exact lattice" start is ``perturb=0`` with those settings.
+
+``--scene S`` (growth) re-runs only that scene's rows.  ``--rows LABEL`` re-runs only the growth variants whose label contains LABEL (merged
 into the JSON); ``--add-smooth`` adds the smoothed-V_max mode to the horizon starts
 already in the JSON.
 
@@ -46,7 +51,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from common import RESULTS, TGV_PLAIN, write_json  # noqa: E402
+from common import RESULTS, write_json  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 import isph_jax.stages.shifting as shifting  # noqa: E402
@@ -170,7 +175,7 @@ def kinetic_energy(s):
 
 def nu_sensitivity(*, nx, frozen=(), part=None, n_steps=None):
     """dKE(step n)/dnu for every step n of a whole tgv run, by one forward-mode pass."""
-    fn, th = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps, frozen=frozen, **TGV_PLAIN,
+    fn, th = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps, frozen=frozen,
                             observe=lambda s: {"ke": kinetic_energy(s)})
     with frozen_part(part):
         run = jax.jit(lambda nu: fn({NU: nu})[1]["ke"])
@@ -207,13 +212,18 @@ TRANSPORT_VARIANTS = (
 )
 
 
-def growth(quick, rows_like=None, earlier=None):
+def growth(quick, rows_like=None, earlier=None, scenes=("tgv", "tg-transport")):
     """Every variant's tangent growth; ``rows_like``: only the variants whose label
-    contains it, merged (by label) into the ``earlier`` result."""
+    contains it, merged (by label) into the ``earlier`` result; ``scenes``: the scenes
+    to run (the others' rows are kept from ``earlier``)."""
     nx, n_tgv, n_tr = (20, 100, 60) if quick else (50, 1000, 400)
     out = {}
     for scene, variants, n in (("tgv", TGV_VARIANTS, n_tgv),
                                ("tg-transport", TRANSPORT_VARIANTS, n_tr)):
+        if scene not in scenes:
+            if scene in (earlier or {}):
+                out[scene] = earlier[scene]
+            continue
         old = {r["variant"]: r for r in (earlier or {}).get(scene, {}).get("rows", [])}
         rows = []
         for label, frozen, part, *smooth in variants:
@@ -222,8 +232,7 @@ def growth(quick, rows_like=None, earlier=None):
                 if label in old:
                     rows.append(old[label])
                 continue
-            r = tangent_growth(scene, nx=nx, n_steps=n, frozen=frozen, part=part, smooth=smooth,
-                               **(TGV_PLAIN if scene == "tgv" else {}))
+            r = tangent_growth(scene, nx=nx, n_steps=n, frozen=frozen, part=part, smooth=smooth)
             rows.append({"variant": label, "frozen": list(frozen), "part": part,
                          "smooth": list(smooth), **r})
             print(scene, label, f"FTLE {r['ftle']:.3g}, growth 1e{r['total_log10_growth']:.1f}"
@@ -256,7 +265,7 @@ def mode_derivative(nx, start, frozen=(), smooth=()):
     """Forward-mode d KE(t = 1) / d nu of the whole tgv run in one gradient mode, and
     its wall time."""
     f2, th = scene_function("tgv", wrt=(NU,), nx=nx, frozen=frozen, smooth=smooth,
-                            **{**TGV_PLAIN, **start})
+                            **start)
     run = jax.jit(lambda nu: kinetic_energy(f2({NU: nu})[0]))
     t0 = time.perf_counter()
     _, g = jax.jvp(run, (th[NU],), (1.0,))
@@ -287,10 +296,10 @@ def horizon(quick, nx=None, members=None, deltas=(0.05, 0.1, 0.2), lattice=True,
     nx = nx or (20 if quick else 50)
     members = (2 if quick else 3) if members is None else members
     seeds = range(members) if seeds is None else seeds
-    starts = [{}] * lattice + [{"perturb": 1e-6, "seed": k} for k in seeds]
+    starts = [{"perturb": 0.0}] * lattice + [{"perturb": 1e-6, "seed": k} for k in seeds]
     rows = [r for r in earlier if r["start"] not in starts]
     for start in starts:
-        fn, th = scene_function("tgv", wrt=(NU,), nx=nx, **{**TGV_PLAIN, **start})
+        fn, th = scene_function("tgv", wrt=(NU,), nx=nx, **start)
         final_ke = jax.jit(lambda nu: kinetic_energy(fn({NU: nu})[0]))
         nu0 = float(th[NU])
         row = {"start": start, "nu": nu0, "modes": {}, "fd": {}}
@@ -301,7 +310,7 @@ def horizon(quick, nx=None, members=None, deltas=(0.05, 0.1, 0.2), lattice=True,
         for label, frozen in modes:
             row["modes"][label], wall = mode_derivative(nx, start, frozen)
             row.setdefault("jvp_s", {})[label] = wall
-        setup, _ = build_scene("tgv", nx=nx, **{**TGV_PLAIN, **start})
+        setup, _ = build_scene("tgv", nx=nx, **start)
         row["t"] = setup.n_steps * setup.dt
         row["smooth"] = -16 * np.pi**2 * row["t"] * row["ke"]
         rows.append(row)
@@ -363,6 +372,8 @@ def main(argv=None):
     ap.add_argument("--nx", type=int, help="horizon: the resolution (default 50)")
     ap.add_argument("--add-smooth", action="store_true",
                     help="horizon: add the smoothed-V_max mode to the starts in the JSON")
+    ap.add_argument("--scene", choices=("tgv", "tg-transport"),
+                    help="growth: only this scene's rows (the other's kept from the JSON)")
     ap.add_argument("--rows", help="growth: only the variants whose label contains this, "
                     "merged into the rows already in the JSON (e.g. 'smoothed')")
     ap.add_argument("--reduced", action="store_true",
@@ -378,25 +389,33 @@ def main(argv=None):
     if a.only is not None and os.path.exists(path):
         with open(path) as f:
             res = {k: v for k, v in json.load(f).items() if k != "provenance"}
+    done = []
     if a.only in (None, "growth"):
-        res["growth"] = growth(a.quick, a.rows, res.get("growth"))
+        res["growth"] = growth(a.quick, a.rows, res.get("growth"),
+                               scenes=(a.scene,) if a.scene else ("tgv", "tg-transport"))
+        done.append("growth")
     if a.only in (None, "nu"):
         res["nu"] = nu_curves(a.quick)
-        setup, _ = build_scene("tgv", nx=res["nu"]["nx"], **TGV_PLAIN)
+        setup, _ = build_scene("tgv", nx=res["nu"]["nx"])
         res["nu"]["dt"] = setup.dt
+        done.append("nu")
     if a.only in (None, "horizon"):
         key = f"horizon_nx{a.nx or (20 if a.quick else 50)}"
         if a.add_smooth:
             res[key] = add_modes(res[key])
-            write_json(name, res)
-            figure(res, path.replace(".json", ".png"))
-            return 0
-        kw = dict(members=1, deltas=(0.2,), lattice=False,
-                  modes=(HORIZON_MODES[0], HORIZON_MODES[2])) if a.reduced else {}
-        if a.reduced and a.seeds:
-            kw.update(seeds=a.seeds, modes=(HORIZON_MODES[2],),
-                      earlier=res.get(key, {}).get("members", ()))
-        res[key] = horizon(a.quick, a.nx, **kw)
+        else:
+            kw = dict(members=1, deltas=(0.2,), lattice=False,
+                      modes=(HORIZON_MODES[0], HORIZON_MODES[2])) if a.reduced else {}
+            if a.reduced and a.seeds:
+                kw.update(seeds=a.seeds, modes=(HORIZON_MODES[2],),
+                          earlier=res.get(key, {}).get("members", ()))
+            res[key] = horizon(a.quick, a.nx, **kw)
+        done.append(key)
+    # merged into the file as it is now: runs of different parts may go side by side
+    if a.only is not None and os.path.exists(path):
+        with open(path) as f:
+            res = {**{k: v for k, v in json.load(f).items() if k != "provenance"},
+                   **{k: res[k] for k in done}}
     write_json(name, res)
     figure(res, path.replace(".json", ".png"))
     return 0

@@ -13,7 +13,7 @@ from isph_jax.operators import correction_matrix, fluid_pairs, gradient, pair_ge
 from isph_jax.stages import taylor_correct
 from isph_jax.stages.phi_correction import conserve_volume, phase_volume, redistance
 from isph_jax.stages.shifting import (fickian_displacement, frozen, interface_normal,
-                                     near_interface, tangential)
+                                     near_interface, near_the_interface, tangential)
 
 DX = 1.0 / 20
 
@@ -106,12 +106,21 @@ def test_tangential_shift_has_no_component_along_grad_phi(droplet):
                                atol=1e-12)
 
 
+def _across(s):
+    """(N,) bool, in numpy: a fluid neighbour within the support on the other side of 0."""
+    j, mask = np.asarray(s.pairs.j), np.asarray(s.pairs.mask)
+    neg = np.append(np.asarray(s.phi) < 0, False)
+    fluid = np.append(np.asarray(s.fluid), False)
+    j = np.where(mask, j, len(neg) - 1)
+    return np.any(mask & fluid[j] & (neg[j] != neg[:-1, None]), axis=1)
+
+
 def test_frozen_shift_is_zero_near_the_interface_and_free_elsewhere(droplet):
     _, s = droplet
     rng = np.random.default_rng(1)
     dxs = jnp.asarray(rng.normal(scale=0.05 * DX, size=np.asarray(s.x).shape))
     out = np.asarray(frozen(dxs, s, band=3 * DX))
-    near = np.abs(np.asarray(s.phi)) < 3 * DX
+    near = (np.abs(np.asarray(s.phi)) < 3 * DX) | _across(s)
     assert near.sum() > 50 and (~near).sum() > 50
     assert np.all(out[near] == 0.0)
     np.testing.assert_array_equal(out[~near], np.asarray(dxs)[~near])
@@ -119,6 +128,24 @@ def test_frozen_shift_is_zero_near_the_interface_and_free_elsewhere(droplet):
                                   out)
     np.testing.assert_array_equal(np.asarray(near_interface(dxs, s, band=None, form="frozen")),
                                   np.asarray(dxs))
+
+
+def test_frozen_band_is_geometric_where_phi_is_no_distance(droplet):
+    # Phi scaled by 20 (|grad Phi| = 20, as across a thinning filament): |Phi| < band then
+    # holds only within 0.05 band of the interface, but every particle with a fluid
+    # neighbour on the other side is still left unshifted
+    _, s = droplet
+    st = s.replace(phi=20.0 * s.phi)
+    band = 2 * DX
+    near = np.asarray(near_the_interface(st, band=band))
+    by_phi = np.abs(np.asarray(st.phi)) < band
+    across = _across(st)
+    np.testing.assert_array_equal(near, by_phi | across)
+    assert across.sum() > 2 * by_phi.sum() > 0  # the geometric test adds most of the band
+    np.testing.assert_array_equal(_across(st), _across(s))  # a sign test: scale-free
+    dxs = jnp.full(np.asarray(s.x).shape, 0.01 * DX)
+    out = np.asarray(frozen(dxs, st, band=band))
+    assert np.all(out[across] == 0.0) and np.all(out[~near] == 0.01 * DX)
 
 
 def test_frozen_shift_keeps_the_phases_of_a_transport_run():

@@ -102,12 +102,24 @@ def _apply_form(d, near, form: str, normal=None):
     return jnp.where(near[:, None], 0.0, d) if form == "frozen" else _drop_normal(d, normal, near)
 
 
+def near_the_interface(state: State, *, band: float):
+    """(N,) bool: the particles the frozen shift leaves still: ``|Phi_i| < band``, or a
+    fluid neighbour within the kernel support (``state.pairs``) on the other side of
+    ``Phi = 0``.  The second test is geometric: a Φ carried through a stretching flow
+    stops being a distance (``|grad Phi| >> 1`` across a thinning filament), and
+    ``|Phi_i| < band`` alone then misses particles that lie next to the interface."""
+    p = state.pairs
+    neg = state.phi < 0
+    across = p.mask & state.fluid[p.j] & (neg[p.j] != neg[:, None])
+    return (jnp.abs(state.phi) < band) | jnp.any(across, axis=1)
+
+
 def frozen(dxs, state: State, *, band: float):
-    """No shift for the particles within ``band`` of the interface (``|Phi_i| < band``):
+    """No shift for the particles near the interface (:func:`near_the_interface`):
     they move with the flow alone, so their Φ needs no correction (5.3) and no shift
     can carry them across ``Phi = 0``; in a prescribed flow they follow its exact
     trajectories.  The price: nothing regularises the particle distribution there."""
-    return _apply_form(dxs, jnp.abs(state.phi) < band, "frozen")
+    return _apply_form(dxs, near_the_interface(state, band=band), "frozen")
 
 
 def near_interface(dxs, state: State, *, band: float | None, form: str, normal=None):
@@ -184,6 +196,8 @@ def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None 
         scale = c * _v_max(state, soft_v_max) * dt
         x, dxs = state.x, jnp.zeros_like(state.x)
         normal = interface_normal(state) if band is not None and form == "tangential" else None
+        near = (None if band is None else near_the_interface(state, band=band)
+                if form == "frozen" else jnp.abs(state.phi) < band)
         for k, r in enumerate(rows):
             if k == 0:  # nothing has moved yet: the cached pair geometry
                 xij, dist = p.xij[r], p.r[r]
@@ -191,9 +205,8 @@ def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None 
                 xij = domain.pair_displacement(x, p.j[r], rows=r)
                 dist = jnp.where(p.mask[r], jnp.sqrt(jnp.sum(xij**2, axis=-1)), 1.0)
             d = jnp.where(state.fluid[r][:, None], scale * _xu_sum(xij, dist, p.mask[r]), 0.0)
-            if band is not None:
-                d = _apply_form(d, jnp.abs(state.phi[r]) < band, form,
-                                None if normal is None else normal[r])
+            if near is not None:
+                d = _apply_form(d, near[r], form, None if normal is None else normal[r])
             if constrain is not None:
                 d = constrain(x[r], d)
             x = x.at[r].set(domain.shift(x[r], d))
