@@ -108,7 +108,8 @@ def options(cls):
 def _near_interface():
     """The shifting laws' ``near_interface`` setting."""
     return setting("free", "the shift within the kernel support of Phi = 0: 'free', "
-                   "'tangential' (its component along grad Phi removed), or 'frozen' (none)",
+                   "'tangential' (its component along grad Phi removed), or 'frozen' (none, "
+                   "also next to a particle across Phi = 0)",
                    choices=("free", "tangential", "frozen"), kind=str, static=True)
 
 

@@ -92,10 +92,11 @@ def test_forward_mode_equals_reverse_mode():
 
 
 def test_the_shift_carries_the_growth_of_sensitivities():
-    # tgv nx = 20 over 100 steps (t = 0.5): a random (x, v) tangent grows by 1e4.6 with
-    # every stage differentiated (FTLE 8.5 per unit time, measured) and by 1e1.4 with the
-    # shift frozen (2.6); at nx = 50 over 1000 steps 1e18.2 against 1e3.0
-    # (benchmarks/RESULTS.md).  Bound: the frozen shift's exponent below half the plain one.
+    # tgv nx = 20 at its defaults, 100 steps (t = 0.625): a random (x, v) tangent grows
+    # by 1e3.4 with every stage differentiated (FTLE 12.6 per unit time, measured) and by
+    # 1e0.97 with the shift frozen (3.6); the paper's plain ISPH over its 100 steps
+    # (t = 1.25) 1e4.6 (8.5); at nx = 50 see benchmarks/RESULTS.md.  Bound: the frozen
+    # shift's exponent below half the exact one.
     from gradient_growth import tangent_growth
     plain = tangent_growth("tgv", nx=20, n_steps=100)
     frozen = tangent_growth("tgv", nx=20, n_steps=100, frozen=("shift",))

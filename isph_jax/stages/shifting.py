@@ -118,7 +118,10 @@ def frozen(dxs, state: State, *, band: float):
     """No shift for the particles near the interface (:func:`near_the_interface`):
     they move with the flow alone, so their Φ needs no correction (5.3) and no shift
     can carry them across ``Phi = 0``; in a prescribed flow they follow its exact
-    trajectories.  The price: nothing regularises the particle distribution there."""
+    trajectories.  With the limiter of (5.3) no Φ changes sign at all: a shifted
+    particle has no fluid neighbour across ``Phi = 0``, so the range it is clipped to
+    lies on its own side, and the count volume of each phase is kept exactly.  The
+    price: nothing regularises the particle distribution there."""
     return _apply_form(dxs, near_the_interface(state, band=band), "frozen")
 
 
