@@ -180,7 +180,9 @@ BEST = {"xu": dict(shifting="xu", phi_correction=False),
         "xu+conservative": dict(shifting="xu", phi_correction=True, phi_conservative=True),
         "xu/tangential+taylor": dict(shifting="xu", shift_interface="tangential",
                                      phi_correction=True),
-        "xu/frozen+taylor": dict(shifting="xu", shift_interface="frozen", phi_correction=True)}
+        "xu/frozen+taylor": dict(shifting="xu", shift_interface="frozen", phi_correction=True),
+        "xu/frozen+conservative": dict(shifting="xu", shift_interface="frozen",
+                                       phi_correction=True, phi_conservative=True)}
 
 
 def failure_outputs(rows, out_dir, *, dt, command):
@@ -191,7 +193,7 @@ def failure_outputs(rows, out_dir, *, dt, command):
     for ax, nx in zip(axes[0], nxs):
         r = [x for x in rows if x["nx"] == nx]
         T = [x["t_reverse"] for x in r]
-        for (name, style) in zip(BEST, ("r-s", "b-^", "g-o", "m-D", "k-v")):
+        for (name, style) in zip(BEST, ("r-s", "b-^", "g-o", "m-D", "k-v", "c--x")):
             ax.plot(T, [max(x[name], 0.5) if name in x else np.nan for x in r], style,
                     label=name)
         ax.set_yscale("log")
