@@ -2,7 +2,7 @@
 stay meaningful over a whole run).
 
     python benchmarks/gradient_growth.py [--quick] [--only growth|nu|horizon [--nx N]]
-        [--rows LABEL] [--add-smooth]
+        [--scene tgv|tg-transport] [--rows LABEL] [--add-smooth]
 
 ``growth``: Benettin's method on ``tgv`` nx = 50 over 1000 steps (t = 2.5 at the
 scene's default step) and on
@@ -32,8 +32,9 @@ Every ``tgv`` run takes the scene's defaults (README "The tgv defaults": a 1e-6 
 displaced start, the (4.3) corrections, an advective bound of 0.125 h / U); the
 horizon's "exact lattice" start is ``perturb=0`` with those settings.
 
-``--scene S`` (growth) re-runs only that scene's rows.  ``--rows LABEL`` re-runs only the growth variants whose label contains LABEL (merged
-into the JSON); ``--add-smooth`` adds the smoothed-V_max mode to the horizon starts
+``--scene S`` (growth) re-runs only that scene's rows.  ``--rows LABEL`` re-runs only
+the growth variants whose label contains LABEL (merged into the JSON);
+``--add-smooth`` adds the smoothed-V_max mode to the horizon starts
 already in the JSON.
 
 Writes benchmarks/results/gradient_growth.{json,png}.

@@ -248,7 +248,7 @@ COUETTE_KEYS = ("interface_offset_dx", "interface_offset_max_dx", "changed_phase
                 "profile_l2_error", "profile_max_error", "mean_height_drift", "wall_s")
 
 
-def couette(out_dir, quick, nxs, variants=None):
+def couette(out_dir, quick, nxs, variants=None, ratios=(10.0, 200.0)):
     t_end = 1.0 if quick else 20.0
     nxs = (16,) if quick else nxs
     path = os.path.join(out_dir, "interface_couette.json")
@@ -268,7 +268,7 @@ def couette(out_dir, quick, nxs, variants=None):
                       key=lambda r: (r["nx"], r["viscosity_ratio"], rank(r["variant"])))
 
     for nx in nxs:
-        for ratio in (10.0, 200.0):
+        for ratio in ratios:
             for name, kw in COUETTE.items():
                 if (ratio, nx, name) in done or name not in (variants or COUETTE):
                     continue
@@ -294,6 +294,8 @@ def main(argv=None):
     ap.add_argument("--nx", default="40", help="--couette: resolutions, comma-separated")
     ap.add_argument("--variants", help="--couette: only these variants, comma-separated"
                     f" (of {', '.join(COUETTE)})")
+    ap.add_argument("--ratios", default="10,200",
+                    help="--couette: viscosity ratios, comma-separated (of 10, 200)")
     ap.add_argument("--out", default=RESULTS)
     a = ap.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
@@ -304,7 +306,10 @@ def main(argv=None):
         unknown = set(variants or ()) - set(COUETTE)
         if unknown:
             ap.error(f"--variants: unknown {sorted(unknown)}; allowed: {', '.join(COUETTE)}")
-        return couette(a.out, a.quick, tuple(int(n) for n in a.nx.split(",")), variants)
+        ratios = tuple(float(r) for r in a.ratios.split(","))
+        if set(ratios) - {10.0, 200.0}:
+            ap.error(f"--ratios: {a.ratios!r}; allowed: 10, 200")
+        return couette(a.out, a.quick, tuple(int(n) for n in a.nx.split(",")), variants, ratios)
     sizes = QUICK if a.quick else SCENES
     path = os.path.join(a.out, "interface_methods.json")
     rows = json.load(open(path))["rows"] if os.path.exists(path) else []

@@ -53,9 +53,8 @@ def ensure_dtype(dtype: str):
         jax.config.update("jax_enable_x64", True)
 
 
-def stable_dt(*, h: float, u_ref: float, nu_max: float | None,
-              courant: float = 0.25) -> float:
-    """``dt <= courant h / V_max`` (advective, 0.25 by default) and ``dt <= 0.125 h^2 /
+def stable_dt(*, h: float, u_ref: float, nu_max: float | None, courant: float) -> float:
+    """``dt <= courant h / V_max`` (advective; ``Numerics.courant``) and ``dt <= 0.125 h^2 /
     nu_max`` (viscous; ``nu_max=None`` for an implicit viscous step); no sound speed:
     this is ISPH."""
     adv = courant * h / u_ref

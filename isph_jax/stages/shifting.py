@@ -88,7 +88,7 @@ def tangential(dxs, state: State, *, band: float, normal=None):
     that moves only along its level set of Φ is not pushed across ``Phi = 0`` by the
     shift, to first order.  ``normal``: (N, d) precomputed (default: from the pairs)."""
     n = interface_normal(state) if normal is None else normal
-    return _drop_normal(dxs, n, jnp.abs(state.phi) < band)
+    return _drop_normal(dxs, n, _near(state, band, "tangential"))
 
 
 def _drop_normal(d, n, near):
@@ -114,6 +114,12 @@ def near_the_interface(state: State, *, band: float):
     return (jnp.abs(state.phi) < band) | jnp.any(across, axis=1)
 
 
+def _near(state: State, band: float, form: str):
+    """(N,) bool: the particles the interface-aware ``form`` acts on:
+    :func:`near_the_interface` for ``"frozen"``, ``|Phi_i| < band`` for ``"tangential"``."""
+    return near_the_interface(state, band=band) if form == "frozen" else jnp.abs(state.phi) < band
+
+
 def frozen(dxs, state: State, *, band: float):
     """No shift for the particles near the interface (:func:`near_the_interface`):
     they move with the flow alone, so their Φ needs no correction (5.3) and no shift
@@ -122,7 +128,7 @@ def frozen(dxs, state: State, *, band: float):
     particle has no fluid neighbour across ``Phi = 0``, so the range it is clipped to
     lies on its own side, and the count volume of each phase is kept exactly.  The
     price: nothing regularises the particle distribution there."""
-    return _apply_form(dxs, near_the_interface(state, band=band), "frozen")
+    return _apply_form(dxs, _near(state, band, "frozen"), "frozen")
 
 
 def near_interface(dxs, state: State, *, band: float | None, form: str, normal=None):
@@ -199,8 +205,7 @@ def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None 
         scale = c * _v_max(state, soft_v_max) * dt
         x, dxs = state.x, jnp.zeros_like(state.x)
         normal = interface_normal(state) if band is not None and form == "tangential" else None
-        near = (None if band is None else near_the_interface(state, band=band)
-                if form == "frozen" else jnp.abs(state.phi) < band)
+        near = None if band is None else _near(state, band, form)
         for k, r in enumerate(rows):
             if k == 0:  # nothing has moved yet: the cached pair geometry
                 xij, dist = p.xij[r], p.r[r]
