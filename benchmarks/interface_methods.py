@@ -241,8 +241,8 @@ def failure(out_dir, quick):
 
 
 COUETTE = {**{f"xu/free {k}": dict(PHI[k], shifting="xu") for k in PHI},
-           "xu/tangential taylor": dict(PHI["taylor"], shift_interface="tangential"),
-           "xu/tangential conservative": dict(PHI["conservative"], shift_interface="tangential"),
+           **{f"xu/tangential {k}": dict(PHI[k], shift_interface="tangential")
+              for k in PHI if k != "none"},
            "xu/frozen taylor": dict(PHI["taylor"], shift_interface="frozen")}
 COUETTE_KEYS = ("interface_offset_dx", "interface_offset_max_dx", "changed_phase",
                 "profile_l2_error", "profile_max_error", "mean_height_drift", "wall_s")
