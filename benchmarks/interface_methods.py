@@ -43,10 +43,9 @@ row that lacks a combination gets it run).  The goal
 volume error of at most 1 %.  Writes ``interface_failure.json/.png``.
 
 ``--couette``: ``layered-couette`` (the flat interface at y = 0.5 that must not move)
-at viscosity ratio 10 and 200 to t = 20 at each ``--nx``, for every Φ variant with the
-free Xu shift, for the tangential shift with (5.3) and with the offset, and for the
-frozen shift with (5.3): the zero
-level's offset from y = 0.5 (final and largest, in dx; goal 0.1 dx), the particles that
+at viscosity ratio 10 and 200 (``--ratios``) to t = 20 at each ``--nx``, for every Φ
+variant with the free and with the tangential Xu shift, and for the frozen shift with
+(5.3): the zero level's offset from y = 0.5 (final and largest, in dx; goal 0.1 dx), the particles that
 changed phase (goal 0), the velocity profile's L2 error (goal: that of the run without
 correction).  Writes ``interface_couette.json``.
 """
