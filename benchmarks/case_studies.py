@@ -10,7 +10,9 @@
 * ``couette``: the layered Couette flow to t = 20 at viscosity ratios 1, 10 and 200,
   nx = 20, 40, 80, with and without the Φ correction: L2 and max error of the
   row-averaged u(y) against the exact profile and their order in nx, particles that
-  changed phase, the drift of Φ's zero level from y = 0.5.  Writes
+  changed phase, the drift of Φ's zero level from y = 0.5, all with the paper's free
+  shift (``shift_interface="free"``; the scene's default is the tangential shift, which
+  ``interface_methods.py --couette`` measures with every Φ correction).  Writes
   ``layered_couette.json``, ``layered_couette.png`` and ``layered_couette/``.
 """
 from __future__ import annotations
@@ -89,7 +91,8 @@ def couette(out_dir, quick):
                 keep = nx == nxs[len(nxs) // 2] and ratio == ratios[-1]
                 with tempfile.TemporaryDirectory() as tmp:
                     res_state, m = run_scene("layered-couette", nx=nx, viscosity_ratio=ratio,
-                                             phi_correction=pc, out=tmp if keep else None, **extra)
+                                             phi_correction=pc, shift_interface="free",
+                                             out=tmp if keep else None, **extra)
                     if keep:
                         from isph_jax.io import read_trajectory
 
@@ -128,6 +131,7 @@ def couette(out_dir, quick):
     b.legend(fontsize=8)
     fig.savefig(os.path.join(out_dir, "layered_couette.png"), dpi=150)
     write_json("layered_couette.json", {"scene": "layered-couette", "t_end": extra.get("t_end", 20.0),
+                                        "shift_interface": "free",
                                         "rows": rows, "orders": orders,
                                         "command": "python benchmarks/case_studies.py --only couette"},
                out_dir)

@@ -239,7 +239,7 @@ def failure(out_dir, quick):
     return rows
 
 
-COUETTE = {**{f"xu/free {k}": dict(PHI[k], shifting="xu") for k in PHI},
+COUETTE = {**{f"xu/free {k}": dict(PHI[k], shifting="xu", shift_interface="free") for k in PHI},
            **{f"xu/tangential {k}": dict(PHI[k], shift_interface="tangential")
               for k in PHI if k != "none"},
            "xu/frozen taylor": dict(PHI["taylor"], shift_interface="frozen")}

@@ -41,29 +41,43 @@ def test_zalesak_phi_correction_keeps_the_corners(zalesak_50, tmp_path):
 
 @pytest.fixture(scope="module")
 def couette_20():
-    kw = dict(nx=20, viscosity_ratio=200.0, t_end=5.0)
-    return {pc: run_scene("layered-couette", phi_correction=pc, **kw)[1] for pc in (True, False)}
+    """The scene's default (the tangential shift + (5.3)), the paper's free shift + (5.3),
+    and the default shift with Φ carried (no correction)."""
+    kw = dict(nx=20, viscosity_ratio=200.0, t_end=5.0, figures=False)
+    return {"default": run_scene("layered-couette", **kw)[1],
+            "free": run_scene("layered-couette", shift_interface="free", **kw)[1],
+            "carried": run_scene("layered-couette", phi_correction=False, **kw)[1]}
 
 
 def test_layered_couette_reaches_the_exact_profile(couette_20):
-    for pc, m in couette_20.items():
-        # measured L2 0.13 %, max 0.36 % of the wall speed at nx = 20, viscosity ratio
-        # 200 (harmonic viscosity mean, t = 5, five times the slowest viscous decay
+    for name, m in couette_20.items():
+        # measured L2 0.13-0.15 %, max 0.36 % of the wall speed at nx = 20, viscosity
+        # ratio 200 (harmonic viscosity mean, t = 5, five times the slowest viscous decay
         # time); 0.5 % fails the arithmetic mean across the interface (5.2 % measured)
         # and a profile still developing (0.59 % at t = 1)
-        assert m["profile_l2_error"] < 0.005, (pc, m)
-        assert m["profile_max_error"] < 0.01, (pc, m)
+        assert m["profile_l2_error"] < 0.005, (name, m)
+        assert m["profile_max_error"] < 0.01, (name, m)
         assert m["cg_not_converged"] == 0
 
 
 def test_layered_couette_interface_measures(couette_20):
-    off, on = couette_20[False], couette_20[True]
+    carried, free, default = couette_20["carried"], couette_20["free"], couette_20["default"]
     # without the correction Φ is carried: no particle changes phase and Φ's zero level
-    # stays where the particles put it (2e-4 dx measured; the particles' mean height
+    # stays where the particles put it (7e-4 dx measured; the particles' mean height
     # moves by 1e-5)
-    assert off["changed_phase"] == 0 and off["misplaced"] == 0
-    assert abs(off["interface_offset_dx"]) < 0.01
-    assert abs(off["mean_height_drift"]) < 1e-3
-    # with it the zero level drifts (0.036 dx by t = 5 here; 0.68 / 1.53 dx by t = 20 at
-    # nx = 40 / 80 in the benchmark, an open defect): the measure sees it
-    assert np.isfinite(on["interface_offset_dx"]) and on["interface_offset_max_dx"] > 0.01
+    assert carried["changed_phase"] == 0 and carried["misplaced"] == 0
+    assert abs(carried["interface_offset_dx"]) < 0.01
+    assert abs(carried["mean_height_drift"]) < 1e-3
+    # with the paper's free shift the correction books each normal shift as permanent and
+    # the zero level drifts (0.036 dx by t = 5 here; 0.68 / 1.53 dx by t = 20 at nx = 40
+    # / 80 in the benchmark): the measure sees it
+    assert free["interface_offset_max_dx"] > 0.01
+    # the scene's default, the tangential shift, keeps it: issue 17's goal is 0.1 dx and
+    # no phase change (measured 0.0012 dx at its largest, 0.034x the free shift's), with
+    # the profile error of the uncorrected run (measured 0.1533 % against 0.1546 %;
+    # bound 10 %: the free shift's drift raises it 17x by t = 20 at nx = 40)
+    assert default["changed_phase"] == 0 and default["misplaced"] == 0
+    assert default["interface_offset_max_dx"] < 0.1
+    assert default["interface_offset_max_dx"] < 0.2 * free["interface_offset_max_dx"]
+    assert abs(default["profile_l2_error"] - carried["profile_l2_error"]) \
+        < 0.1 * carried["profile_l2_error"]

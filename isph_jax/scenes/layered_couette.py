@@ -11,6 +11,14 @@ is 10 and the profile at t = 20 is still 6 % off).  It checks the per-phase visc
 the paper's two-phase cavity against an exact solution, and the Φ correction on an interface that must not move at all: measured
 are the L2 and max error of the row-averaged profile u(y), how many particles changed
 phase, and how far the zero level of Φ has moved from y = 0.5.
+
+The one setting that differs from the two-phase cavity's: the shift is tangential within
+the kernel support of Φ = 0 (``Xu(near_interface="tangential")``).  With the paper's free
+shift the Taylor step (5.3) books each step's normal shift of the interface rows as
+permanent while the next projection carries the particles back, and the zero level
+drifts linearly (1.5 dx by t = 20 at nx = 80, ratio 200, with every Φ correction); with
+the normal part removed it stays within 0.01 dx (``benchmarks/RESULTS.md``, issue 17).
+``shift_interface=free`` gives the paper's method.
 """
 from __future__ import annotations
 
@@ -20,7 +28,7 @@ import numpy as np
 from .. import plots, sdf
 from ..case import Box, Case, NoSlip, Phase
 from ..config import FLOW_FLAGS, TWO_PHASE_FLAGS
-from ..options import ISPH, Implicit, Numerics
+from ..options import ISPH, Implicit, Numerics, Xu
 from ..params import Param
 from .base import Scene
 
@@ -63,7 +71,8 @@ OWN = [
 
 
 def case(*, nx=40, viscosity_ratio=200.0, re=10.0, t_end=20.0,
-         solver=ISPH(viscous=Implicit(), density_relaxation=0.05, viscosity_mean="harmonic"),
+         solver=ISPH(viscous=Implicit(), density_relaxation=0.05, viscosity_mean="harmonic",
+                     shifting=Xu(near_interface="tangential")),
          numerics=Numerics(), save_every=None) -> Case:
     dx, mu0 = 1.0 / nx, 1.0 / re
     mu1 = mu0 * viscosity_ratio
