@@ -47,7 +47,8 @@ at viscosity ratio 10 and 200 (``--ratios``) to t = 20 at each ``--nx``, for eve
 variant with the free and with the tangential Xu shift, and for the frozen shift with
 (5.3): the zero level's offset from y = 0.5 (final and largest, in dx; goal 0.1 dx), the particles that
 changed phase (goal 0), the velocity profile's L2 error (goal: that of the run without
-correction).  Writes ``interface_couette.json``.
+correction with the same shift: ``none``).  The tangential shift is the scene's default.
+Writes ``interface_couette.json``.
 """
 from __future__ import annotations
 
@@ -240,8 +241,7 @@ def failure(out_dir, quick):
 
 
 COUETTE = {**{f"xu/free {k}": dict(PHI[k], shifting="xu", shift_interface="free") for k in PHI},
-           **{f"xu/tangential {k}": dict(PHI[k], shift_interface="tangential")
-              for k in PHI if k != "none"},
+           **{f"xu/tangential {k}": dict(PHI[k], shift_interface="tangential") for k in PHI},
            "xu/frozen taylor": dict(PHI["taylor"], shift_interface="frozen")}
 COUETTE_KEYS = ("interface_offset_dx", "interface_offset_max_dx", "changed_phase",
                 "profile_l2_error", "profile_max_error", "mean_height_drift", "wall_s")
