@@ -17,7 +17,7 @@ the kernel support of Φ = 0 (``Xu(near_interface="tangential")``).  With the pa
 shift the Taylor step (5.3) books each step's normal shift of the interface rows as
 permanent while the next projection carries the particles back, and the zero level
 drifts linearly (1.5 dx by t = 20 at nx = 80, ratio 200, with every Φ correction); with
-the normal part removed it stays within 0.01 dx (``benchmarks/RESULTS.md``, issue 17).
+the normal part removed it stays within 0.02 dx (``benchmarks/RESULTS.md``, issue 17).
 ``shift_interface=free`` gives the paper's method.
 """
 from __future__ import annotations
