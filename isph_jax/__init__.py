@@ -8,7 +8,7 @@ too, by name (``run_scene("tgv", nx=50)``).
 The names below are imported on first use, so ``import isph_jax`` (and the command
 line's listing and help) do not pay for JAX and jax-md until something needs them.
 """
-__version__ = "0.2.0"
+__version__ = "0.2.1"
 
 import importlib
 

@@ -1,8 +1,11 @@
 """One-call entry points: ``build_scene``, ``run_scene`` and ``resume`` take a registered
 scene name (with its flat parameters) or a :class:`~isph_jax.case.Case` (with setting
-paths), and write a run's folder (:mod:`isph_jax.io`, :mod:`isph_jax.checkpoint`)."""
+paths), and write a run's folder (:mod:`isph_jax.io`, :mod:`isph_jax.checkpoint`), one
+run per folder (:mod:`isph_jax.runfolder`)."""
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import json
 import logging
 import os
@@ -15,13 +18,41 @@ from .config import config_of, dump_toml, load_object
 from .io import TrajectoryWriter, atomic_write, read_trajectory
 from .params import ParameterError
 from .run import RunInterrupted, SimulationError, simulate
+from .runfolder import (OutputError, RunFolderError, RunLock, check_out, prepare,
+                        remove_temp_files, run_identity)
 from .scenes import get_scene
 from .setup import Setup, build, ensure_dtype, stable_dt
 
-__all__ = ["run_scene", "build_scene", "resolve_case", "resume", "setup_from_config"]
+__all__ = ["run_scene", "build_scene", "resolve_case", "resume", "setup_from_config",
+           "check_time_step", "file_sha256", "DT_REFUSE_FACTOR"]
 
 log = logging.getLogger("isph_jax")
 CHECKPOINT = "checkpoint.h5"
+# a given dt above this many times the stable step is refused (unless force): the
+# stability map (benchmarks/RESULTS.md) has no run that stayed accurate that far out
+DT_REFUSE_FACTOR = 10.0
+
+
+def file_sha256(path) -> str:
+    """The SHA-256 of a file's content (hex)."""
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
+
+
+def check_time_step(setup: Setup, *, force: bool = False) -> None:
+    """Warn where the run's ``dt`` is above the stable step of the time-step rule
+    (``setup.dt_stable``, cfl = 1), and refuse (ParameterError naming ``dt``) one more
+    than :data:`DT_REFUSE_FACTOR` times above it unless ``force``."""
+    limit = setup.dt_stable
+    if limit is None or not setup.dt > limit:
+        return
+    ratio = setup.dt / limit
+    text = (f"dt: {setup.dt:.4g} is {ratio:.3g}x the stable step {limit:.4g} (the advective, "
+            "viscous and capillary limits at cfl = 1)")
+    if ratio > DT_REFUSE_FACTOR and not force:
+        raise ParameterError(f"{text}; more than {DT_REFUSE_FACTOR:g}x is refused: give "
+                             f"dt <= {DT_REFUSE_FACTOR * limit:.4g}, or --force (force=True)")
+    log.warning("%s: expect large errors or a blow-up", text)
 
 
 def resolve_case(target, params: dict | None = None) -> tuple[Case, dict]:
@@ -49,21 +80,47 @@ def build_scene(target, **params):
     return build(case, config=config), config
 
 
-def setup_from_config(config: dict) -> Setup:
+def check_case_file(spec: str, digest: str | None, *, trust: bool = False) -> None:
+    """Refuse (ParameterError naming ``case``) to run the case file of ``spec``
+    (``path.py[:NAME]``) where its content no longer has the SHA-256 ``digest`` recorded
+    with the run, unless ``trust``.  ``digest`` None: nothing recorded, nothing checked."""
+    path = spec.partition(":")[0] if not spec.endswith(".py") else spec
+    if digest is None or trust or not path.endswith(".py"):
+        return
+    if not os.path.isfile(path):
+        raise ParameterError(f"case: the run's case file {path} is gone")
+    now = file_sha256(path)
+    if now != digest:
+        raise ParameterError(f"case: {path} changed since the run was made (sha256 "
+                             f"{digest[:12]}... recorded, {now[:12]}... now); it is not run "
+                             "unless you pass --trust (trust=True)")
+
+
+def setup_from_config(config: dict, *, trust: bool = False) -> Setup:
     """Build the run a saved configuration describes: ``scene = NAME`` with its flat
-    parameters, or ``case = "file.py:NAME"`` with its setting paths."""
+    parameters, or ``case = "file.py:NAME"`` with its setting paths (and
+    ``case_sha256``, the file's content hash when the run was made: a file that changed
+    is refused unless ``trust``)."""
     config = dict(config)
+    digest = config.pop("case_sha256", None)
     if "scene" in config:
         name = config.pop("scene")
         config.pop("case", None)
+        if not isinstance(name, str):
+            raise ParameterError(f"scene: must be a scene name (a string), got {name!r}")
         return build_scene(name, **{k: v for k, v in config.items() if v is not None})[0]
     if "case" in config:
         spec = config.pop("case")
+        if not isinstance(spec, str):
+            raise ParameterError(f"case: must be path/to/case.py[:NAME] or module:NAME, "
+                                 f"got {spec!r}")
+        check_case_file(spec, digest, trust=trust)
         obj, spec = load_object(spec)
         if not isinstance(obj, Case):
             raise ParameterError(f"case: {spec} is a {type(obj).__name__}, not a Case")
         case, full = resolve_case(obj, config)
-        return build(case, config={**full, "case": spec})
+        return build(case, config={**full, "case": spec,
+                                   **({} if digest is None else {"case_sha256": digest})})
     raise ParameterError("config: names neither a scene (scene = ...) nor a case (case = ...)")
 
 
@@ -117,23 +174,35 @@ def _write_json(path, payload):
     atomic_write(path, write)
 
 
+@dataclasses.dataclass(frozen=True)
+class _Resume:
+    """Where a resumed run starts: the restored state and carries, the history up to
+    it, the progress so far (wall seconds ...), the frames so far (for the figures)
+    and the run's identity."""
+
+    state: object
+    carry: dict
+    history: dict
+    progress: dict
+    frames: dict
+    run_id: str
+
+
 def _run(setup: Setup, config: dict, *, out, progress, figures, checkpoint_every,
-         start=None):
-    """The one run loop of ``run_scene`` and ``resume``: frames, checkpoints, failure
-    reports and the summary.  ``start``: (state, carry, history, progress, frames) to
-    continue (``frames``: the frames so far, for the figures)."""
+         start: _Resume | None = None):
+    """The one run loop of ``run_scene`` and ``resume`` (``out`` prepared and locked by
+    the caller): frames, checkpoints, failure reports and the summary."""
     name = config.get("scene", setup.case.name)
-    if checkpoint_every is not None:
-        if checkpoint_every < 1 or checkpoint_every % setup.save_every:
-            raise ParameterError(f"checkpoint_every: must be a positive multiple of save_every "
-                                 f"({setup.save_every}), got {checkpoint_every}")
-    frames = {} if start is None else dict(start[4])
+    _check_every(setup, checkpoint_every)
+    frames = {} if start is None else dict(start.frames)
     writer = None
-    prior = {} if start is None else start[3]
+    prior = {} if start is None else start.progress
+    flat = _flat_attrs(config)
+    run_id = run_identity(flat, setup.state.n) if start is None else start.run_id
     if out is not None:
-        writer = TrajectoryWriter(out, attrs={"scene": name, **_flat_attrs(config),
-                                              "config": json.dumps(_flat_attrs(config))},
-                                  resume_at=None if start is None else int(start[0].step))
+        writer = TrajectoryWriter(out, attrs={"scene": name, **flat, "config": json.dumps(flat)},
+                                  resume_at=None if start is None else int(start.state.step),
+                                  run_id=run_id)
         toml = dump_toml({k: v for k, v in config.items() if not callable(v)})
 
         def write_toml(tmp):
@@ -151,9 +220,10 @@ def _run(setup: Setup, config: dict, *, out, progress, figures, checkpoint_every
     def on_checkpoint(state, carry, info):
         progress_ = {"wall_s": prior.get("wall_s", 0.0) + info["wall_s"],
                      "compile_s": prior.get("compile_s", 0.0) + info["compile_s"],
-                     "reallocations": prior.get("reallocations", 0) + info["reallocations"]}
+                     "reallocations": prior.get("reallocations", 0) + info["reallocations"],
+                     "checkpoint_every": checkpoint_every}
         write_checkpoint(os.path.join(out, CHECKPOINT), state=state, carry=carry,
-                         config=_flat_attrs(config), progress=progress_)
+                         config=flat, progress=progress_, run_id=run_id)
 
     kw = dict(on_frame=on_frame, progress=progress, catch_signals=out is not None,
               checkpoint_every=checkpoint_every,
@@ -162,11 +232,11 @@ def _run(setup: Setup, config: dict, *, out, progress, figures, checkpoint_every
         if start is None:
             res = simulate(setup, **kw)
         else:
-            state, carry, history = start[:3]
+            state = start.state
             res = simulate(state, setup.step, n_steps=setup.n_steps - int(state.step),
                            neighbors=setup.neighbors, observe=setup.observe,
-                           save_every=setup.save_every, until=setup.until, carry=carry,
-                           history=history, **kw)
+                           save_every=setup.save_every, until=setup.until, carry=start.carry,
+                           history=start.history, **kw)
     except SimulationError as err:
         report = _failure_report(err, setup, writer)
         if writer is not None:
@@ -177,26 +247,33 @@ def _run(setup: Setup, config: dict, *, out, progress, figures, checkpoint_every
             if not isinstance(err, RunInterrupted):
                 _write_json(os.path.join(out, "failure.json"), report)
             _write_json(os.path.join(out, "metrics.json"),
-                        {"scene": name, **report, "config": _flat_attrs(config)})
+                        {"scene": name, **report, "config": flat})
         log.debug("run stopped: %s", err)
+        raise
+    except OutputError as err:
+        if writer is not None:
+            _try(lambda: writer.close(complete=False))
+            _try(lambda: _write_json(os.path.join(out, "failure.json"),
+                                     {"status": "failed", "cause": "OutputError",
+                                      "error": str(err)}))
         raise
     except BaseException:
         if writer is not None:
-            writer.close(complete=False)
+            _try(lambda: writer.close(complete=False))
         raise
     res.wall_s += prior.get("wall_s", 0.0)
     res.compile_s += prior.get("compile_s", 0.0)
     res.reallocations += prior.get("reallocations", 0)
-    metrics = {"status": "ok", **setup.summarize(res), "config": _flat_attrs(config)}
-    if writer is not None:
-        writer.close(complete=True)
+    metrics = {"status": "ok", **setup.summarize(res), "config": flat}
     if out is not None:
         if figures:
             metrics["figures"] = [os.path.basename(p) for p in setup.figures(frames, res, out)]
-        _write_json(os.path.join(out, "metrics.json"), metrics)
         failure = os.path.join(out, "failure.json")
         if os.path.exists(failure):
             os.remove(failure)  # a resumed run that finished
+        _write_json(os.path.join(out, "metrics.json"), metrics)
+    if writer is not None:
+        writer.close(complete=True)  # last: "complete" means every output is there
     if metrics.get("cg_not_converged"):
         log.warning("CG did not converge on %d steps (residual above tolerance, below the "
                     "failure bound)", metrics["cg_not_converged"])
@@ -205,63 +282,153 @@ def _run(setup: Setup, config: dict, *, out, progress, figures, checkpoint_every
     return res.state, metrics
 
 
+def _check_every(setup: Setup, checkpoint_every) -> None:
+    if checkpoint_every is not None:
+        if (isinstance(checkpoint_every, bool) or not isinstance(checkpoint_every, int)
+                or checkpoint_every < 1 or checkpoint_every % setup.save_every):
+            raise ParameterError(f"checkpoint_every: must be a positive multiple of save_every "
+                                 f"({setup.save_every}), got {checkpoint_every!r}")
+
+
+def _try(action):
+    """Run a clean-up action whose failure must not hide the error being raised."""
+    try:
+        action()
+    except (OSError, OutputError, RunFolderError):
+        pass
+
+
 def run_scene(target, *, out=None, progress: bool = False, figures: bool = True,
-              checkpoint_every: int | None = None, **params):
+              checkpoint_every: int | None = None, overwrite: bool = False,
+              force: bool = False, **params):
     """Run a scene (by name, with its parameters as keywords), a Case (with setting
     overrides by path: ``**{"solver.shifting.c": 0.02}``) or a built Setup to the end.
 
-    ``out`` (a folder) receives ``trajectory.h5`` (+ ``frames/`` and
+    ``out`` (a folder of this run's own) receives ``trajectory.h5`` (+ ``frames/`` and
     ``trajectory.xdmf``), ``metrics.json``, ``config.toml`` (the resolved configuration:
-    ``isph-jax run --config out/config.toml`` runs it again) and the figures;
+    ``isph-jax run --config out/config.toml`` runs it again) and the figures; a folder
+    that holds another run is refused unless ``overwrite`` (which removes that run's
+    files), and ``out`` is locked while the run writes (:mod:`isph_jax.runfolder`).
     ``progress``: a tqdm bar; ``figures``: draw them.  ``checkpoint_every = k`` (a
     multiple of the frame interval) writes ``out/checkpoint.h5`` every k steps, from
     which :func:`resume` continues.  With ``out``, SIGINT / SIGTERM stop the run after
     the chunk under way with a checkpoint (:class:`~isph_jax.run.RunInterrupted`).
+    ``force``: run a ``dt`` more than :data:`DT_REFUSE_FACTOR` times the stable step.
 
     Returns ``(final_state, metrics)``.  A run that goes unstable raises a
     :class:`~isph_jax.run.SimulationError` subclass; the trajectory written so far
     stays readable, and ``out`` gets the last good state as a checkpoint and a
     ``failure.json`` (step, time, quantity and value, the particles involved, the last
-    good frame, a suggestion).
+    good frame, a suggestion).  A write that fails raises
+    :class:`~isph_jax.runfolder.OutputError` naming the file.
     """
+    if out is not None:
+        out = check_out(out)
     if isinstance(target, Setup):
         if params:
             raise ParameterError(f"{sorted(params)[0]}: a built Setup takes no parameters")
         setup = target
     else:
         setup, _ = build_scene(target, **params)
-    if out is not None and os.path.exists(out) and not os.path.isdir(out):
-        raise ParameterError(f"out: {out} exists and is not a folder")
+    check_time_step(setup, force=force)
+    _check_every(setup, checkpoint_every)
     config = setup.config or {"case": setup.case.name, **settings(setup.case)}
-    return _run(setup, config, out=out, progress=progress, figures=figures,
-                checkpoint_every=checkpoint_every)
+    if out is None:
+        return _run(setup, config, out=None, progress=progress, figures=figures,
+                    checkpoint_every=checkpoint_every)
+    with RunLock(out):
+        remove_temp_files(out)
+        prepare(out, overwrite=overwrite)
+        return _run(setup, config, out=out, progress=progress, figures=figures,
+                    checkpoint_every=checkpoint_every)
+
+
+def _read_metrics(out) -> dict | None:
+    try:
+        with open(os.path.join(out, "metrics.json")) as f:
+            m = json.load(f)
+        return m if isinstance(m, dict) else None
+    except (OSError, ValueError):
+        return None
 
 
 def resume(out, *, progress: bool = False, figures: bool = True,
-           checkpoint_every: int | None = None):
+           checkpoint_every: int | None = None, trust: bool = False):
     """Continue the run in folder ``out`` from its ``checkpoint.h5`` to the end,
     appending to its trajectory (frames written after the checkpoint are written
-    again).  The case is built again from the saved configuration.  Returns
-    ``(final_state, metrics)`` as :func:`run_scene`; equal to the uninterrupted run bit
-    for bit on the same machine and build."""
-    path = os.path.join(os.fspath(out), CHECKPOINT)
-    ckpt = read_checkpoint(path)
-    setup = setup_from_config(ckpt["config"])
-    state, carry = restore(ckpt, setup)
-    k = int(state.step)
+    again), checkpointing at the run's own interval unless ``checkpoint_every`` is
+    given.  The case is built again from the checkpoint's configuration (a case file
+    whose content changed since is refused unless ``trust``).  Returns
+    ``(final_state, metrics)`` as :func:`run_scene`, equal to the uninterrupted run bit
+    for bit on the same machine and build; on a run that is already complete, logs so
+    and returns ``(None, metrics)`` (its ``metrics.json``) without work.
+
+    Refused (:class:`~isph_jax.checkpoint.CheckpointError`,
+    :class:`~isph_jax.runfolder.RunFolderError`, naming the file): no checkpoint; a
+    checkpoint, index or frame of another run (their identities named); a missing,
+    truncated or corrupted file; a folder another live run holds."""
+    out = check_out(out)
+    if not os.path.isdir(out):
+        raise RunFolderError(f"resume: {out} is not a folder (no run to resume)")
+    with RunLock(out):
+        remove_temp_files(out)
+        return _resume_locked(out, progress=progress, figures=figures,
+                              checkpoint_every=checkpoint_every, trust=trust)
+
+
+def _resume_locked(out, *, progress, figures, checkpoint_every, trust):
+    path = os.path.join(out, CHECKPOINT)
+    index = os.path.join(out, "trajectory.h5")
     try:
         tr = read_trajectory(out)
-    except (OSError, KeyError) as err:
-        raise CheckpointError(f"checkpoint: the trajectory in {out} cannot be read back "
-                              f"({type(err).__name__}: {err})") from None
+    except RunFolderError as err:
+        if not os.path.exists(path) and not os.path.exists(index):
+            raise CheckpointError(f"checkpoint: no checkpoint at {path} (no run in {out})"
+                                  ) from None
+        raise RunFolderError(f"resume: {err}") from None
+    metrics = _read_metrics(out)
+    if tr["attrs"].get("complete") and metrics is not None and metrics.get("status") == "ok":
+        log.info("%s: the run is complete (step %d); nothing to resume", out,
+                 int(tr["step"][-1]) if "step" in tr and len(tr["step"]) else 0)
+        return None, metrics
+    if not os.path.exists(path):
+        raise CheckpointError(f"checkpoint: no checkpoint at {path}: the run was started "
+                              "without checkpoint_every (--checkpoint-every); run it again "
+                              "(--overwrite)")
+    ckpt = read_checkpoint(path)
+    ours, theirs = ckpt["run_id"], tr["attrs"].get("run_id")
+    if ours != theirs:
+        raise CheckpointError(f"checkpoint: {path} is of run {ours or '(none)'} "
+                              f"({_describe(ckpt['config'])}), the trajectory in {out} of "
+                              f"run {theirs or '(none)'} ({_describe(_index_config(tr))}): "
+                              "not this run's checkpoint; nothing was changed")
+    setup = setup_from_config(ckpt["config"], trust=trust)
+    state, carry = restore(ckpt, setup)
+    k = int(state.step)
     history = {n: v[:k + 1] for n, v in tr["history"].items()}
-    frames = {int(st): {"x": tr["x"][i], "v": tr["v"][i],
-                        "phi": tr["phi"][i] if "phi" in tr else None}
-              for i, st in enumerate(tr["step"]) if int(st) <= k}
     if any(len(v) != k + 1 for v in history.values()):
         raise CheckpointError(f"checkpoint: {path} is at step {k} but the trajectory in {out} "
                               "holds fewer steps: not this run's checkpoint")
+    frames = {int(st): {"x": tr["x"][i], "v": tr["v"][i],
+                        "phi": tr["phi"][i] if "phi" in tr else None}
+              for i, st in enumerate(tr["step"]) if int(st) <= k}
     config = setup.config or ckpt["config"]
+    every = checkpoint_every if checkpoint_every is not None else \
+        ckpt["progress"].get("checkpoint_every")
     return _run(setup, config, out=out, progress=progress, figures=figures,
-                checkpoint_every=checkpoint_every,
-                start=(state, carry, history, ckpt["progress"], frames))
+                checkpoint_every=every,
+                start=_Resume(state=state, carry=carry, history=history,
+                              progress=ckpt["progress"], frames=frames, run_id=ours))
+
+
+def _index_config(tr) -> dict:
+    try:
+        return json.loads(tr["attrs"].get("config", "{}"))
+    except (TypeError, ValueError):
+        return {}
+
+
+def _describe(config: dict) -> str:
+    """A few settings that tell two runs apart."""
+    keys = [k for k in ("scene", "case", "nx", "dx", "t_end", "steps") if k in config]
+    return ", ".join(f"{k} = {config[k]}" for k in keys) or "no configuration"

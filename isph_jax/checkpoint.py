@@ -6,8 +6,11 @@ list (its indices, reference positions and static capacities, so the resumed run
 rebuilds it exactly when the uninterrupted one would), every stage's carry, the step,
 the time, the resolved configuration (from which the case is built again: the random
 classes of the shift and the lattice jitter come from its seeds) and the package
-version.  Every dataset is stored with HDF5's Fletcher-32 checksum, so a corrupted file
-is detected on reading, and the file is written under a temporary name, synced and
+version, the run's identity (``run_id``) and its checkpoint interval.  Every dataset is
+stored with HDF5's Fletcher-32 checksum (a scalar with a CRC-32), the metadata is
+checksummed by HDF5 (``libver="latest"``) and every attribute, the configuration
+included, is sealed by a SHA-256 (:func:`isph_jax.io.seal`), so a corrupted file is
+detected on reading, and the file is written under a temporary name, synced and
 renamed (:func:`isph_jax.io.atomic_write`): a kill at any moment leaves the previous
 checkpoint whole.  A resumed run equals the uninterrupted one bit for bit on the same
 machine and build.
@@ -25,13 +28,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import __version__
-from .io import atomic_write
+from .io import TrajectoryError, atomic_write, check_seal, seal
 from .params import ParameterError
 from .state import State
 
 __all__ = ["write_checkpoint", "read_checkpoint", "restore", "CheckpointError", "FORMAT"]
 
-FORMAT = 1  # the layout below; a checkpoint of another format is refused
+FORMAT = 2  # the layout below; a checkpoint of another format is refused
 _STATE = ("x", "v", "phi", "kind", "volume", "t", "step", "p", "rho", "mu")
 
 
@@ -62,14 +65,17 @@ def _get(ds):
     return value
 
 
-def write_checkpoint(path, *, state: State, carry: dict, config: dict, progress: dict):
-    """Write the state, the stages' carries, the configuration and ``progress``
-    (frames written, wall seconds, reallocations ...: JSON) to ``path``, atomically."""
+def write_checkpoint(path, *, state: State, carry: dict, config: dict, progress: dict,
+                     run_id: str | None = None):
+    """Write the state, the stages' carries, the configuration, the run's identity and
+    ``progress`` (wall seconds, reallocations, the checkpoint interval ...: JSON) to
+    ``path``, atomically."""
     leaves, _ = jax.tree_util.tree_flatten_with_path(carry)
 
     def write(tmp):
-        with h5py.File(tmp, "w") as f:
+        with h5py.File(tmp, "w", libver="latest") as f:
             f.attrs["isph_jax_version"] = __version__
+            f.attrs["run_id"] = "" if run_id is None else run_id
             f.attrs["format"] = FORMAT
             f.attrs["config"] = json.dumps(config)
             f.attrs["progress"] = json.dumps(progress)
@@ -93,13 +99,15 @@ def write_checkpoint(path, *, state: State, carry: dict, config: dict, progress:
                 _put(c, f"{i:04d}", leaf)
                 c[f"{i:04d}"].attrs["path"] = jax.tree_util.keystr(path_)
             f.attrs["carry_leaves"] = len(leaves)
+            seal(f)
 
     atomic_write(path, write)
 
 
 def read_checkpoint(path) -> dict:
     """The raw content of a checkpoint: ``state`` (name -> array), ``nbrs`` (or None),
-    ``carry`` (list of (path, array)), ``config``, ``progress``, ``step``, ``t``.
+    ``carry`` (list of (path, array)), ``config``, ``progress``, ``step``, ``t``,
+    ``run_id``.
     Raises :class:`CheckpointError` for a missing, truncated, corrupted or
     incompatible file."""
     path = os.fspath(path)
@@ -119,7 +127,12 @@ def read_checkpoint(path) -> dict:
                 logging.getLogger("isph_jax").warning(
                     "%s was written by isph-jax %s, this is %s: the resumed run may not "
                     "match an uninterrupted one to the bit", path, version, __version__)
+            try:
+                check_seal(f, path)
+            except TrajectoryError as err:
+                raise CheckpointError(f"checkpoint: {err}") from None
             out = {"config": json.loads(f.attrs["config"]),
+                   "run_id": str(f.attrs["run_id"]),
                    "progress": json.loads(f.attrs["progress"]),
                    "step": int(f.attrs["step"]), "t": float(f.attrs["t"]),
                    "n_particles": int(f.attrs["n_particles"]), "version": str(version)}

@@ -12,17 +12,21 @@
     isph-jax scenes                                          scenes and parameters
     isph-jax run SCENE --help                                one scene's parameters
 
-``--set`` overrides the file.  A scene takes its flat parameters (``nx=50``,
-``shift_c=0.02``); a case its setting paths (``solver.shifting.c=0.02``,
+``--set`` overrides the file (each name once).  A scene takes its flat parameters
+(``nx=50``, ``shift_c=0.02``); a case its setting paths (``solver.shifting.c=0.02``,
 ``phases.1.mu=2.0``), values as TOML literals.  Every run writes its resolved
 configuration to ``DIR/config.toml`` (and into ``trajectory.h5`` and ``metrics.json``):
-``isph-jax run --config DIR/config.toml --out DIR2`` runs it again.
+``isph-jax run --config DIR/config.toml --out DIR2`` runs it again (a case file whose
+content changed since is refused unless ``--trust``).  ``DIR`` belongs to one run: a
+folder holding another is refused unless ``--overwrite``; a ``dt`` more than 10x the
+stable step is refused unless ``--force``.
 
-Exit codes: 0 done; 2 bad input (one line naming the parameter and what is allowed,
-before anything is compiled); 1 an unstable run (one line naming the step and the
-quantity; ``DIR/failure.json`` has the rest); 130 / 143 stopped by SIGINT / SIGTERM
-(with a checkpoint: ``isph-jax resume DIR`` continues).  Nothing heavy is imported
-until a run needs it, so listing and help answer at once.
+Exit codes: 0 done (also: ``resume`` of a complete run); 2 bad input or a refused
+folder (one line naming the parameter or the file, before anything is compiled); 1 a
+failed run (an unstable one: the step and the quantity; a write that failed: the file;
+``DIR/failure.json`` has the rest); 130 / 143 stopped by SIGINT / SIGTERM at any stage
+(with a checkpoint: ``isph-jax resume DIR`` continues); 141 the output pipe closed.
+Nothing heavy is imported until a run needs it, so listing and help answer at once.
 """
 from __future__ import annotations
 
@@ -30,7 +34,9 @@ import argparse
 import json
 import logging
 import os
+import signal
 import sys
+import threading
 
 from . import __version__
 
@@ -57,16 +63,25 @@ def _resolve(args):
     from .scenes import SCENES, Scene
     from .setup import build
 
+    from .api import check_case_file, file_sha256
+
     given = load_config(args.config) if args.config else {}
+    for key in ("scene", "case", "case_sha256"):
+        if key in given and not isinstance(given[key], str):
+            raise ParameterError(f"{key}: must be a string in {args.config}, got {given[key]!r}")
+    from_file = args.target is None
     target = args.target or given.get("scene") or given.get("case")
     given.pop("scene", None)
     given.pop("case", None)
+    digest = given.pop("case_sha256", None)
     if target is None:
         raise ParameterError("scene: give a scene name, a case file or --config with "
                              "scene = ... or case = ...")
     sets = parse_assignments(args.set)
     spec = None
     if target not in SCENES and (target.endswith(".py") or ":" in target):
+        if from_file:  # a case named by a run's saved configuration: its content checked
+            check_case_file(target, digest, trust=args.trust)
         obj, spec = load_object(target)
         if not isinstance(obj, (Scene, Case)):
             raise ParameterError(f"case: {spec} is a {type(obj).__name__}, not a Case")
@@ -85,14 +100,19 @@ def _resolve(args):
         case, config = resolve_case(target, {**given, **sets})
     if spec is not None and "case" in config:
         config["case"] = spec
+        path = spec.rpartition(":")[0]
+        if path.endswith(".py"):
+            config["case_sha256"] = file_sha256(path)
     return build(case, config=config), config
 
 
-def _check_out(out):
-    from .params import ParameterError
+class _Stderr(logging.StreamHandler):
+    """A handler on whatever ``sys.stderr`` is when a record comes (not the one of the
+    call that set it up)."""
 
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise ParameterError(f"out: {out} exists and is not a folder")
+    def emit(self, record):
+        self.stream = sys.stderr
+        super().emit(record)
 
 
 def _logging(args):
@@ -101,7 +121,7 @@ def _logging(args):
     log = logging.getLogger("isph_jax")
     for old in [h for h in log.handlers if getattr(h, "isph_jax_cli", False)]:
         log.removeHandler(old)
-    handler = logging.StreamHandler(sys.stderr)
+    handler = _Stderr()
     handler.isph_jax_cli = True
     handler.setFormatter(logging.Formatter("isph-jax: %(message)s"))
     log.addHandler(handler)
@@ -125,13 +145,20 @@ def _parser():
     r.add_argument("--checkpoint-every", type=int, default=None, metavar="N",
                    help="write DIR/checkpoint.h5 every N steps (a multiple of save_every)")
     r.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    r.add_argument("--overwrite", action="store_true",
+                   help="replace the run already in --out (its files are removed first)")
+    r.add_argument("--force", action="store_true",
+                   help="run a dt more than 10x the stable step (refused otherwise)")
     for p in (r, sub.add_parser("resume", help="continue a run from its checkpoint")):
         p.add_argument("--quiet", action="store_true", help="no progress bar, warnings only")
         p.add_argument("--verbose", action="store_true", help="debug messages")
+        p.add_argument("--trust", action="store_true",
+                       help="run a case file whose content changed since the run was made")
     rs = sub.choices["resume"]
     rs.add_argument("dir", help="the run's output folder")
     rs.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    rs.add_argument("--checkpoint-every", type=int, default=None, metavar="N")
+    rs.add_argument("--checkpoint-every", type=int, default=None, metavar="N",
+                    help="checkpoint interval (default: the run's own)")
     an = sub.add_parser("animate", help="a GIF or MP4 of a run's frames")
     an.add_argument("dir", help="the run's output folder")
     an.add_argument("--field", default="phase", help="phase|speed|p|phi|kind")
@@ -141,11 +168,49 @@ def _parser():
     return ap, r
 
 
+def _stop(signum, frame):
+    """SIGINT / SIGTERM outside the run's own handling (start-up, shutdown, a second
+    one, the figures): one line, then exit at once.  Every file already in the folder
+    is whole (each is written under a temporary name and renamed); a temporary file cut
+    short is removed by the next start, a lock left behind is detected as stale."""
+    name = signal.Signals(signum).name
+    where = f"; the output so far is in {_OUT[-1]}" if _OUT else ""
+    try:
+        os.write(2, f"isph-jax: stopped by {name}{where}\n".encode())
+    finally:
+        os._exit(128 + signum)
+
+
 def main(argv=None) -> int:
+    """The command line (module docstring); returns the exit code."""
+    old = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old[sig] = signal.signal(sig, _stop)
+    try:
+        return _main(argv)
+    except BrokenPipeError:
+        try:  # the reader went away (``| head``): no traceback, no second error at exit
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return 141
+    finally:
+        _OUT.clear()
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
+
+_OUT: list = []  # the folder of the command under way (for the signal message)
+
+
+def _main(argv=None) -> int:
     ap, run_parser = _parser()
     args = ap.parse_args(argv)
     if args.cmd == "scenes":
         print(_scenes_text())
+        sys.stdout.flush()
         return 0
     from .params import ParameterError
 
@@ -171,28 +236,32 @@ def main(argv=None) -> int:
         print(path)
         return 0
     _logging(args)
-    from . import api
-    from .run import RunInterrupted, SimulationError
+    from .runfolder import OutputError, check_out
 
     out = args.dir if args.cmd == "resume" else args.out
     try:
+        if out is None:
+            raise ParameterError("--out: an output folder is required")
+        out = check_out(out)
+        _OUT.append(out)
         if args.cmd == "run":
-            if out is None:
-                raise ParameterError("--out: an output folder is required")
-            _check_out(out)
             setup, _ = _resolve(args)  # validated (and built) before any compilation
     except ParameterError as err:
         print(f"isph-jax: error: {err}", file=sys.stderr)
         return 2
+    from . import api
+    from .run import RunInterrupted, SimulationError
+
     progress = not args.quiet
     try:
         if args.cmd == "run":
             _, metrics = api.run_scene(setup, out=out, progress=progress,
                                        figures=not args.no_figures,
-                                       checkpoint_every=args.checkpoint_every)
+                                       checkpoint_every=args.checkpoint_every,
+                                       overwrite=args.overwrite, force=args.force)
         else:
             _, metrics = api.resume(out, progress=progress, figures=not args.no_figures,
-                                    checkpoint_every=args.checkpoint_every)
+                                    checkpoint_every=args.checkpoint_every, trust=args.trust)
     except ParameterError as err:
         print(f"isph-jax: error: {err}", file=sys.stderr)
         return 2
@@ -203,8 +272,13 @@ def main(argv=None) -> int:
         print(f"isph-jax: run stopped: {err} (output so far in {out}; failure.json has the "
               "details)", file=sys.stderr)
         return 1
+    except OutputError as err:
+        print(f"isph-jax: run stopped: {err} (the files written before it are whole)",
+              file=sys.stderr)
+        return 1
     keys = [k for k in metrics if not isinstance(metrics[k], (dict, list))]
     print(json.dumps({k: metrics[k] for k in keys}, indent=1))
+    sys.stdout.flush()
     return 0
 
 

@@ -27,6 +27,7 @@ from .options import CG, Explicit, Fickian, Implicit, Jacobi, TaylorPhi, TwoLeve
 from .params import Param, ParameterError
 
 __all__ = ["Flag", "FLOW_FLAGS", "TRANSPORT_FLAGS", "scene_params", "scene_options",
+           "inactive_flags",
            "load_config", "dump_toml", "flatten"]
 
 
@@ -213,6 +214,19 @@ def scene_options(prm: dict, own: Sequence[Param], flags: Sequence[Flag], fn: Ca
     return {**opts, **kwargs}
 
 
+def inactive_flags(prm: dict, flags: Sequence[Flag], fn: Callable) -> list[str]:
+    """The flags of resolved parameters ``prm`` whose option is off once the choices
+    are applied (``shift_c`` with ``shifting = none``): they set nothing."""
+    opts = dict(scene_defaults(fn))
+    for flag in flags:
+        if flag.choices is not None:
+            value = prm[flag.name]
+            key = str(value).lower() if isinstance(value, bool) else value
+            _, old = _get(opts, flag.path)
+            opts = _set(opts, flag.path, flag.choices[key](old))
+    return [f.name for f in flags if f.choices is None and _get(opts, f.path)[0] is None]
+
+
 # --- files ----------------------------------------------------------------------------
 
 def flatten(d: Mapping, prefix: str = "") -> dict:
@@ -240,6 +254,11 @@ def load_config(path: str) -> dict:
                 data = tomllib.load(f)
     except FileNotFoundError:
         raise ParameterError(f"--config: no such file {path!r}") from None
+    except IsADirectoryError:
+        raise ParameterError(f"--config: {path} is a folder; give a TOML file (a run's "
+                             "config.toml)") from None
+    except OSError as err:
+        raise ParameterError(f"--config: cannot read {path}: {err.strerror or err}") from None
     except (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError) as err:
         raise ParameterError(f"--config: {path} is not valid TOML/JSON: {err}") from None
     if not isinstance(data, Mapping):
@@ -284,6 +303,31 @@ def config_of(value: Any) -> Any:
     return value
 
 
+def _check_defines(path: str, name: str) -> None:
+    """Refuse (before the file runs) a source file that binds no top-level ``name``."""
+    import ast
+
+    try:
+        with open(path, "rb") as f:
+            tree = ast.parse(f.read(), filename=path)
+    except (OSError, SyntaxError, ValueError) as err:
+        raise ParameterError(f"case: {path} cannot be read as Python: {err}") from None
+    bound = set()
+    for node in tree.body:
+        targets = []
+        if isinstance(node, (ast.Assign, ast.AnnAssign, ast.AugAssign)):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+        elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            bound.add(node.name)
+        elif isinstance(node, (ast.Import, ast.ImportFrom)):
+            bound.update((a.asname or a.name).split(".")[0] for a in node.names)
+        for t in targets:
+            bound.update(n.id for n in ast.walk(t) if isinstance(n, ast.Name))
+    if name not in bound:
+        raise ParameterError(f"case: {path} defines no top-level {name!r} (checked before "
+                             "running it)")
+
+
 def load_object(spec: str):
     """The object a user case names: ``path/to/file.py`` (its ``case``, or its only
     :class:`~isph_jax.case.Case`), ``path/to/file.py:name`` or ``package.module:name``.
@@ -300,6 +344,8 @@ def load_object(spec: str):
         path = os.path.abspath(path)
         if not os.path.isfile(path):
             raise ParameterError(f"case: no such file {path!r}")
+        if name:
+            _check_defines(path, name)
         mod_name = "isph_jax_user_case_" + os.path.splitext(os.path.basename(path))[0]
         loader = importlib.util.spec_from_file_location(mod_name, path)
         module = importlib.util.module_from_spec(loader)
@@ -312,6 +358,17 @@ def load_object(spec: str):
                                  f"{err}") from err
         where = path
     else:
+        if not name:
+            raise ParameterError(f"case: {spec!r}: give module:NAME (a module is not "
+                                 "imported without the object it should define)")
+        try:
+            found = importlib.util.find_spec(path)
+        except (ImportError, ValueError) as err:
+            raise ParameterError(f"case: cannot import {path!r}: {err}") from None
+        if found is None:
+            raise ParameterError(f"case: no module named {path!r}")
+        if found.origin and found.origin.endswith(".py"):
+            _check_defines(found.origin, name)  # before anything of it runs
         try:
             module = importlib.import_module(path)
         except ImportError as err:

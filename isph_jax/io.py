@@ -20,10 +20,19 @@ the index and the XDMF are rewritten the same way after it: at any moment, a kil
 included, every file in the folder is complete, and a reader (this module, h5py,
 ParaView) can open the run while it is being written, with no file locking between
 them.  ``read_trajectory`` gives the frames back stacked.
+
+Integrity: every file is HDF5 with checksummed metadata (``libver="latest"``), every
+dataset a frame holds carries HDF5's Fletcher-32 checksum, and every attribute is
+sealed by a SHA-256 over all of them (:func:`seal`).  Each frame and the index carry the
+run's identity (``run_id``, :func:`isph_jax.runfolder.run_identity`); the index lists
+its frames (``frame_steps``).  :func:`read_trajectory` reads the frames the index lists,
+each checked, and raises :class:`TrajectoryError` naming the file for one that is
+missing, truncated, corrupted or of another run: never zeros.
 """
 from __future__ import annotations
 
 import glob
+import hashlib
 import json
 import os
 import re
@@ -33,13 +42,62 @@ import h5py
 import numpy as np
 
 from . import __version__
+from .runfolder import OutputError, RunFolderError
 from .state import State
 
-__all__ = ["TrajectoryWriter", "read_trajectory", "atomic_write", "FRAMES"]
+__all__ = ["TrajectoryWriter", "read_trajectory", "atomic_write", "FRAMES", "TrajectoryError",
+           "seal", "check_seal", "frame_steps"]
 
 FRAMES = "frames"
 _FRAME_RE = re.compile(r"f(\d{8})\.h5$")
 _FIELDS = ("x", "v", "p", "phi", "phase")
+SEAL = "sha256_attrs"
+
+
+class TrajectoryError(RunFolderError):
+    """A trajectory that cannot be read back whole: its index or a frame it lists is
+    missing, truncated, corrupted or of another run.  The message names the file."""
+
+
+def _plain(value):
+    if isinstance(value, bytes):
+        return value.decode("utf-8", "replace")
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _attrs_digest(f) -> str:
+    items = []
+
+    def add(name, obj):
+        items.append([name, sorted([k, _plain(v)] for k, v in obj.attrs.items() if k != SEAL)])
+
+    add("/", f)
+    f.visititems(add)
+    text = json.dumps(items, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def seal(f):
+    """Seal every attribute of an open (writable) HDF5 file: a SHA-256 over all of them,
+    stored as the root attribute ``sha256_attrs``.  Call after the last attribute."""
+    f.attrs[SEAL] = _attrs_digest(f)
+
+
+def check_seal(f, path) -> None:
+    """Raise :class:`TrajectoryError` naming ``path`` if ``f``'s attributes do not match
+    their seal (a file without a seal, from an earlier version, is not checked)."""
+    if SEAL in f.attrs and _plain(f.attrs[SEAL]) != _attrs_digest(f):
+        raise TrajectoryError(f"{path}: its attributes do not match their checksum "
+                              "(corrupted)")
+
+
+def _put(f, name, value):
+    """A dataset with the Fletcher-32 checksum (chunked: scalars are stored as (1,))."""
+    f.create_dataset(name, data=np.atleast_1d(np.asarray(value)), fletcher32=True)
 
 
 def _attr(value):
@@ -63,17 +121,22 @@ def atomic_write(path, write):
     path = os.fspath(path)
     tmp = f"{path}.tmp{os.getpid()}"
     try:
-        write(tmp)
-        fd = os.open(tmp, os.O_RDONLY)
         try:
-            os.fsync(fd)
+            write(tmp)
+            fd = os.open(tmp, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+            os.replace(tmp, path)
         finally:
-            os.close(fd)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    _fsync_dir(os.path.dirname(os.path.abspath(path)))
+            if os.path.exists(tmp):
+                os.remove(tmp)
+        _fsync_dir(os.path.dirname(os.path.abspath(path)))
+    except (OutputError, RunFolderError):
+        raise
+    except OSError as err:
+        raise OutputError(f"could not write {path}: {err.strerror or err}") from err
 
 
 def frame_steps(out_dir) -> list[int]:
@@ -92,14 +155,24 @@ def _frame_name(step: int) -> str:
 
 class TrajectoryWriter:
     """Append frames of a run to ``out_dir`` (see the module docstring; a context
-    manager).  ``attrs``: written on the index (the configuration, the scene...).
+    manager).  ``attrs``: written on the index (the configuration, the scene...);
+    ``run_id``: the run's identity, written on the index and every frame.
     ``resume_at``: continue a run whose frames up to that step are kept (later ones,
-    written after its last checkpoint, are dropped: the resumed run writes them again)."""
+    written after its last checkpoint, are dropped: the resumed run writes them again);
+    every frame on disk must carry ``run_id`` (:class:`~isph_jax.runfolder.RunFolderError`
+    otherwise, before anything is removed)."""
 
-    def __init__(self, out_dir, *, attrs: dict | None = None, resume_at: int | None = None):
+    def __init__(self, out_dir, *, attrs: dict | None = None, resume_at: int | None = None,
+                 run_id: str | None = None):
         self.dir = os.fspath(out_dir)
-        os.makedirs(os.path.join(self.dir, FRAMES), exist_ok=True)
+        self.run_id = run_id
+        try:
+            os.makedirs(os.path.join(self.dir, FRAMES), exist_ok=True)
+        except OSError as err:
+            raise OutputError(f"could not create {os.path.join(self.dir, FRAMES)}: "
+                              f"{err.strerror or err}") from err
         self.attrs = {"isph_jax_version": __version__,
+                      **({} if run_id is None else {"run_id": run_id}),
                       **{k: _attr(v) for k, v in (attrs or {}).items() if v is not None}}
         self.frames: dict[int, dict] = {}  # step -> {"t": time, "rows": {name: count}}
         self.meta: dict | None = None  # shapes and dtypes of the frame datasets
@@ -110,14 +183,18 @@ class TrajectoryWriter:
                 if os.path.exists(os.path.join(self.dir, FRAMES, name)):
                     os.remove(os.path.join(self.dir, FRAMES, name))
         else:
-            for s in frame_steps(self.dir):
+            steps = frame_steps(self.dir)
+            for s in steps:  # check them all before removing any
                 path = os.path.join(self.dir, FRAMES, _frame_name(s))
                 if s <= resume_at:
                     self.frames[s] = self._info_of(path)
                     if self.meta is None:
                         self.meta = self._meta_of(path)
                 else:
-                    os.remove(path)
+                    self._info_of(path, check=False)
+            for s in steps:
+                if s > resume_at:
+                    os.remove(os.path.join(self.dir, FRAMES, _frame_name(s)))
 
     @property
     def index_path(self) -> str:
@@ -127,11 +204,19 @@ class TrajectoryWriter:
     def steps(self) -> list[int]:
         return sorted(self.frames)
 
-    @staticmethod
-    def _info_of(path) -> dict:
-        with h5py.File(path, "r") as f:
-            return {"t": float(f["t"][0]), "rows": {k: f["history"][k].shape[0]
-                                                    for k in f.get("history", {})}}
+    def _info_of(self, path, check: bool = True) -> dict:
+        """A frame on disk: its identity checked, then (with ``check``) every dataset
+        read through its checksum, for its time and history rows."""
+        with _open(path) as f:
+            if self.run_id is not None and _plain(f.attrs.get("run_id")) != self.run_id:
+                raise RunFolderError(
+                    f"{path} belongs to run {_plain(f.attrs.get('run_id'))}, this run is "
+                    f"{self.run_id}: the folder mixes two runs; nothing was removed")
+        if not check:
+            return {}
+        frame = _read_frame(path, self.run_id, None)
+        return {"t": float(frame["t"]), "rows": {k: v.shape[0]
+                                                 for k, v in frame["history"].items()}}
 
     @staticmethod
     def _meta_of(path) -> dict:
@@ -150,27 +235,33 @@ class TrajectoryWriter:
         particles = os.path.join(self.dir, FRAMES, "particles.h5")
         if not os.path.exists(particles):
             def write_particles(tmp):
-                with h5py.File(tmp, "w") as f:
-                    f["kind"] = np.asarray(state.kind, np.int8)
-                    f["volume"] = np.asarray(state.volume)
+                with h5py.File(tmp, "w", libver="latest") as f:
+                    _put(f, "kind", np.asarray(state.kind, np.int8))
+                    _put(f, "volume", np.asarray(state.volume))
                     # the Polyvertex topology, explicit (some readers want it)
-                    f["connectivity"] = np.arange(state.n, dtype=np.int64)[:, None]
+                    _put(f, "connectivity", np.arange(state.n, dtype=np.int64)[:, None])
+                    if self.run_id is not None:
+                        f.attrs["run_id"] = self.run_id
+                    seal(f)
             atomic_write(particles, write_particles)
         fields = {"x": state.x, "v": state.v, "p": state.p, "phi": state.phi}
 
         def write(tmp):
-            with h5py.File(tmp, "w") as f:
+            with h5py.File(tmp, "w", libver="latest") as f:
                 for k, val in fields.items():
                     if val is not None:
-                        f[k] = np.asarray(val)
+                        _put(f, k, np.asarray(val))
                 if state.phi is not None:
-                    f["phase"] = (np.asarray(state.phi) < 0).astype(np.int8)
-                f["t"] = np.asarray([float(state.t)], np.float64)
-                f["step"] = np.asarray([step], np.int64)
+                    _put(f, "phase", (np.asarray(state.phi) < 0).astype(np.int8))
+                _put(f, "t", np.asarray([float(state.t)], np.float64))
+                _put(f, "step", np.asarray([step], np.int64))
                 g = f.create_group("history")
                 for k, val in (rows or {}).items():
-                    g[k] = np.atleast_1d(np.asarray(val))
+                    _put(g, k, np.atleast_1d(np.asarray(val)))
                 f.attrs["step"] = step
+                if self.run_id is not None:
+                    f.attrs["run_id"] = self.run_id
+                seal(f)
 
         path = os.path.join(self.dir, FRAMES, _frame_name(step))
         atomic_write(path, write)
@@ -195,9 +286,10 @@ class TrajectoryWriter:
                     f.attrs[k] = v
                 f.attrs["complete"] = bool(complete)
                 f.attrs["frames"] = n_frames
+                f.attrs["frame_steps"] = json.dumps(steps)
                 with h5py.File(os.path.join(self.dir, FRAMES, "particles.h5"), "r") as pf:
-                    f["kind"] = pf["kind"][()]
-                    f["volume"] = pf["volume"][()]
+                    _put(f, "kind", pf["kind"][()])
+                    _put(f, "volume", pf["volume"][()])
                 for k in (*_FIELDS, "t", "step"):
                     if k not in meta:
                         continue
@@ -218,6 +310,7 @@ class TrajectoryWriter:
                             lay[at:at + c] = h5py.VirtualSource(name, f"history/{k}", shape=(c,))
                         at += c
                     hist.create_virtual_dataset(k, lay)
+                seal(f)
 
         atomic_write(self.index_path, write)
         xdmf = self._xdmf(names, [self.frames[s]["t"] for s in steps])
@@ -274,17 +367,81 @@ class TrajectoryWriter:
         self.close(complete=exc[0] is None)
 
 
+def _open(path):
+    """An HDF5 file for reading; :class:`TrajectoryError` naming it if it cannot be."""
+    if not os.path.exists(path):
+        raise TrajectoryError(f"{path}: missing")
+    try:
+        return h5py.File(path, "r")
+    except OSError as err:
+        raise TrajectoryError(f"{path}: truncated or corrupted ({str(err).splitlines()[0][:160]})"
+                              ) from None
+
+
+def _read_frame(path, run_id, step) -> dict:
+    """Every dataset of one frame file, read through its checksums, with its identity
+    and step checked."""
+    with _open(path) as f:
+        try:
+            check_seal(f, path)
+            if run_id is not None and _plain(f.attrs.get("run_id")) != run_id:
+                raise TrajectoryError(f"{path}: belongs to run {_plain(f.attrs.get('run_id'))}, "
+                                      f"the index to run {run_id}")
+            out = {k: f[k][()] for k in (*_FIELDS, "t", "step") if k in f}
+            out["t"], out["step"] = out["t"][0], out["step"][0]
+            if step is not None and int(out["step"]) != step:
+                raise TrajectoryError(f"{path}: holds step {int(out['step'])}, the index says "
+                                      f"{step}")
+            out["history"] = {k: v[()] for k, v in f["history"].items()} if "history" in f else {}
+        except TrajectoryError:
+            raise
+        except (OSError, KeyError, ValueError, IndexError) as err:
+            raise TrajectoryError(f"{path}: truncated or corrupted ({type(err).__name__}: "
+                                  f"{str(err).splitlines()[0][:160] if str(err) else ''})"
+                                  ) from None
+    return out
+
+
 def read_trajectory(path) -> dict:
     """Read a run back (its folder or its ``trajectory.h5``): a dict of numpy arrays
-    (frames stacked) plus ``"attrs"`` and ``"history"`` (dicts).  Works while the run
-    is still writing, and on a run that was killed: it holds every complete frame."""
+    (frames stacked: ``x`` (F, N, d), ``v``, ``p``, ``phi``, ``phase``, ``t`` (F,),
+    ``step`` (F,); ``kind``, ``volume`` (N,)) plus ``"attrs"`` and ``"history"`` (dicts).
+    Works while the run is still writing, and on a run that was killed: it holds every
+    frame the index lists.  Each of them is read from its own file, through its
+    checksums, with its identity checked: a missing, truncated, corrupted or foreign
+    one raises :class:`TrajectoryError` naming the file."""
     path = os.fspath(path)
     index = os.path.join(path, "trajectory.h5") if os.path.isdir(path) else path
+    folder = os.path.dirname(os.path.abspath(index))
     out = {}
-    with h5py.File(index, "r") as f:
-        out["attrs"] = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()}
-        for k, v in f.items():
-            if isinstance(v, h5py.Dataset):
-                out[k] = v[()]
-        out["history"] = {k: v[()] for k, v in f["history"].items()} if "history" in f else {}
+    with _open(index) as f:
+        try:
+            check_seal(f, index)
+            out["attrs"] = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()
+                            if k != SEAL}
+            if "frame_steps" not in f.attrs:  # written before 0.2.1: its virtual datasets
+                for k, v in f.items():
+                    if isinstance(v, h5py.Dataset):
+                        out[k] = v[()]
+                out["history"] = ({k: v[()] for k, v in f["history"].items()}
+                                  if "history" in f else {})
+                return out
+            steps = json.loads(f.attrs["frame_steps"])
+            for k in ("kind", "volume"):
+                out[k] = f[k][()]
+        except TrajectoryError:
+            raise
+        except (OSError, KeyError, ValueError) as err:
+            raise TrajectoryError(f"{index}: truncated or corrupted ({type(err).__name__}: "
+                                  f"{str(err).splitlines()[0][:160] if str(err) else ''})"
+                                  ) from None
+    run_id = out["attrs"].get("run_id")
+    frames = [_read_frame(os.path.join(folder, FRAMES, _frame_name(s)), run_id, s)
+              for s in steps]
+    for k in (*_FIELDS, "t", "step"):
+        if frames and k in frames[0]:
+            out[k] = np.stack([fr[k] for fr in frames])
+    names = list(frames[0]["history"]) if frames else []
+    out["history"] = {k: np.concatenate([fr["history"][k] for fr in frames if k in fr["history"]])
+                      for k in names}
     return out

@@ -103,11 +103,16 @@ def resolve(specs: Sequence[Param], given: dict) -> dict:
 
 
 def parse_assignments(items: Sequence[str]) -> dict:
-    """``["nx=50", "shifting=xu"]`` -> ``{"nx": "50", "shifting": "xu"}`` (strings)."""
+    """``["nx=50", "shifting=xu"]`` -> ``{"nx": "50", "shifting": "xu"}`` (strings); a
+    name given twice is refused (which one was meant cannot be known)."""
     out = {}
     for item in items:
         if "=" not in item:
             raise ParameterError(f"--set: expected NAME=VALUE, got {item!r}")
         name, value = item.split("=", 1)
-        out[name.strip()] = value.strip()
+        name = name.strip()
+        if name in out:
+            raise ParameterError(f"{name}: given twice with --set ({name}={out[name]} and "
+                                 f"{name}={value.strip()}); give it once")
+        out[name] = value.strip()
     return out

@@ -237,10 +237,15 @@ def animate(run_dir, *, field: str = "phase", path=None, fps: int = 10, size: fl
 
     if field not in ANIMATE_FIELDS:
         raise ParameterError(f"field: must be one of {'|'.join(ANIMATE_FIELDS)}, got {field!r}")
-    tr = read_trajectory(run_dir)
+    if not os.path.isdir(run_dir) or not os.path.exists(os.path.join(run_dir, "trajectory.h5")):
+        raise ParameterError(f"dir: {run_dir} is not a run's folder (no trajectory.h5 there)")
     path = os.path.join(run_dir, f"{field}.gif") if path is None else os.fspath(path)
     if not path.endswith((".gif", ".mp4")):
         raise ParameterError(f"out: must end in .gif or .mp4, got {path!r}")
+    if path.endswith(".mp4") and not FFMpegWriter.isAvailable():
+        raise ParameterError(f"out: {path}: an MP4 needs ffmpeg on the PATH (not found); "
+                             "write a .gif instead")
+    tr = read_trajectory(run_dir)
     if field in ("p", "phi", "phase") and field not in tr:
         raise ParameterError(f"field: this run has no {field}")
     x, kind = tr["x"], tr["kind"]

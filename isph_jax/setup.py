@@ -70,7 +70,8 @@ class Setup:
     solids); n_fluid: fluid particles come first in every array; u_ref: the velocity
     scale of the time-step rule and the blow-up guard; save_every;
     observe(state) -> dict: the shared and the case's per-step scalars;
-    config: the resolved configuration (written to outputs);
+    config: the resolved configuration (written to outputs); dt_stable: the stable step
+    of the time-step rule (:func:`stable_dt`, with the capillary limit) at cfl = 1;
     differentiable: the traceable settings by path with their values;
     make(theta) -> (state, chain): both again for settings ``theta`` (path -> traced
     value), everything else as built.
@@ -93,6 +94,7 @@ class Setup:
     make: Callable[[dict], tuple]
     differentiable: dict
     config: dict = dataclasses.field(default_factory=dict)
+    dt_stable: float | None = None
 
     @property
     def walls(self) -> BoxWalls | None:
@@ -458,10 +460,10 @@ def _steps(case: Case, t_end: float, dt: float, rounding) -> int:
     return max(1, int(rounding(n)))
 
 
-def _time_step(case: Case, lay: _Layout, u_ref: float) -> tuple[float, int]:
+def _stable_limit(case: Case, lay: _Layout, u_ref: float) -> float:
+    """The stable step of the time-step rule at cfl = 1: advective, viscous (explicit
+    predictor) and capillary limits."""
     num = case.numerics
-    if num.dt is not None:
-        return num.dt, _steps(case, case.t_end, num.dt, round)
     nu_max = None
     if isinstance(case.solver, ISPH) and isinstance(case.solver.viscous, Explicit):
         nu_max = max(p.mu / p.rho for p in case.phases)
@@ -471,14 +473,27 @@ def _time_step(case: Case, lay: _Layout, u_ref: float) -> tuple[float, int]:
             a, b = case.phases
             nu_max = max(nu_max, 0.5 * (a.mu + b.mu) / min(a.rho, b.rho))
         nu_max = None if nu_max == 0 else nu_max
-    dt_max = num.cfl * stable_dt(h=lay.kernel.h, u_ref=u_ref, nu_max=nu_max,
-                                 courant=num.courant)
+    limit = stable_dt(h=lay.kernel.h, u_ref=u_ref, nu_max=nu_max, courant=num.courant)
     sigma = case.surface_tension
     if not is_traced(sigma) and sigma > 0:  # the capillary limit (Brackbill et al. 1992)
         rho_mean = 0.5 * sum(p.rho for p in case.phases)
-        dt_max = min(dt_max, num.cfl * math.sqrt(rho_mean * lay.kernel.h**3 / (2 * math.pi * sigma)))
+        limit = min(limit, math.sqrt(rho_mean * lay.kernel.h**3 / (2 * math.pi * sigma)))
+    return limit
+
+
+def _time_step(case: Case, lay: _Layout, u_ref: float) -> tuple[float, int, float | None]:
+    """(dt, n_steps, the stable step at cfl = 1; None where a setting is traced)."""
+    num = case.numerics
+    if num.dt is not None:
+        try:
+            limit = float(_stable_limit(case, lay, u_ref))
+        except jax.errors.ConcretizationTypeError:
+            limit = None
+        return num.dt, _steps(case, case.t_end, num.dt, round), limit
+    limit = _stable_limit(case, lay, u_ref)
+    dt_max = num.cfl * limit
     n = _steps(case, case.t_end, dt_max, lambda v: math.ceil(v - 1e-9))
-    return case.t_end / n, n
+    return case.t_end / n, n, limit
 
 
 def _u_ref(case: Case, state: State, motion) -> float:
@@ -528,7 +543,7 @@ def build(case: Case, *, config: dict | None = None) -> Setup:
     motion = _wall_motion(case, lay, dtype)
     state = _initial_state(case, lay, motion, nbrs)
     u_ref = _u_ref(case, state, motion)
-    dt, n_steps = _time_step(case, lay, u_ref)
+    dt, n_steps, dt_stable = _time_step(case, lay, u_ref)
     with jax.ensure_compile_time_eval():  # constants, also when make() runs under a trace
         consts = (float(lay.kernel.w(0.0)), lay.kernel.lattice_sum(case.dx))
     coarse = coarse_correction(case, state, domain=lay.domain, kernel=lay.kernel)
@@ -547,5 +562,6 @@ def build(case: Case, *, config: dict | None = None) -> Setup:
                   kernel=lay.kernel, domain=lay.domain, neighbors=lay.neighbors,
                   boundaries=lay.boundaries, n_fluid=lay.n_fluid, u_ref=u_ref,
                   save_every=save_every, observe=lambda s: {}, make=make,
-                  differentiable=traceable(case), config=dict(config or {}))
+                  differentiable=traceable(case), config=dict(config or {}),
+                  dt_stable=dt_stable)
     return dataclasses.replace(setup, observe=observations(setup))

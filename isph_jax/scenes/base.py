@@ -4,10 +4,13 @@ its options on the command line."""
 from __future__ import annotations
 
 import dataclasses
+import logging
 from typing import Callable, Sequence
 
-from ..config import scene_options, scene_params
+from ..config import inactive_flags, scene_options, scene_params
 from ..params import Param, resolve
+
+log = logging.getLogger("isph_jax")
 
 __all__ = ["Scene"]
 
@@ -30,8 +33,23 @@ class Scene:
         return scene_params(self.own, self.flags, self.case)
 
     def resolve(self, given: dict) -> dict:
-        """Defaults overridden by ``given``, validated (ParameterError otherwise)."""
-        return resolve(self.params, given)
+        """Defaults overridden by ``given``, validated (ParameterError otherwise).  A
+        flag whose option is off (``shift_c`` with ``shifting = none``) resolves to None,
+        so that it is not recorded as if it mattered; given, it is warned about."""
+        prm = resolve(self.params, given)
+        for name in inactive_flags(prm, self.flags, self.case):
+            if name in given and given[name] is not None:
+                why = ", ".join(f"{k} = {prm[k]}" for k in self._switches(name))
+                log.warning("%s: ignored, its option is off%s; not recorded", name,
+                            f" ({why})" if why else "")
+            prm[name] = None
+        return prm
+
+    def _switches(self, name: str) -> list[str]:
+        """The choice flags whose path leads to flag ``name``'s (what turned it off)."""
+        path = next(f.path for f in self.flags if f.name == name)
+        return [f.name for f in self.flags if f.choices is not None
+                and path.startswith(f.path + ".")]
 
     def make_case(self, prm: dict):
         """The Case for resolved parameters ``prm``."""
