@@ -203,6 +203,8 @@ def _run(setup: Setup, config: dict, *, out, progress, figures, checkpoint_every
         writer = TrajectoryWriter(out, attrs={"scene": name, **flat, "config": json.dumps(flat)},
                                   resume_at=None if start is None else int(start.state.step),
                                   run_id=run_id)
+        if start is not None:
+            writer.write_particles(start.state)
         toml = dump_toml({k: v for k, v in config.items() if not callable(v)})
 
         def write_toml(tmp):
@@ -369,7 +371,8 @@ def resume(out, *, progress: bool = False, figures: bool = True,
     truncated or corrupted file; a folder another live run holds."""
     out = check_out(out)
     if not os.path.isdir(out):
-        raise RunFolderError(f"resume: {out} is not a folder (no run to resume)")
+        raise CheckpointError(f"checkpoint: no checkpoint at {os.path.join(out, CHECKPOINT)} "
+                              f"({out} is not a folder: no run to resume)")
     with RunLock(out):
         remove_temp_files(out)
         return _resume_locked(out, progress=progress, figures=figures,

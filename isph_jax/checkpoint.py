@@ -149,7 +149,7 @@ def read_checkpoint(path) -> dict:
                             for i in range(n)]
     except CheckpointError:
         raise
-    except (OSError, KeyError, ValueError, json.JSONDecodeError) as err:
+    except (OSError, KeyError, ValueError, RuntimeError, json.JSONDecodeError) as err:
         raise CheckpointError(f"checkpoint: {path} is truncated or corrupted: "
                               f"{type(err).__name__}: {str(err).splitlines()[0][:200]}") from None
     return out

@@ -228,22 +228,28 @@ class TrajectoryWriter:
             meta["history"] = {k: f["history"][k].dtype for k in f.get("history", {})}
         return meta
 
+    def write_particles(self, state: State):
+        """``frames/particles.h5``: the particles' kind and volume (a resumed run writes it
+        again from its state, whatever happened to the file since)."""
+        particles = os.path.join(self.dir, FRAMES, "particles.h5")
+
+        def write_particles(tmp):
+            with h5py.File(tmp, "w", libver="latest") as f:
+                _put(f, "kind", np.asarray(state.kind, np.int8))
+                _put(f, "volume", np.asarray(state.volume))
+                # the Polyvertex topology, explicit (some readers want it)
+                _put(f, "connectivity", np.arange(state.n, dtype=np.int64)[:, None])
+                if self.run_id is not None:
+                    f.attrs["run_id"] = self.run_id
+                seal(f)
+        atomic_write(particles, write_particles)
+
     def write_frame(self, state: State, rows: dict | None = None):
         """One frame: the state's fields, and ``rows`` (the per-step observations since
         the previous frame, 1-D arrays), then the index and the XDMF again."""
         step = int(state.step)
-        particles = os.path.join(self.dir, FRAMES, "particles.h5")
-        if not os.path.exists(particles):
-            def write_particles(tmp):
-                with h5py.File(tmp, "w", libver="latest") as f:
-                    _put(f, "kind", np.asarray(state.kind, np.int8))
-                    _put(f, "volume", np.asarray(state.volume))
-                    # the Polyvertex topology, explicit (some readers want it)
-                    _put(f, "connectivity", np.arange(state.n, dtype=np.int64)[:, None])
-                    if self.run_id is not None:
-                        f.attrs["run_id"] = self.run_id
-                    seal(f)
-            atomic_write(particles, write_particles)
+        if not os.path.exists(os.path.join(self.dir, FRAMES, "particles.h5")):
+            self.write_particles(state)
         fields = {"x": state.x, "v": state.v, "p": state.p, "phi": state.phi}
 
         def write(tmp):
@@ -395,7 +401,7 @@ def _read_frame(path, run_id, step) -> dict:
             out["history"] = {k: v[()] for k, v in f["history"].items()} if "history" in f else {}
         except TrajectoryError:
             raise
-        except (OSError, KeyError, ValueError, IndexError) as err:
+        except (OSError, KeyError, ValueError, IndexError, RuntimeError) as err:
             raise TrajectoryError(f"{path}: truncated or corrupted ({type(err).__name__}: "
                                   f"{str(err).splitlines()[0][:160] if str(err) else ''})"
                                   ) from None
@@ -431,7 +437,7 @@ def read_trajectory(path) -> dict:
                 out[k] = f[k][()]
         except TrajectoryError:
             raise
-        except (OSError, KeyError, ValueError) as err:
+        except (OSError, KeyError, ValueError, RuntimeError) as err:
             raise TrajectoryError(f"{index}: truncated or corrupted ({type(err).__name__}: "
                                   f"{str(err).splitlines()[0][:160] if str(err) else ''})"
                                   ) from None

@@ -134,7 +134,7 @@ def test_corrupted_or_foreign_checkpoints_are_refused_with_the_file_named(tmp_pa
     ck.write_bytes(good)
     with h5py.File(ck, "r+") as f:
         f.attrs["format"] = 99
-    with pytest.raises(ij.CheckpointError, match="format 99 .* reads format 1"):
+    with pytest.raises(ij.CheckpointError, match="format 99 .* reads format 2"):
         ij.resume(out)
     rc = cli.main(["resume", str(out), "--quiet"])
     assert rc == 2
@@ -172,7 +172,8 @@ def test_a_blow_up_writes_failure_json_and_its_last_good_state(tmp_path, capsys)
     out = tmp_path / "run"
     # Re = 10: dt = 0.05 is 8x the viscous limit 0.125 h^2 / nu = 0.0031
     rc = cli.main(["run", "tgv", "--set", "nx=20", "--set", "re=10", "--set", "dt=0.05",
-                   "--set", "t_end=2", "--set", "save_every=2", "--quiet", "--out", str(out)])
+                   "--set", "t_end=2", "--set", "save_every=2", "--force", "--quiet",
+                   "--out", str(out)])
     err = capsys.readouterr().err.strip()
     assert rc == 1 and len(err.splitlines()) == 1 and "failure.json" in err
     f = json.load(open(out / "failure.json"))
