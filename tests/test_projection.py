@@ -114,7 +114,8 @@ def test_cavity_fluid_stays_inside_walls():
 def test_unstable_dt_stops_with_step_and_quantity(tmp_path):
     with pytest.raises(SimulationError) as info:
         # Re = 10: dt = 0.05 is 8x the viscous limit 0.125 h^2 / nu = 0.0031
-        run_scene("tgv", nx=20, re=10.0, dt=0.05, t_end=2.0, out=tmp_path, save_every=2)
+        run_scene("tgv", nx=20, re=10.0, dt=0.05, t_end=2.0, out=tmp_path, save_every=2,
+                  force=True)  # past the 10x refusal: the blow-up is the point
     err = info.value
     assert err.quantity in ("umax", "x", "v", "p", "cg_residual") and err.step > 0
     assert f"step {err.step}" in str(err)
