@@ -78,8 +78,9 @@ def test_sigkill_at_random_moments_then_resume_ends_equal(tmp_path):
     ref, run = tmp_path / "ref", tmp_path / "run"
     assert ij.run_scene("tg-transport", out=ref, figures=False, **KILLED)
     rng = random.Random(14)
+    # --overwrite: a run killed before its first checkpoint is started again in its folder
     cmd = ["run", "tg-transport", *sets, "--checkpoint-every", "40", "--quiet", "--no-figures",
-           "--out", str(run)]
+           "--overwrite", "--out", str(run)]
     kills = 0
     while kills < 3:
         p = _cli(*cmd)
@@ -90,7 +91,7 @@ def test_sigkill_at_random_moments_then_resume_ends_equal(tmp_path):
         if p.poll() is not None:  # it finished first: go again, from the start
             shutil.rmtree(run)
             cmd[:] = ["run", "tg-transport", *sets, "--checkpoint-every", "40", "--quiet",
-                      "--no-figures", "--out", str(run)]
+                      "--no-figures", "--overwrite", "--out", str(run)]
             continue
         p.send_signal(signal.SIGKILL)
         p.wait()
@@ -117,6 +118,8 @@ def test_corrupted_or_foreign_checkpoints_are_refused_with_the_file_named(tmp_pa
                  dt=0.01, save_every=10)
     ck = out / "checkpoint.h5"
     good = ck.read_bytes()
+    # as if stopped after its checkpoint (a complete run is not resumed: nothing is read)
+    (out / "metrics.json").write_text('{"status": "interrupted"}')
     with pytest.raises(ij.CheckpointError, match="no checkpoint at"):
         ij.resume(tmp_path / "nowhere")
     ck.write_bytes(good[: len(good) // 2])  # truncated (a kill during a copy)
@@ -174,8 +177,11 @@ def test_a_blow_up_writes_failure_json_and_its_last_good_state(tmp_path, capsys)
     rc = cli.main(["run", "tgv", "--set", "nx=20", "--set", "re=10", "--set", "dt=0.05",
                    "--set", "t_end=2", "--set", "save_every=2", "--force", "--quiet",
                    "--out", str(out)])
-    err = capsys.readouterr().err.strip()
-    assert rc == 1 and len(err.splitlines()) == 1 and "failure.json" in err
+    lines = capsys.readouterr().err.strip().splitlines()
+    # one line for the failure, after the one warning that the forced dt is 16x the
+    # stable step
+    assert rc == 1 and len(lines) == 2 and "failure.json" in lines[1]
+    assert "16x the stable step" in lines[0]
     f = json.load(open(out / "failure.json"))
     assert f["status"] == "failed" and f["step"] > f["last_good_step"] >= 0
     assert f["cause"] in ("BoundError", "NonFiniteError", "SolverError")
