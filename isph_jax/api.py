@@ -4,6 +4,7 @@ paths), and write a run's folder (:mod:`isph_jax.io`, :mod:`isph_jax.checkpoint`
 run per folder (:mod:`isph_jax.runfolder`)."""
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -24,7 +25,8 @@ from .scenes import get_scene
 from .setup import Setup, build, ensure_dtype, stable_dt
 
 __all__ = ["run_scene", "build_scene", "resolve_case", "resume", "setup_from_config",
-           "check_time_step", "file_sha256", "DT_REFUSE_FACTOR"]
+           "check_time_step", "check_case_file", "case_sha256", "file_sha256",
+           "DT_REFUSE_FACTOR"]
 
 log = logging.getLogger("isph_jax")
 CHECKPOINT = "checkpoint.h5"
@@ -80,12 +82,24 @@ def build_scene(target, **params):
     return build(case, config=config), config
 
 
+def _case_path(spec: str) -> str | None:
+    """The file a case spec names (``path.py`` or ``path.py:NAME``), or None (a module)."""
+    path = spec if spec.endswith(".py") else spec.partition(":")[0]
+    return path if path.endswith(".py") else None
+
+
+def case_sha256(spec: str) -> str | None:
+    """The SHA-256 of the case file a spec names (None for a module target)."""
+    path = _case_path(spec)
+    return None if path is None else file_sha256(path)
+
+
 def check_case_file(spec: str, digest: str | None, *, trust: bool = False) -> None:
     """Refuse (ParameterError naming ``case``) to run the case file of ``spec``
     (``path.py[:NAME]``) where its content no longer has the SHA-256 ``digest`` recorded
     with the run, unless ``trust``.  ``digest`` None: nothing recorded, nothing checked."""
-    path = spec.partition(":")[0] if not spec.endswith(".py") else spec
-    if digest is None or trust or not path.endswith(".py"):
+    path = _case_path(spec)
+    if digest is None or trust or path is None:
         return
     if not os.path.isfile(path):
         raise ParameterError(f"case: the run's case file {path} is gone")
@@ -335,12 +349,10 @@ def run_scene(target, *, out=None, progress: bool = False, figures: bool = True,
     check_time_step(setup, force=force)
     _check_every(setup, checkpoint_every)
     config = setup.config or {"case": setup.case.name, **settings(setup.case)}
-    if out is None:
-        return _run(setup, config, out=None, progress=progress, figures=figures,
-                    checkpoint_every=checkpoint_every)
-    with RunLock(out):
-        remove_temp_files(out)
-        prepare(out, overwrite=overwrite)
+    with RunLock(out) if out is not None else contextlib.nullcontext():
+        if out is not None:
+            remove_temp_files(out)
+            prepare(out, overwrite=overwrite)
         return _run(setup, config, out=out, progress=progress, figures=figures,
                     checkpoint_every=checkpoint_every)
 

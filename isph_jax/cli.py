@@ -56,14 +56,12 @@ def _scenes_text() -> str:
 
 def _resolve(args):
     """(setup, config) for the command line's target, file and overrides."""
-    from .api import resolve_case
+    from .api import case_sha256, check_case_file, resolve_case
     from .case import Case, parse_value
     from .config import load_config, load_object
     from .params import ParameterError, parse_assignments
     from .scenes import SCENES, Scene
     from .setup import build
-
-    from .api import check_case_file, file_sha256
 
     given = load_config(args.config) if args.config else {}
     for key in ("scene", "case", "case_sha256"):
@@ -100,9 +98,8 @@ def _resolve(args):
         case, config = resolve_case(target, {**given, **sets})
     if spec is not None and "case" in config:
         config["case"] = spec
-        path = spec.rpartition(":")[0]
-        if path.endswith(".py"):
-            config["case_sha256"] = file_sha256(path)
+        if case_sha256(spec) is not None:
+            config["case_sha256"] = case_sha256(spec)
     return build(case, config=config), config
 
 

@@ -191,24 +191,29 @@ def scene_params(own: Sequence[Param], flags: Sequence[Flag], fn: Callable) -> l
     return out
 
 
+def _apply_choices(opts: dict, prm: dict, flags: Sequence[Flag]) -> dict:
+    """``opts`` with every choice flag of ``prm`` applied (``shifting=none`` -> None)."""
+    for flag in flags:
+        if flag.choices is not None:
+            value = prm[flag.name]
+            key = str(value).lower() if isinstance(value, bool) else value
+            _, old = _get(opts, flag.path)
+            opts = _set(opts, flag.path, flag.choices[key](old))
+    return opts
+
+
 def scene_options(prm: dict, own: Sequence[Param], flags: Sequence[Flag], fn: Callable) -> dict:
     """The keyword arguments of the scene function for resolved flat parameters
     ``prm``: its own parameters as given, and its option objects with every flag
     applied (choices first, so ``shifting=none`` drops the shift's own settings)."""
     defaults = scene_defaults(fn)
     kwargs = {p.name: prm[p.name] for p in own}
-    opts = {k: v for k, v in defaults.items() if k not in kwargs}
-    ordered = [f for f in flags if f.choices] + [f for f in flags if not f.choices]
-    for flag in ordered:
-        value = prm[flag.name]
-        if flag.choices is not None:
-            key = str(value).lower() if isinstance(value, bool) else value
-            _, old = _get(opts, flag.path)
-            opts = _set(opts, flag.path, flag.choices[key](old))
-        else:
+    opts = _apply_choices({k: v for k, v in defaults.items() if k not in kwargs}, prm, flags)
+    for flag in flags:
+        if flag.choices is None:
             owner, _ = _get(opts, flag.path)
             if owner is not None:  # e.g. shift_c once shifting=none: nothing to set
-                opts = _set(opts, flag.path, value)
+                opts = _set(opts, flag.path, prm[flag.name])
     if "save_every" in prm:
         opts["save_every"] = prm["save_every"]
     return {**opts, **kwargs}
@@ -217,13 +222,7 @@ def scene_options(prm: dict, own: Sequence[Param], flags: Sequence[Flag], fn: Ca
 def inactive_flags(prm: dict, flags: Sequence[Flag], fn: Callable) -> list[str]:
     """The flags of resolved parameters ``prm`` whose option is off once the choices
     are applied (``shift_c`` with ``shifting = none``): they set nothing."""
-    opts = dict(scene_defaults(fn))
-    for flag in flags:
-        if flag.choices is not None:
-            value = prm[flag.name]
-            key = str(value).lower() if isinstance(value, bool) else value
-            _, old = _get(opts, flag.path)
-            opts = _set(opts, flag.path, flag.choices[key](old))
+    opts = _apply_choices(dict(scene_defaults(fn)), prm, flags)
     return [f.name for f in flags if f.choices is None and _get(opts, f.path)[0] is None]
 
 

@@ -186,12 +186,11 @@ class TrajectoryWriter:
             steps = frame_steps(self.dir)
             for s in steps:  # check them all before removing any
                 path = os.path.join(self.dir, FRAMES, _frame_name(s))
+                info = self._info_of(path, keep=s <= resume_at)
                 if s <= resume_at:
-                    self.frames[s] = self._info_of(path)
+                    self.frames[s] = info
                     if self.meta is None:
                         self.meta = self._meta_of(path)
-                else:
-                    self._info_of(path, check=False)
             for s in steps:
                 if s > resume_at:
                     os.remove(os.path.join(self.dir, FRAMES, _frame_name(s)))
@@ -204,19 +203,24 @@ class TrajectoryWriter:
     def steps(self) -> list[int]:
         return sorted(self.frames)
 
-    def _info_of(self, path, check: bool = True) -> dict:
-        """A frame on disk: its identity checked, then (with ``check``) every dataset
-        read through its checksum, for its time and history rows."""
+    def _info_of(self, path, *, keep: bool) -> dict:
+        """A frame on disk: its identity checked; if ``keep``, its time and history row
+        counts (its data is not read: ``read_trajectory`` checks that)."""
         with _open(path) as f:
-            if self.run_id is not None and _plain(f.attrs.get("run_id")) != self.run_id:
-                raise RunFolderError(
-                    f"{path} belongs to run {_plain(f.attrs.get('run_id'))}, this run is "
-                    f"{self.run_id}: the folder mixes two runs; nothing was removed")
-        if not check:
-            return {}
-        frame = _read_frame(path, self.run_id, None)
-        return {"t": float(frame["t"]), "rows": {k: v.shape[0]
-                                                 for k, v in frame["history"].items()}}
+            try:
+                check_seal(f, path)
+                if self.run_id is not None and _plain(f.attrs.get("run_id")) != self.run_id:
+                    raise RunFolderError(
+                        f"{path} belongs to run {_plain(f.attrs.get('run_id'))}, this run is "
+                        f"{self.run_id}: the folder mixes two runs; nothing was removed")
+                if not keep:
+                    return {}
+                return {"t": float(f["t"][0]), "rows": {k: f["history"][k].shape[0]
+                                                        for k in f.get("history", {})}}
+            except RunFolderError:
+                raise
+            except (OSError, KeyError, ValueError, IndexError, RuntimeError) as err:
+                raise _corrupt(path, err) from None
 
     @staticmethod
     def _meta_of(path) -> dict:
@@ -373,6 +377,12 @@ class TrajectoryWriter:
         self.close(complete=exc[0] is None)
 
 
+def _corrupt(path, err) -> TrajectoryError:
+    """The error for a file that cannot be read back whole."""
+    text = str(err).splitlines()[0][:160] if str(err) else type(err).__name__
+    return TrajectoryError(f"{path}: truncated or corrupted ({text})")
+
+
 def _open(path):
     """An HDF5 file for reading; :class:`TrajectoryError` naming it if it cannot be."""
     if not os.path.exists(path):
@@ -380,8 +390,7 @@ def _open(path):
     try:
         return h5py.File(path, "r")
     except OSError as err:
-        raise TrajectoryError(f"{path}: truncated or corrupted ({str(err).splitlines()[0][:160]})"
-                              ) from None
+        raise _corrupt(path, err) from None
 
 
 def _read_frame(path, run_id, step) -> dict:
@@ -402,9 +411,7 @@ def _read_frame(path, run_id, step) -> dict:
         except TrajectoryError:
             raise
         except (OSError, KeyError, ValueError, IndexError, RuntimeError) as err:
-            raise TrajectoryError(f"{path}: truncated or corrupted ({type(err).__name__}: "
-                                  f"{str(err).splitlines()[0][:160] if str(err) else ''})"
-                                  ) from None
+            raise _corrupt(path, err) from None
     return out
 
 
@@ -438,9 +445,7 @@ def read_trajectory(path) -> dict:
         except TrajectoryError:
             raise
         except (OSError, KeyError, ValueError, RuntimeError) as err:
-            raise TrajectoryError(f"{index}: truncated or corrupted ({type(err).__name__}: "
-                                  f"{str(err).splitlines()[0][:160] if str(err) else ''})"
-                                  ) from None
+            raise _corrupt(index, err) from None
     run_id = out["attrs"].get("run_id")
     frames = [_read_frame(os.path.join(folder, FRAMES, _frame_name(s)), run_id, s)
               for s in steps]

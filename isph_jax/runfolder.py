@@ -124,11 +124,7 @@ class RunLock:
         try:
             os.makedirs(self.dir, exist_ok=True)
             return self._acquire()
-        except FileExistsError:
-            raise
-        except (PermissionError, OSError) as err:
-            if isinstance(err, RunFolderError):
-                raise
+        except OSError as err:  # a read-only or missing parent, a full disk
             raise RunFolderError(f"out: cannot write into {self.dir}: "
                                  f"{err.strerror or err}") from None
 

@@ -7,7 +7,7 @@ arithmetic mean makes a light particle next to a heavy one feel ``(mu_l + mu_h) 
 
 Nothing should move: the pressure is piecewise linear, ``p = p_0 + g rho_l (0.5 - y)``
 above the interface and ``p_0 + g rho_h (0.5 - y)`` below it, and the velocity stays
-zero.  The test of a variable-density projection (issue 16's first item): the PPE's
+zero.  The test of a variable-density projection: the PPE's
 pair density and the pressure gradient must agree across the jump, or the interface
 rows accelerate.  Measured: the largest fluid speed over the run and at its end, the
 pressure's L2 error against the exact one (the constant ``p_0`` fitted; relative to

@@ -16,10 +16,8 @@ The one setting that differs from the two-phase cavity's: the shift is tangentia
 the kernel support of Φ = 0 (``Xu(near_interface="tangential")``).  With the paper's free
 shift the Taylor step (5.3) books each step's normal shift of the interface rows as
 permanent while the next projection carries the particles back, and the zero level
-drifts linearly (1.5 dx by t = 20 at nx = 80, ratio 200, with (5.3); no Φ correction keeps
-it within 0.1 dx); with
-the normal part removed it stays within 0.02 dx (``benchmarks/RESULTS.md``, issue 17).
-``shift_interface=free`` gives the paper's method.
+drifts; with the normal part removed it stays put (measurements: ``benchmarks/RESULTS.md``,
+layered-couette).  ``shift_interface=free`` gives the paper's method.
 """
 from __future__ import annotations
 

@@ -47,11 +47,9 @@ def case(*, nx=40, t_end=3.0,
     ``|grad Phi|`` of 0.26-2.9 within the delta's band by t = 1 (nx = 40).  The viscous
     term is the full stress (``viscous_stress="full"``): with the Morris term alone the
     normal viscous stress across the viscosity jump is half what it should be, and the
-    bubble deformed too much (at Hysing's test 2, density ratio 1000, the full stress
-    blew up at every time step tried: keep ``"morris"`` there).  Measured at nx = 80 to t = 3 (benchmarks/RESULTS.md,
-    2026-12-18): max rise velocity +2.3 %, centroid -0.55 %, circularity 0.886 against
-    0.9013 (-1.7 %); with the Morris term alone +4.1 %, -0.6 %, 0.842; without the Φ
-    correction the run blows up (t = 2.86)."""
+    bubble deforms too much (at Hysing's test 2, density ratio 1000, keep ``"morris"``:
+    the full stress is not stable there).  The benchmark quantities against Hysing's
+    test 1, with and without the Φ correction: ``benchmarks/RESULTS.md``, rising bubble."""
     dx = 1.0 / nx
     eps = solver.csf_width * dx
 
