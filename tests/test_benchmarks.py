@@ -30,6 +30,7 @@ def _load(path):
         return json.load(f)
 
 
+@pytest.mark.slow
 def test_speed_accuracy_quick(tmp_path):
     mod = _script("speed_accuracy")
     mod.main(["--quick", "--out", str(tmp_path)])
@@ -66,6 +67,7 @@ def test_speed_accuracy_cavity_quick(tmp_path):
     assert 0 < row["ghia_u_rms"] < 1 and 0 < row["ghia_v_rms"] < 1
 
 
+@pytest.mark.slow
 def test_scaling_quick(tmp_path):
     _script("scaling").main(["--quick", "--out", str(tmp_path)])
     d = _load(tmp_path / "scaling.json")
@@ -80,6 +82,7 @@ def test_scaling_quick(tmp_path):
     assert d["rows"][1]["memory_mb"]["total"] > d["rows"][0]["memory_mb"]["total"]
 
 
+@pytest.mark.slow
 def test_roofline_quick(tmp_path):
     _script("roofline").main(["--quick", "--out", str(tmp_path)])
     d = _load(tmp_path / "roofline.json")
@@ -91,6 +94,7 @@ def test_roofline_quick(tmp_path):
         assert r["matrix_free_us"] > 0 and r["csr_us"] > 0
 
 
+@pytest.mark.slow
 def test_stability_map_quick(tmp_path):
     _script("stability_map").main(["--quick", "--out", str(tmp_path)])
     d = _load(tmp_path / "stability_map.json")
@@ -102,6 +106,7 @@ def test_stability_map_quick(tmp_path):
             assert r["failed_step"] > 0 and r["failed_quantity"]
 
 
+@pytest.mark.slow
 def test_shift_sweep_quick(tmp_path):
     _script("solver_study").main(["--quick", "--only", "shift-sweep", "--out", str(tmp_path)])
     d = _load(tmp_path / "shift_sweep.json")
@@ -127,6 +132,7 @@ def test_speed_accuracy_keeps_the_faster_of_two_runs():
     assert keep([{**row, "wall_s": 3.0}], [row])[0]["wall_s"] == 3.0
 
 
+@pytest.mark.slow
 def test_two_phase_failure_map_quick(tmp_path):
     _script("two_phase_flows").main(["--quick", "--only", "failure-map", "--out", str(tmp_path)])
     rows = _load(tmp_path / "two_phase_failure.json")["rows"]
@@ -144,6 +150,7 @@ def test_two_phase_failure_map_quick(tmp_path):
             assert 2.0 < r["dt"] / r1["dt"] <= 4.0 * (1.0 + 1.0 / r1["steps_total"]) + 1e-9
 
 
+@pytest.mark.slow
 def test_two_phase_flows_hydrostatic_quick(tmp_path):
     mod = _script("two_phase_flows")
     mod.main(["--quick", "--only", "hydrostatic", "--out", str(tmp_path)])

@@ -91,6 +91,7 @@ def test_settings_by_path_round_trip_and_what_can_be_traced():
         with_settings(case, {"solver.visc": 1.0})
 
 
+@pytest.mark.slow
 def test_the_chain_holds_only_what_the_case_needs_and_links_are_found_by_name():
     tgv, _ = ij.build_scene("tgv", nx=16)
     assert tgv.step.names == ("begin_step", "neighbors", "viscous", "project",
@@ -152,6 +153,7 @@ def test_mixed_periodicity_neighbours_are_complete():
     assert got == want and any(abs(xj[i, 0] - xj[j, 0]) > 0.5 for i, j in got)
 
 
+@pytest.mark.slow
 def test_solid_obstacle_ramped_wall_and_body_force_run():
     # periodic channel, a cylinder of wall particles, a top wall ramping to u = 1
     case = ij.Case(
@@ -175,6 +177,7 @@ def test_solid_obstacle_ramped_wall_and_body_force_run():
     assert float(jnp.mean(state.v[: setup.n_fluid, 0])) > 0  # driven along +x
 
 
+@pytest.mark.slow
 def test_two_phase_cavity_is_differentiable_in_a_viscosity():
     # d KE / d mu_1 over 6 steps (6 pressure and 6 viscous solves, implicit adjoints)
     fn, th = ij.scene_function("two-phase-cavity", wrt=("phases.1.mu",), nx=12, n_steps=6,

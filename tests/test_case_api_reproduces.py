@@ -87,7 +87,12 @@ def same_state(got, want):
             assert abs(a - b) <= CROSS_HOST * scale * f + 1e-300, (k, got[k], want[k])
 
 
-@pytest.mark.parametrize("key", list(CONFIGS))
+# over 20 s each on this 2-core machine: left to the full suite
+SLOW_KEYS = ("cavity/default", "tg-transport/xu+phi")
+
+
+@pytest.mark.parametrize("key", [pytest.param(k, marks=pytest.mark.slow) if k in SLOW_KEYS
+                                 else k for k in CONFIGS])
 def test_scene_reproduces_the_pre_case_api_run(key):
     scene, prm = CONFIGS[key]
     state, m = run_scene(scene, figures=False, **prm)
@@ -109,6 +114,7 @@ def _ke(s):
     return 0.5 * jnp.sum(jnp.where(s.fluid, s.volume * jnp.sum(s.v**2, axis=1), 0.0))
 
 
+@pytest.mark.slow
 def test_gradients_reproduce_the_pre_case_api_ones():
     # the old names "nu", "shift_c", "lid_speed" are now setting paths; the old lid speed
     # scaled the lid's velocity (1, 0), so its derivative is the first component's

@@ -36,6 +36,7 @@ def tgv_fn():
     return fn, th0
 
 
+@pytest.mark.slow
 def test_grad_ke_wrt_viscosity_matches_finite_differences(tgv_fn):
     fn, th0 = tgv_fn
     loss = jax.jit(lambda th: kinetic_energy(fn(th)[0]))
@@ -47,6 +48,7 @@ def test_grad_ke_wrt_viscosity_matches_finite_differences(tgv_fn):
     assert not neighbor_overflow(fn(th0)[0])
 
 
+@pytest.mark.slow
 def test_checkpointed_gradient_is_the_same(tgv_fn):
     fn, th0 = tgv_fn
     fn_ck, _ = scene_function("tgv", wrt=("phases.0.mu",), nx=20, n_steps=20, cg_tol=1e-12,
@@ -68,6 +70,7 @@ def test_grad_smoothed_volume_wrt_shift_c_matches_finite_differences():
     assert abs(g - fd) / abs(fd) < 1e-4, (g, fd)
 
 
+@pytest.mark.slow
 def test_grad_wrt_initial_velocity_through_ten_solves():
     # directional derivative of KE after 10 ISPH steps along a perturbation of v0
     fn, th0 = scene_function("tgv", wrt=("phases.0.mu",), nx=16, n_steps=10, cg_tol=1e-12)
@@ -89,6 +92,7 @@ def test_grad_wrt_initial_velocity_through_ten_solves():
     assert abs(g - fd) / abs(fd) < 1e-4, (g, fd)
 
 
+@pytest.mark.slow
 def test_grad_wrt_body_force_matches_finite_differences():
     # a uniform body force on the periodic vortex: d(mean u_x after 10 steps)/d g_x is
     # about the elapsed time (10 dt) plus what shifting and viscosity make of it
@@ -120,6 +124,7 @@ def test_vmapped_ensemble_equals_separate_runs(tgv_fn):
     assert np.all(np.diff(np.asarray(batch)) < 0)
 
 
+@pytest.mark.slow
 def test_sharded_ensemble_on_two_host_devices():
     code = textwrap.dedent("""
         import jax, jax.numpy as jnp, numpy as np

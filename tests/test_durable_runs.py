@@ -38,7 +38,8 @@ def _same_runs(a, b):
 
 
 @pytest.mark.parametrize("scene, prm, every, stop_at", [
-    ("tg-transport", dict(nx=20, steps=30, dt=0.005, save_every=10), 20, 30),
+    pytest.param("tg-transport", dict(nx=20, steps=30, dt=0.005, save_every=10), 20, 30,
+                 marks=pytest.mark.slow),
     ("tgv", dict(nx=16, t_end=0.5, save_every=4), 8, 12),
     ("two-phase-cavity", dict(nx=12, t_end=0.5, save_every=4), 8, 12),
 ])
@@ -73,6 +74,7 @@ def _cli(*args, **kw):
                             stderr=subprocess.PIPE, text=True, **kw)
 
 
+@pytest.mark.slow
 def test_sigkill_at_random_moments_then_resume_ends_equal(tmp_path):
     sets = [x for k, v in KILLED.items() for x in ("--set", f"{k}={v}")]
     ref, run = tmp_path / "ref", tmp_path / "run"
@@ -195,6 +197,7 @@ def test_a_blow_up_writes_failure_json_and_its_last_good_state(tmp_path, capsys)
     assert not read_trajectory(out)["attrs"]["complete"]
 
 
+@pytest.mark.slow
 def test_sigint_on_the_command_line_is_a_message_and_a_checkpoint(tmp_path):
     out = tmp_path / "run"
     p = _cli("run", "tg-transport", "--set", "nx=30", "--set", "steps=300", "--set", "dt=0.003",

@@ -11,6 +11,7 @@ def tgv_runs():
     return {s: run_scene("tgv", shifting=s, **kw)[1] for s in ("xu", "none")}
 
 
+@pytest.mark.slow
 def test_tgv_with_shifting_tracks_the_analytic_decay(tgv_runs):
     m = tgv_runs["xu"]
     # nx = 24 is half the benchmark resolution: the velocity L1 error measured here is
@@ -38,6 +39,7 @@ def test_tgv_without_shifting_degrades(tgv_runs):
 
 
 
+@pytest.mark.slow
 def test_shift_sweep_breaks_the_lattice_symmetry():
     # benchmarks/solver_study.py --only shift-sweep at t = 0.2 (its first 40 steps, the
     # same dt): from the exact lattice the simultaneous shift keeps the symmetry and the

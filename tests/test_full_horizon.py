@@ -35,6 +35,7 @@ def _shift_inputs():
         state, carries[link.name] = link.apply(state, carries[link.name], carries)
 
 
+@pytest.mark.slow
 def test_freeze_keeps_values_and_gives_the_identity_jacobian():
     setup, shift, state, carries = _shift_inputs()
     frozen = freeze(shift)
@@ -58,6 +59,7 @@ def test_freeze_keeps_values_and_gives_the_identity_jacobian():
     assert float(jnp.max(jnp.abs(t_plain - tangent))) > 1e-3
 
 
+@pytest.mark.slow
 def test_frozen_shift_keeps_its_dependence_on_c():
     # d(frozen shift)/dC equals the plain shift's at fixed positions: the displacement is
     # linear in C, so both are dxs / C
@@ -79,6 +81,7 @@ def test_frozen_names_are_checked_before_tracing():
     assert ch.names == setup.step.names  # the twice-used refresh stays one link
 
 
+@pytest.mark.slow
 def test_forward_mode_equals_reverse_mode():
     fn, th = scene_function("tgv", wrt=(NU,), nx=16, n_steps=10, cg_tol=1e-12)
     loss = lambda t: kinetic_energy(fn(t)[0])  # noqa: E731
@@ -91,6 +94,7 @@ def test_forward_mode_equals_reverse_mode():
         value_and_grad(loss, mode="sideways")
 
 
+@pytest.mark.slow
 def test_the_shift_carries_the_growth_of_sensitivities():
     # tgv nx = 20 at its defaults, 100 steps (t = 0.625): a random (x, v) tangent grows
     # by 1e3.4 with every stage differentiated (FTLE 12.6 per unit time, measured) and by
@@ -118,6 +122,7 @@ def test_ensemble_gradient_is_the_members_mean_with_its_standard_error():
         ensemble_value_and_grad(losses[:1])
 
 
+@pytest.mark.slow
 def test_reverse_pass_recomputes_steps_instead_of_storing_them():
     """rollout's per-step checkpoint (keeping the CG solutions and neighbour lists):
     the same gradient as a plain scan that stores every intermediate, in a fraction of
@@ -142,6 +147,7 @@ def test_reverse_pass_recomputes_steps_instead_of_storing_them():
     assert out["checkpointed"][1] * 3 < out["plain"][1], out
 
 
+@pytest.mark.slow
 def test_a_gradient_window_restarts_the_sensitivities_and_keeps_the_values():
     """``grad_window = W``: each observation is differentiated through at most the W
     steps before it, the values are the plain run's.  The observation after the first
@@ -195,6 +201,7 @@ def test_soft_surrogates_keep_the_value_and_spread_the_derivative():
     np.testing.assert_allclose(t, [1.0, 2.0, 2.0], atol=2e-4)
 
 
+@pytest.mark.slow
 def test_smoothed_runs_are_the_same_runs_with_a_nearby_derivative():
     """``smooth=("v_max", "limiter")`` changes no value of a run, and over a short
     horizon its derivative stays near the exact one (the exact agrees with finite

@@ -71,6 +71,7 @@ def scene_input(draw):
     return scene, p.name, draw(st.one_of(_valid(p), VALUES))
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(drawn=scene_input())
 def test_scene_parameters(drawn):

@@ -40,6 +40,7 @@ def _grad_norm_error(s, phi, band):
     return float(e.mean()), float(e.max())
 
 
+@pytest.mark.slow
 def test_conservative_offset_restores_the_volume_to_one_particle(droplet):
     _, s = droplet
     v0 = float(phase_volume(s.phi, s.volume, s.fluid))
@@ -212,6 +213,7 @@ def test_flags_compose_the_stages():
     assert m["volume_error_max"] <= 1.0 / 16**2 / (math.pi * 0.4**2 / 2) + 1e-12
 
 
+@pytest.mark.slow
 def test_tangential_shift_keeps_a_flat_interface_in_place():
     # layered-couette, ratio 200, nx = 16, t = 1 (the benchmark's quick size): with the
     # free shift the correction books every normal shift as permanent and the zero level
@@ -230,6 +232,7 @@ def test_tangential_shift_keeps_a_flat_interface_in_place():
     assert abs(offsets["frozen"]) < 0.2 * abs(offsets["free"])
 
 
+@pytest.mark.slow
 def test_a_count_keeping_correction_misses_at_least_the_exact_count_change():
     # The free shift moves particles across the exact interface, so the count inside the
     # exact region changes (it does not depend on the Φ variant: the particles move the

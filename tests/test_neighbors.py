@@ -32,6 +32,7 @@ def test_allocation_matches_brute_force_periodic_and_walled():
     assert pair_set(nbw.idx, n, xw, dom, rc) == brute_force_pairs(xw, dom, rc)
 
 
+@pytest.mark.slow
 def test_compression_overflow_is_reallocated_and_nothing_dropped():
     """Particles in a converging flow u = -a (x - 1/2): neighbour counts grow ~e^{2at}
     until the allocated capacity overflows; the runner must grow the list and re-run,

@@ -22,6 +22,7 @@ def zalesak_50():
             for v in ("xu", "xu+phi")}
 
 
+@pytest.mark.slow
 def test_zalesak_phi_correction_keeps_the_corners(zalesak_50, tmp_path):
     xu, phi = zalesak_50["xu"], zalesak_50["xu+phi"]
     # measured: 9 misclassified with colours carried, 1 with the correction, none deeper
@@ -49,6 +50,7 @@ def couette_20():
             "carried": run_scene("layered-couette", phi_correction=False, **kw)[1]}
 
 
+@pytest.mark.slow
 def test_layered_couette_reaches_the_exact_profile(couette_20):
     for name, m in couette_20.items():
         # measured L2 0.13-0.15 %, max 0.36 % of the wall speed at nx = 20, viscosity

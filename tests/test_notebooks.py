@@ -15,6 +15,7 @@ def test_there_are_the_four_notebooks():
                      "03_gradient_study.ipynb", "04_your_own_case.ipynb"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=os.path.basename)
 def test_notebook_executes(path, monkeypatch, tmp_path):
     monkeypatch.setenv("ISPH_JAX_QUICK", "1")

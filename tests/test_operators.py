@@ -1,6 +1,7 @@
 """Operators on randomly perturbed lattices (the paper's §2)."""
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from isph_jax import operators as op
 from isph_jax.domain import Domain
@@ -53,6 +54,7 @@ def _errors(nx):
     return dx, eg, el
 
 
+@pytest.mark.slow
 def test_gradient_and_laplacian_converge_on_perturbed_lattice():
     res = [_errors(n) for n in (25, 50, 100)]
     dxs, eg, el = (np.array(c) for c in zip(*res))

@@ -19,6 +19,7 @@ def tg_runs():
             for name, s, c in (("none", "none", False), ("xu", "xu", False), ("phi", "xu", True))}
 
 
+@pytest.mark.slow
 def test_without_shifting_the_reversal_returns_the_initial_state(tg_runs):
     m = tg_runs["none"]
     assert m["misclassified"] == 0
@@ -43,6 +44,7 @@ def test_xu_shifting_misplaces_and_phi_correction_repairs(tg_runs):
     assert phi["volume_error_max"] < 0.03
 
 
+@pytest.mark.slow
 def test_single_vortex_reduced(tmp_path):
     _, xu = run_scene("single-vortex", shifting="xu", phi_correction=False, **SV)
     _, phi = run_scene("single-vortex", out=tmp_path, **SV)
