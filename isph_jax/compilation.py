@@ -18,15 +18,51 @@ own, compile with :func:`jit` (``jax.jit`` with the options) or pass
 ``compiler_options=isph_jax.compilation.options()`` to ``jax.jit``; or set
 ``XLA_FLAGS=--xla_cpu_experimental_ynn_fusion_type=`` before JAX starts, which applies
 it to everything.
+
+**Persistent compilation cache.**  Importing this module (any run does) points JAX's
+persistent cache at ``$ISPH_JAX_COMPILATION_CACHE`` or, unset, at
+``$XDG_CACHE_HOME/isph_jax/xla`` (``~/.cache/isph_jax/xla``), caching every compilation,
+so a second process with the same shapes loads its programs instead of compiling them.
+``ISPH_JAX_COMPILATION_CACHE=off`` (or ``0``, or empty) turns it off; a cache directory
+set for JAX itself (``JAX_COMPILATION_CACHE_DIR``, ``jax_compilation_cache_dir``) is left
+as it is.  The folder can be deleted at any time.  :func:`cache_dir` says which is used.
 """
 from __future__ import annotations
 
 import functools
+import os
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-__all__ = ["options", "jit"]
+__all__ = ["options", "jit", "to_device", "cache_dir", "CACHE_ENV"]
+
+CACHE_ENV = "ISPH_JAX_COMPILATION_CACHE"
+
+
+def _default_cache() -> str:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "isph_jax", "xla")
+
+
+def _use_cache():
+    """Point JAX's persistent cache at this project's folder (module docstring)."""
+    if jax.config.jax_compilation_cache_dir:  # the user's own choice stands
+        return
+    path = os.environ.get(CACHE_ENV, _default_cache())
+    if path.strip().lower() in ("", "0", "off", "false", "no"):
+        return
+    jax.config.update("jax_compilation_cache_dir", os.path.expanduser(path))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+
+
+def cache_dir() -> str | None:
+    """The persistent compilation cache folder in use, or None when it is off."""
+    return jax.config.jax_compilation_cache_dir or None
+
+
+_use_cache()
 
 _CPU = {"xla_cpu_experimental_ynn_fusion_type": ""}
 
@@ -52,3 +88,11 @@ def jit(fn=None, **kwargs):
     if fn is None:
         return functools.partial(jit, **kwargs)
     return jax.jit(fn, compiler_options=options() | kwargs.pop("compiler_options", {}), **kwargs)
+
+
+def to_device(a, dtype=None):
+    """A host array (NumPy, Python numbers) as a device array of ``dtype`` (default:
+    its own).  ``jax.device_put`` of the NumPy array: with jaxlib 0.10 ``jnp.asarray``
+    of a NumPy array compiles a small XLA program for every new shape (10-50 ms each),
+    which is most of a first :func:`isph_jax.build` done that way."""
+    return jax.device_put(np.asarray(a, dtype=dtype))

@@ -11,7 +11,7 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
-from jax_md import space
+from .jaxmd import space
 
 __all__ = ["Domain"]
 

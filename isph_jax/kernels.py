@@ -2,7 +2,9 @@
 
 A kernel is a small frozen value object with ``w(r)``, ``dw_dr(r)``, ``grad_w(rij, r)``
 and ``support`` (radius of compact support, in length units).  All functions are
-pure, broadcast over arrays and are safe to differentiate at ``r = 0``.
+pure, broadcast over arrays and are safe to differentiate at ``r = 0``; given NumPy
+arrays or Python numbers they compute in NumPy (no JAX dispatch), given JAX arrays or
+tracers in JAX.
 """
 from __future__ import annotations
 
@@ -13,6 +15,13 @@ import jax.numpy as jnp
 import numpy as np
 
 __all__ = ["Kernel", "QuinticSpline", "WendlandC2", "make_kernel"]
+
+
+def _pos(v):
+    """``max(v, 0)`` in the array library of ``v``."""
+    if isinstance(v, (np.ndarray, np.generic, float, int)):
+        return np.clip(v, 0.0, None)
+    return jnp.clip(v, 0.0, None)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,7 +83,7 @@ class Kernel:
         m = int(math.ceil(self.support / dx))
         g = np.arange(-m, m + 1) * dx
         r = np.sqrt(sum(c**2 for c in np.meshgrid(*([g] * self.dim), indexing="ij")))
-        return float(np.sum(np.asarray(self.w(jnp.asarray(r))))) * dx**self.dim
+        return float(np.sum(self.w(r))) * dx**self.dim
 
     def grad_w(self, rij, r):
         """``grad_i W_ij = dW/dr * rij / r`` with ``rij = x_i - x_j``.
@@ -102,15 +111,11 @@ class QuinticSpline(Kernel):
         return {1: 1.0 / 120.0, 2: 7.0 / (478.0 * math.pi), 3: 1.0 / (120.0 * math.pi)}
 
     def _f(self, q):
-        t3 = jnp.clip(3.0 - q, 0.0, None)
-        t2 = jnp.clip(2.0 - q, 0.0, None)
-        t1 = jnp.clip(1.0 - q, 0.0, None)
+        t3, t2, t1 = _pos(3.0 - q), _pos(2.0 - q), _pos(1.0 - q)
         return t3**5 - 6.0 * t2**5 + 15.0 * t1**5
 
     def _df(self, q):
-        t3 = jnp.clip(3.0 - q, 0.0, None)
-        t2 = jnp.clip(2.0 - q, 0.0, None)
-        t1 = jnp.clip(1.0 - q, 0.0, None)
+        t3, t2, t1 = _pos(3.0 - q), _pos(2.0 - q), _pos(1.0 - q)
         return -5.0 * (t3**4 - 6.0 * t2**4 + 15.0 * t1**4)
 
 
@@ -128,11 +133,11 @@ class WendlandC2(Kernel):
         return {2: 7.0 / (4.0 * math.pi), 3: 21.0 / (16.0 * math.pi)}
 
     def _f(self, q):
-        t = jnp.clip(1.0 - 0.5 * q, 0.0, None)
+        t = _pos(1.0 - 0.5 * q)
         return t**4 * (2.0 * q + 1.0)
 
     def _df(self, q):
-        t = jnp.clip(1.0 - 0.5 * q, 0.0, None)
+        t = _pos(1.0 - 0.5 * q)
         # d/dq [t^4 (2q+1)] = -2 t^3 (2q+1) + 2 t^4 = -5 q t^3
         return -5.0 * q * t**3
 

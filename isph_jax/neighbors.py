@@ -14,12 +14,15 @@ in ``[0, side)``).
 from __future__ import annotations
 
 import dataclasses
+import functools
 
+import jax
 import jax.numpy as jnp
 import numpy as np
-from jax_md import partition
 
+from . import compilation
 from .domain import Domain
+from .jaxmd import partition
 
 __all__ = ["Neighbors", "brute_force_pairs", "pair_set"]
 
@@ -47,14 +50,19 @@ class Neighbors:
             raise ValueError(f"skin must be >= 0, got {self.skin}")
 
     @property
-    def _fns(self):
-        side = np.asarray(self.domain.side)
+    def _box(self) -> np.ndarray:
+        side = np.asarray([h - l for l, h in zip(self.domain.lo, self.domain.hi)], float)
         # a small margin on the walled axes so points on the upper face still hash into
         # a cell (a periodic axis keeps its period: the cells must tile it exactly)
-        side = np.where(self.domain.axes, side, side + 1e-6 * float(side.max()))
+        return np.where(self.domain.axes, side, side + 1e-6 * float(side.max()))
+
+    @functools.cached_property
+    def _fns(self):
+        # one set of jax-md functions per builder: every list it makes carries the same
+        # static update function, so compiled steps are reused across lists of one shape
         return partition.neighbor_list(
             self.domain.displacement,
-            jnp.asarray(side),
+            compilation.to_device(self._box),
             self.cutoff,
             dr_threshold=self.skin,
             capacity_multiplier=self.capacity_multiplier,
@@ -65,8 +73,56 @@ class Neighbors:
         return x - jnp.asarray(self.domain.lo, dtype=x.dtype)
 
     def allocate(self, x, *, extra_capacity: int = 0) -> partition.NeighborList:
-        """Allocate a list for positions ``x`` (N, d) on the host (not jit-able)."""
-        return self._fns.allocate(self._rel(x), extra_capacity=extra_capacity)
+        """Allocate a list for positions ``x`` (N, d) on the host (not jit-able).
+
+        The same list as jax-md's ``allocate`` (indices, capacities), made by one
+        compiled rebuild: the cell capacity is counted on the host, the list is built
+        at a generous width by jax-md's own (jit-compiled) update and cut to jax-md's
+        capacity rule, ``int(occupancy x capacity_multiplier + extra_capacity)``.
+        jax-md's eager ``allocate`` runs some 80 small XLA compilations instead (4 s
+        for 2,500 particles on a 2-core CPU); it remains the fallback where the host
+        count fell short."""
+        xh = np.asarray(x)
+        rel = compilation.to_device(xh - np.asarray(self.domain.lo, xh.dtype))  # _rel on the host
+        nbrs = self._compiled_allocate(rel, extra_capacity)
+        return self._fns.allocate(rel, extra_capacity=extra_capacity) if nbrs is None else nbrs
+
+    def _compiled_allocate(self, rel, extra_capacity: int):
+        n, dim = rel.shape
+        cut = self.cutoff + self.skin  # jax-md's cell size and list radius
+        box = self._box
+        xh = np.asarray(rel, dtype=np.float64)
+        if n < 2 or not np.all(np.isfinite(xh)):
+            return None
+        cells = np.floor(box / cut).astype(np.int64)
+        use_cells = bool(np.all(cut < box / 3.0))
+        if use_cells:
+            cell = np.mod((xh / (box / cells)).astype(np.int64), cells)
+            flat = np.ravel_multi_index(tuple(cell.T), tuple(cells))
+            c_cap = int(np.bincount(flat).max() * self.capacity_multiplier) + extra_capacity
+            width = min(3**dim * c_cap, n - 1)
+        else:
+            c_cap, width = None, n - 1
+        width = min(width, max(self.block_peak(xh + np.asarray(self.domain.lo)), 1))
+        ref = np.asarray(rel) + np.asarray(0.5 * box, rel.dtype)
+        template = partition.NeighborList(
+            compilation.to_device(np.full((n, width), n, np.int32)), compilation.to_device(ref),
+            partition.PartitionError(compilation.to_device(np.zeros((), np.uint8))), c_cap, width,
+            partition.Dense, cut,
+            partition.cell_list(compilation.to_device(box), cut, self.capacity_multiplier)
+            if use_cells else None, self._fns.update)
+        # the reference half a box away: the update rebuilds at once
+        built = _rebuild(template, rel)
+        if bool(built.did_buffer_overflow):
+            return None
+        idx = np.asarray(built.idx)
+        occupancy = int((idx < n).sum(axis=1).max())
+        cap = min(int(occupancy * self.capacity_multiplier + extra_capacity),
+                  3**dim * c_cap if use_cells else n, n - 1)
+        if cap > width:
+            return None
+        return dataclasses.replace(built, idx=compilation.to_device(idx[:, :cap]),
+                                   max_occupancy=cap)
 
     def update(self, nbrs: partition.NeighborList, x) -> partition.NeighborList:
         """Update ``nbrs`` for positions ``x`` (jit-able; rebuilds only past the skin)."""
@@ -116,6 +172,11 @@ class Neighbors:
 
 
 CLUMP_LIMIT = 4
+
+
+@compilation.jit
+def _rebuild(nbrs, x):
+    return nbrs.update(x)
 
 
 class Clumped(Exception):

@@ -1,18 +1,21 @@
 """Matplotlib figures (the paper's Fig. 2–7): phase snapshots with the exact interface,
 a zoom on the final interface, and the V_n(t) / E_V(t) curves.  Each function writes a
-PNG and returns its path; none keeps global figure state."""
+PNG and returns its path; none keeps global figure state.  Matplotlib is imported by
+the first figure (0.8 s), not by this module, so a run without figures never loads it."""
 from __future__ import annotations
 
 import numpy as np
-from matplotlib.figure import Figure
 
+from .lazy import LazyModule
+
+_figure = LazyModule("matplotlib.figure")
 
 
 def _subplots(*grid, figsize):
     """``pyplot.subplots`` without pyplot: a Figure that is not registered with any
     backend (so library figures never switch a notebook's backend or leak memory)
     and is saved with the Agg canvas."""
-    fig = Figure(figsize=figsize, layout="constrained")
+    fig = _figure.Figure(figsize=figsize, layout="constrained")
     axes = fig.subplots(*grid)
     return fig, axes
 

@@ -29,6 +29,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import compilation
+
 __all__ = ["jacobi", "two_level", "galerkin", "CoarseGrid", "CoarseCorrection", "MAX_BLOCKS"]
 
 # Cap on coarse blocks: the coarse product costs n_c^2 per CG iteration (1e6 multiply-adds
@@ -118,11 +120,13 @@ class CoarseCorrection:
     def of(cls, grid: CoarseGrid, *, x, diag, offdiag, cols, rank_one) -> "CoarseCorrection":
         """Assemble ``E`` at positions x (N, d) for the operator given as in
         :func:`galerkin` and invert it (float64 on the host, stored in x's dtype)."""
-        with jax.ensure_compile_time_eval():
-            e = galerkin(diag=diag, offdiag=offdiag, cols=cols, agg=grid.index(x),
-                         n_coarse=grid.size, rank_one=rank_one)
-            inv = np.linalg.inv(np.asarray(e, np.float64))
-        return cls(grid=grid, inverse=jnp.asarray(0.5 * (inv + inv.T), x.dtype))
+        def assemble(x, diag, offdiag, cols, rank_one):
+            return galerkin(diag=diag, offdiag=offdiag, cols=cols, agg=grid.index(x),
+                            n_coarse=grid.size, rank_one=rank_one)
+
+        e = compilation.jit(assemble)(x, diag, offdiag, cols, rank_one)  # one program
+        inv = np.linalg.inv(np.asarray(e, np.float64))
+        return cls(grid=grid, inverse=compilation.to_device(0.5 * (inv + inv.T), x.dtype))
 
 
 def two_level(diag, coarse: CoarseCorrection, x):

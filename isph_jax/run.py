@@ -22,6 +22,7 @@ import dataclasses
 import signal
 import threading
 import time
+import weakref
 from typing import Callable
 
 import jax
@@ -233,6 +234,28 @@ def _involved(quantity: str, bad: State, fluid) -> np.ndarray:
     return np.zeros(0, int)
 
 
+def _no_observations(state) -> dict:
+    return {}
+
+
+_COMPILED = weakref.WeakKeyDictionary()  # Chain -> {observe -> {key: compiled chunk}}
+
+
+def _compiled(step: Chain, observe) -> dict:
+    """The compiled chunks of ``step`` with ``observe``, kept while both live: a second
+    :func:`simulate` of the same setup (same chain, same observations) compiles
+    nothing."""
+    by_observe = _COMPILED.setdefault(step, weakref.WeakKeyDictionary())
+    return by_observe.setdefault(observe, {})
+
+
+def _signature(tree):
+    """What a compiled chunk depends on besides the chain: the tree structure (the
+    static fields included: neighbour capacities) and each leaf's shape and dtype."""
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    return treedef, tuple((np.shape(v), jnp.result_type(v)) for v in leaves)
+
+
 def simulate(
     state,
     step: Chain | Callable[[State], State] | None = None,
@@ -290,7 +313,7 @@ def simulate(
     if step is None or n_steps is None:
         raise ValueError("simulate: give a setup, or a state with step= and n_steps=")
     step = as_chain(step)
-    observe = observe or (lambda s: {})
+    observe = observe or _no_observations
     save_every = 50 if save_every is None else save_every
     if n_steps < 0:
         raise ValueError(f"n_steps must be >= 0, got {n_steps}")
@@ -304,13 +327,12 @@ def simulate(
 
         return jax.lax.scan(body, sc, None, length=length)
 
-    compiled: dict = {}
+    compiled = _compiled(step, observe)
     compile_s = 0.0
 
     def get(length, sc):
         nonlocal compile_s
-        nb = sc[0].nbrs
-        key = (length, None if nb is None else (nb.max_occupancy, nb.cell_list_capacity))
+        key = (length, _signature(sc))
         if key not in compiled:
             t0 = time.perf_counter()
             compiled[key] = compilation.jit(chunk, static_argnums=1).lower(sc, length).compile()
@@ -319,8 +341,11 @@ def simulate(
 
     carries = step.init(state) if carry is None else carry
     if history is None:
-        first = jax.device_get(compilation.jit(
-            lambda s, c: _observe_all(observe, step, s, c))(state, carries))
+        key = ("first", _signature((state, carries)))
+        if key not in compiled:
+            compiled[key] = compilation.jit(lambda s, c: _observe_all(observe, step, s, c)
+                                            ).lower(state, carries).compile()
+        first = jax.device_get(compiled[key](state, carries))
         hist = {k: [np.asarray(v)[None]] for k, v in first.items()}
         if on_frame is not None:
             on_frame(state, {k: v[0] for k, v in hist.items()})

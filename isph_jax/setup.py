@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import compilation
 from .case import SIDES, Case, FreeSlip, traceable, with_settings
 from .chains import flow_chain, transport_chain
 from .domain import Domain
@@ -148,7 +149,7 @@ def as_setup(obj) -> Setup:
 def _region(fn, x, what: str, *, distance: bool = False) -> np.ndarray:
     """Evaluate a region function on the lattice: (M,) values, checked."""
     try:
-        out = fn(jnp.asarray(x))
+        out = host_eval(fn, x)
     except Exception as err:  # a user function: say which one failed
         raise ParameterError(f"{what}: calling it on positions of shape {x.shape} failed: "
                              f"{type(err).__name__}: {err}") from err
@@ -163,6 +164,21 @@ def _region(fn, x, what: str, *, distance: bool = False) -> np.ndarray:
     if out.dtype != bool and not np.all(np.isfinite(out)):
         raise ParameterError(f"{what}: returned non-finite values")
     return out
+
+
+_TRACE_ERRORS = (jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError,
+                 jax.errors.TracerBoolConversionError, jax.errors.TracerIntegerConversionError)
+
+
+def host_eval(fn, *args):
+    """``fn(*args)`` for host arrays ``args``, compiled as one program (one XLA
+    compilation, kept by the persistent cache) rather than op by op; a function that
+    cannot be traced (NumPy calls, Python branches on values) runs as it is."""
+    dev = [compilation.to_device(a) for a in args]
+    try:
+        return compilation.jit(fn)(*dev)
+    except _TRACE_ERRORS:
+        return fn(*dev)
 
 
 def _inside(values) -> np.ndarray:
@@ -240,7 +256,7 @@ def _displaced(case: Case, xl: np.ndarray, per) -> np.ndarray:
     wrapped on periodic axes)."""
     box = case.box
     try:
-        d = np.asarray(case.displacement(jnp.asarray(xl)), dtype=np.float64)
+        d = np.asarray(host_eval(case.displacement, xl), dtype=np.float64)
     except Exception as err:  # a user function: say whose it is
         raise ParameterError(f"Case.displacement: calling it on the lattice (N, {box.dim}) "
                              f"failed: {type(err).__name__}: {err}") from err
@@ -347,8 +363,7 @@ def _wall_motion(case: Case, lay: _Layout, dtype) -> WallMotion | None:
     if not (lay.kind == WALL).any():
         return None
     dim = case.box.dim
-    steady = jnp.zeros((len(lay.x), dim), dtype)
-    moving, mirror = [], None
+    fixed, moving, mirror = [], [], None
     for rows, where in lay.wall_rows:
         wall = _wall_of(case, where)
         if isinstance(wall, FreeSlip):  # mirror the normal component, copy the others
@@ -362,7 +377,16 @@ def _wall_motion(case: Case, lay: _Layout, dtype) -> WallMotion | None:
         if callable(vel):
             moving.append((rows, vel))
         else:
+            fixed.append((rows, vel))
+    if is_traced([v for _, v in fixed]):
+        steady = jnp.zeros((len(lay.x), dim), dtype)
+        for rows, vel in fixed:
             steady = jnp.where(jnp.asarray(rows)[:, None], jnp.asarray(vel, dtype), steady)
+    else:  # on the host: no XLA dispatch in a concrete build
+        host = np.zeros((len(lay.x), dim))
+        for rows, vel in fixed:
+            host[rows] = np.asarray(vel, np.float64)
+        steady = compilation.to_device(host, dtype)
     return WallMotion(steady=steady, moving=tuple(moving), mirror=mirror)
 
 
@@ -414,6 +438,18 @@ def _initial_state(case: Case, lay: _Layout, motion: WallMotion | None, nbrs) ->
                  p=p0, rho=rho, mu=mu)
 
 
+def _concrete_state(case: Case, lay: _Layout, motion: WallMotion | None, nbrs) -> State:
+    """:func:`_initial_state` of a concrete build, as one compiled program (the case's
+    field functions traced once) where the functions can be traced."""
+    def init(nbrs):
+        return _initial_state(case, lay, motion, nbrs)
+
+    try:
+        return compilation.jit(init)(nbrs)
+    except _TRACE_ERRORS:
+        return init(nbrs)
+
+
 def coarse_correction(case: Case, state: State, *, domain: Domain, kernel: Kernel):
     """The two-level preconditioner's coarse blocks (``TwoLevel.block`` dx) and the
     inverse of the Galerkin coarse operator of ``state`` (the initial configuration;
@@ -423,12 +459,15 @@ def coarse_correction(case: Case, state: State, *, domain: Domain, kernel: Kerne
         return None
     grid = CoarseGrid.over(lo=domain.lo, hi=domain.hi,
                            block=solver.cg.preconditioner.block * case.dx)
-    with jax.ensure_compile_time_eval():
-        s = state.replace(pairs=pair_geometry(state.x, state.nbrs.idx, domain=domain,
-                                              kernel=kernel))
+
+    def operator(st):
+        s = st.replace(pairs=pair_geometry(st.x, st.nbrs.idx, domain=domain, kernel=kernel))
         op = pressure_operator(s, h=kernel.h)
-    return CoarseCorrection.of(grid, x=state.x, diag=op.diag_pairs, offdiag=op.offdiag,
-                               cols=op.cols, rank_one=op.rank_one)
+        return op.diag_pairs, op.offdiag, op.cols, op.rank_one
+
+    diag, offdiag, cols, rank_one = compilation.jit(operator)(state)
+    return CoarseCorrection.of(grid, x=state.x, diag=diag, offdiag=offdiag, cols=cols,
+                               rank_one=rank_one)
 
 
 def _chain(case: Case, lay: _Layout, *, dt: float, motion, coarse, consts) -> Chain:
@@ -539,13 +578,13 @@ def build(case: Case, *, config: dict | None = None) -> Setup:
                                  "for phases[0]")
     shifting = case.solver.shifting is not None
     needs_nbrs = isinstance(case.solver, ISPH) or shifting
-    nbrs = lay.neighbors.allocate(jnp.asarray(lay.x, dtype)) if needs_nbrs else None
+    nbrs = lay.neighbors.allocate(np.asarray(lay.x, dtype)) if needs_nbrs else None
     motion = _wall_motion(case, lay, dtype)
-    state = _initial_state(case, lay, motion, nbrs)
+    state = _concrete_state(case, lay, motion, nbrs)
     u_ref = _u_ref(case, state, motion)
     dt, n_steps, dt_stable = _time_step(case, lay, u_ref)
     with jax.ensure_compile_time_eval():  # constants, also when make() runs under a trace
-        consts = (float(lay.kernel.w(0.0)), lay.kernel.lattice_sum(case.dx))
+        consts = (float(lay.kernel.w(0.0)), lay.kernel.lattice_sum(case.dx))  # NumPy
     coarse = coarse_correction(case, state, domain=lay.domain, kernel=lay.kernel)
 
     def make(theta: dict):
