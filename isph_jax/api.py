@@ -6,23 +6,23 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import hashlib
 import json
 import logging
 import os
 
 import numpy as np
 
-from .case import Case, settings, with_settings
+from .case import settings
 from .checkpoint import CheckpointError, read_checkpoint, restore, write_checkpoint
-from .config import config_of, dump_toml, load_object
+from .config import config_of, dump_toml
 from .io import TrajectoryWriter, atomic_write, read_trajectory
 from .params import ParameterError
 from .run import RunInterrupted, SimulationError, simulate
 from .runfolder import (OutputError, RunFolderError, RunLock, check_out, prepare,
                         remove_temp_files, run_identity)
-from .scenes import get_scene
-from .setup import Setup, build, ensure_dtype, stable_dt
+from .setup import Setup, build, stable_dt
+from .targets import (case_sha256, check_case_file, file_sha256, resolve_case,
+                      resolve_config)
 
 __all__ = ["run_scene", "build_scene", "resolve_case", "resume", "setup_from_config",
            "check_time_step", "check_case_file", "case_sha256", "file_sha256",
@@ -33,12 +33,6 @@ CHECKPOINT = "checkpoint.h5"
 # a given dt above this many times the stable step is refused (unless force): the
 # stability map (benchmarks/RESULTS.md) has no run that stayed accurate that far out
 DT_REFUSE_FACTOR = 10.0
-
-
-def file_sha256(path) -> str:
-    """The SHA-256 of a file's content (hex)."""
-    with open(path, "rb") as f:
-        return hashlib.sha256(f.read()).hexdigest()
 
 
 def check_time_step(setup: Setup, *, force: bool = False) -> None:
@@ -57,23 +51,6 @@ def check_time_step(setup: Setup, *, force: bool = False) -> None:
     log.warning("%s: expect large errors or a blow-up", text)
 
 
-def resolve_case(target, params: dict | None = None) -> tuple[Case, dict]:
-    """The Case and the resolved configuration for a scene name and its flat parameters,
-    or for a Case and setting overrides by path (``{"solver.shifting.c": 0.02}``).
-    Everything is validated here, before anything is built or compiled."""
-    params = dict(params or {})
-    if isinstance(target, str):
-        scene = get_scene(target)
-        prm = scene.resolve(params)
-        if prm.get("dtype") is not None:
-            ensure_dtype(prm["dtype"])
-        return scene.make_case(prm), {"scene": target, **prm}
-    if isinstance(target, Case):
-        case = with_settings(target, params) if params else target
-        return case, {"case": case.name, **settings(case)}
-    raise ParameterError(f"scene: must be a scene name or a Case, got {target!r}")
-
-
 def build_scene(target, **params):
     """Validate (before any compilation) and build: returns ``(setup, config)``, with
     ``config`` the resolved configuration (a scene's every flat parameter, or a case's
@@ -82,60 +59,18 @@ def build_scene(target, **params):
     return build(case, config=config), config
 
 
-def _case_path(spec: str) -> str | None:
-    """The file a case spec names (``path.py`` or ``path.py:NAME``), or None (a module)."""
-    path = spec if spec.endswith(".py") else spec.partition(":")[0]
-    return path if path.endswith(".py") else None
-
-
-def case_sha256(spec: str) -> str | None:
-    """The SHA-256 of the case file a spec names (None for a module target)."""
-    path = _case_path(spec)
-    return None if path is None else file_sha256(path)
-
-
-def check_case_file(spec: str, digest: str | None, *, trust: bool = False) -> None:
-    """Refuse (ParameterError naming ``case``) to run the case file of ``spec``
-    (``path.py[:NAME]``) where its content no longer has the SHA-256 ``digest`` recorded
-    with the run, unless ``trust``.  ``digest`` None: nothing recorded, nothing checked."""
-    path = _case_path(spec)
-    if digest is None or trust or path is None:
-        return
-    if not os.path.isfile(path):
-        raise ParameterError(f"case: the run's case file {path} is gone")
-    now = file_sha256(path)
-    if now != digest:
-        raise ParameterError(f"case: {path} changed since the run was made (sha256 "
-                             f"{digest[:12]}... recorded, {now[:12]}... now); it is not run "
-                             "unless you pass --trust (trust=True)")
-
-
 def setup_from_config(config: dict, *, trust: bool = False) -> Setup:
-    """Build the run a saved configuration describes: ``scene = NAME`` with its flat
-    parameters, or ``case = "file.py:NAME"`` with its setting paths (and
-    ``case_sha256``, the file's content hash when the run was made: a file that changed
-    is refused unless ``trust``)."""
-    config = dict(config)
-    digest = config.pop("case_sha256", None)
-    if "scene" in config:
-        name = config.pop("scene")
-        config.pop("case", None)
-        if not isinstance(name, str):
-            raise ParameterError(f"scene: must be a scene name (a string), got {name!r}")
-        return build_scene(name, **{k: v for k, v in config.items() if v is not None})[0]
-    if "case" in config:
-        spec = config.pop("case")
-        if not isinstance(spec, str):
-            raise ParameterError(f"case: must be path/to/case.py[:NAME] or module:NAME, "
-                                 f"got {spec!r}")
-        check_case_file(spec, digest, trust=trust)
-        obj, spec = load_object(spec)
-        if not isinstance(obj, Case):
-            raise ParameterError(f"case: {spec} is a {type(obj).__name__}, not a Case")
-        case, full = resolve_case(obj, config)
-        return build(case, config={**full, "case": spec,
-                                   **({} if digest is None else {"case_sha256": digest})})
-    raise ParameterError("config: names neither a scene (scene = ...) nor a case (case = ...)")
+    """Build the run a saved configuration describes (:func:`isph_jax.targets.resolve_config`:
+    ``scene = NAME`` with its flat parameters, or ``case = "file.py:NAME"`` with its
+    setting paths and ``case_sha256``, the file's content hash when the run was made: a
+    file that changed is refused unless ``trust``)."""
+    if "scene" not in config and "case" not in config:
+        raise ParameterError("config: names neither a scene (scene = ...) nor a case "
+                             "(case = ...)")
+    case, full = resolve_config(config, trust=trust)
+    if "case" in full and config.get("case_sha256") is not None:
+        full["case_sha256"] = config["case_sha256"]  # the run's record stays as it was
+    return build(case, config=full)
 
 
 def _flat_attrs(config: dict) -> dict:

@@ -55,52 +55,15 @@ def _scenes_text() -> str:
 
 
 def _resolve(args):
-    """(setup, config) for the command line's target, file and overrides."""
-    from .api import case_sha256, check_case_file, resolve_case
-    from .case import Case, parse_value
-    from .config import load_config, load_object
-    from .params import ParameterError, parse_assignments
-    from .scenes import SCENES, Scene
-    from .setup import build
+    """(case, config) for the command line's target, file and overrides: everything
+    checked, nothing of JAX imported (:mod:`isph_jax.targets`)."""
+    from .config import load_config
+    from .params import parse_assignments
+    from .targets import resolve_config
 
     given = load_config(args.config) if args.config else {}
-    for key in ("scene", "case", "case_sha256"):
-        if key in given and not isinstance(given[key], str):
-            raise ParameterError(f"{key}: must be a string in {args.config}, got {given[key]!r}")
-    from_file = args.target is None
-    target = args.target or given.get("scene") or given.get("case")
-    given.pop("scene", None)
-    given.pop("case", None)
-    digest = given.pop("case_sha256", None)
-    if target is None:
-        raise ParameterError("scene: give a scene name, a case file or --config with "
-                             "scene = ... or case = ...")
-    sets = parse_assignments(args.set)
-    spec = None
-    if target not in SCENES and (target.endswith(".py") or ":" in target):
-        if from_file:  # a case named by a run's saved configuration: its content checked
-            check_case_file(target, digest, trust=args.trust)
-        obj, spec = load_object(target)
-        if not isinstance(obj, (Scene, Case)):
-            raise ParameterError(f"case: {spec} is a {type(obj).__name__}, not a Case")
-        target = obj
-        if isinstance(obj, Case):
-            sets = {k: parse_value(v) for k, v in sets.items()}
-    elif target not in SCENES:
-        from .scenes import get_scene
-
-        get_scene(target)  # the error lists the scenes
-    if isinstance(target, Scene) or isinstance(target, str):
-        scene = SCENES[target] if isinstance(target, str) else target
-        prm = scene.resolve({**given, **sets})
-        case, config = scene.make_case(prm), {"scene": scene.name, **prm}
-    else:
-        case, config = resolve_case(target, {**given, **sets})
-    if spec is not None and "case" in config:
-        config["case"] = spec
-        if case_sha256(spec) is not None:
-            config["case_sha256"] = case_sha256(spec)
-    return build(case, config=config), config
+    return resolve_config(given, sets=parse_assignments(args.set), target=args.target,
+                          trust=args.trust, origin=args.config)
 
 
 class _Stderr(logging.StreamHandler):
@@ -233,7 +196,7 @@ def _main(argv=None) -> int:
         print(path)
         return 0
     _logging(args)
-    from .runfolder import OutputError, check_out
+    from .runfolder import OutputError, check_free, check_out
 
     out = args.dir if args.cmd == "resume" else args.out
     try:
@@ -242,7 +205,14 @@ def _main(argv=None) -> int:
         out = check_out(out)
         _OUT.append(out)
         if args.cmd == "run":
-            setup, _ = _resolve(args)  # validated (and built) before any compilation
+            if args.checkpoint_every is not None and args.checkpoint_every < 1:
+                raise ParameterError(f"--checkpoint-every: must be a positive multiple of "
+                                     f"save_every, got {args.checkpoint_every}")
+            check_free(out, overwrite=args.overwrite)
+            case, config = _resolve(args)  # all checked, before JAX is imported
+            from .setup import build
+
+            setup = build(case, config=config)  # the checks that need the particles
     except ParameterError as err:
         print(f"isph-jax: error: {err}", file=sys.stderr)
         return 2

@@ -39,7 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import compilation
-from .api import resolve_case
+from .targets import resolve_case
 from .case import with_settings
 from .options import TaylorPhi, Xu
 from .params import ParameterError

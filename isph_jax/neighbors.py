@@ -97,8 +97,17 @@ class Neighbors:
         cells = np.floor(box / cut).astype(np.int64)
         use_cells = bool(np.all(cut < box / 3.0))
         if use_cells:
-            cell = np.mod((xh / (box / cells)).astype(np.int64), cells)
-            flat = np.ravel_multi_index(tuple(cell.T), tuple(cells))
+            # jax-md estimates the capacity in float32 on the grid its cell size gives
+            # once more (floor(box / (box / cells))), which can be a cell fewer: the
+            # same here, so the capacity, and with it the order of every row (a
+            # particle's slot in its cell depends on it), is jax-md's
+            b32 = box.astype(np.float32)
+            size = b32 / np.floor(b32 / np.float32(cut))
+            grid = np.floor(b32 / size)
+            size = b32 / grid
+            cell = np.mod((np.asarray(rel) / size.astype(rel.dtype)).astype(np.int64),
+                          grid.astype(np.int64))
+            flat = np.ravel_multi_index(tuple(cell.T), tuple(grid.astype(np.int64)))
             c_cap = int(np.bincount(flat).max() * self.capacity_multiplier) + extra_capacity
             width = min(3**dim * c_cap, n - 1)
         else:

@@ -27,7 +27,7 @@ import time
 from . import __version__
 from .params import ParameterError
 
-__all__ = ["RunFolderError", "OutputError", "check_out", "run_identity", "RunLock", "prepare",
+__all__ = ["check_free", "RunFolderError", "OutputError", "check_out", "run_identity", "RunLock", "prepare",
            "remove_temp_files", "LOCK", "RUN_FILES"]
 
 log = logging.getLogger("isph_jax")
@@ -208,15 +208,15 @@ def _run_entries(out) -> list[str]:
     return names
 
 
-def prepare(out, *, overwrite: bool):
-    """Make ``out`` ready for a new run (call with the lock held): an empty or new folder
-    is used as it is; one holding a run is refused unless ``overwrite``, which removes
-    that run's files (its frames, index, checkpoint, reports and figures); a non-empty
-    folder that holds no run is refused either way (its files are not a run's to
-    delete)."""
+def check_free(out, *, overwrite: bool) -> list:
+    """Refuse (:class:`RunFolderError`) a folder :func:`prepare` would refuse, changing
+    nothing; returns the previous run's entries that ``overwrite`` would remove (empty
+    for a new or empty folder)."""
+    if not os.path.isdir(out):
+        return []
     entries = [n for n in os.listdir(out) if n != LOCK and not _TEMP.search(n)]
     if not entries:
-        return
+        return []
     ours = _run_entries(out)
     if not ours:
         raise RunFolderError(f"out: {out} is not empty ({len(entries)} entries, no isph-jax "
@@ -225,7 +225,16 @@ def prepare(out, *, overwrite: bool):
         raise RunFolderError(f"out: {out} already holds a run ({', '.join(ours[:4])}"
                              f"{' ...' if len(ours) > 4 else ''}): `isph-jax resume {out}` "
                              "continues it, --overwrite (overwrite=True) replaces it")
-    for name in ours:
+    return ours
+
+
+def prepare(out, *, overwrite: bool):
+    """Make ``out`` ready for a new run (call with the lock held): an empty or new folder
+    is used as it is; one holding a run is refused unless ``overwrite``, which removes
+    that run's files (its frames, index, checkpoint, reports and figures); a non-empty
+    folder that holds no run is refused either way (its files are not a run's to
+    delete)."""
+    for name in check_free(out, overwrite=overwrite):
         path = os.path.join(out, name)
         if os.path.isdir(path):
             shutil.rmtree(path)

@@ -74,17 +74,27 @@ def fingerprint(state):
 
 
 CROSS_HOST = 1e-9  # see the module docstring
+# The float32 row: since the two-level preconditioner's coarse operator is assembled by
+# one compiled program (not op by op, to cut the first build from 12 s to 1 s), its
+# float32 pair weights differ from the eager ones in the last bit (measured: 7.6e-6 on
+# 118, one float32 ulp).  A different preconditioner stops CG at a different iterate
+# within its tolerance (cg_tol = 1e-6 relative residual), so the state is reproducible
+# only to that: measured 1.1e-7 of the magnitude (v's index-weighted sum).  The bound is
+# the solver tolerance, still 100x below what a change of a stage moves.
+FLOAT32_PRECONDITIONER = 1e-6
 
 
-def same_state(got, want):
-    """Each fingerprint within CROSS_HOST of its field's magnitude (the index-weighted
-    sum scaled by the array's size)."""
+def same_state(got, want, tol=CROSS_HOST, sizes=None):
+    """Each fingerprint within ``tol`` of its field's magnitude (the index-weighted
+    sum scaled by its ratio to the magnitude; with ``sizes``, by the array's size: the
+    bound of an index-weighted sum whose every entry moved within ``tol``)."""
     assert got.keys() == want.keys()
     for k in want:
         n = max(1.0, abs(want[k][2]) / max(abs(want[k][1]), 1e-300))
+        n = n if sizes is None else sizes[k]
         scale = abs(want[k][1])
         for a, b, f in zip(got[k], want[k], (1.0, 1.0, n)):
-            assert abs(a - b) <= CROSS_HOST * scale * f + 1e-300, (k, got[k], want[k])
+            assert abs(a - b) <= tol * scale * f + 1e-300, (k, got[k], want[k])
 
 
 # over 20 s each on this 2-core machine: left to the full suite
@@ -96,7 +106,10 @@ SLOW_KEYS = ("cavity/default", "tg-transport/xu+phi")
 def test_scene_reproduces_the_pre_case_api_run(key):
     scene, prm = CONFIGS[key]
     state, m = run_scene(scene, figures=False, **prm)
-    same_state(fingerprint(state), REF["state"][key])  # the final state
+    f32 = prm.get("dtype") == "float32"
+    tol = FLOAT32_PRECONDITIONER if f32 else CROSS_HOST
+    sizes = {k: getattr(state, k).size for k in REF["state"][key]} if f32 else None
+    same_state(fingerprint(state), REF["state"][key], tol, sizes)  # the final state
     for name, want in REF["metrics"][key].items():
         if name in ROUND_OFF.get(key, ()):
             assert m[name] == pytest.approx(want, rel=1e-12, abs=1e-15), name
@@ -105,7 +118,10 @@ def test_scene_reproduces_the_pre_case_api_run(key):
             # of 1e-16 moves it by 5e-5 relative across hosts (measured); still < tol
             assert m[name] == pytest.approx(want, rel=1e-3), (name, m[name], want)
         elif isinstance(want, float):
-            assert m[name] == pytest.approx(want, rel=CROSS_HOST, abs=1e-300), (name, m[name], want)
+            # float32: the metrics are relative errors (|q / exact - 1|), moved by the
+            # solver's tolerance in q, so absolutely
+            assert m[name] == pytest.approx(want, rel=tol, abs=tol if f32 else 1e-300), \
+                (name, m[name], want)
         else:
             assert m[name] == want, (name, m[name], want)
 
