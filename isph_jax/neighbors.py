@@ -16,7 +16,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -94,7 +93,6 @@ class Neighbors:
         xh = np.asarray(rel, dtype=np.float64)
         if n < 2 or not np.all(np.isfinite(xh)):
             return None
-        cells = np.floor(box / cut).astype(np.int64)
         use_cells = bool(np.all(cut < box / 3.0))
         if use_cells:
             # jax-md estimates the capacity in float32 on the grid its cell size gives

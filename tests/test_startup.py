@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 import isph_jax as ij
-from isph_jax import cli, compilation
+from isph_jax import compilation
 from isph_jax.domain import Domain
 from isph_jax.neighbors import Neighbors
 
