@@ -1,7 +1,7 @@
 """Cost against size: per-step time and memory of ``tgv`` from 2.5k to 160k particles,
 with the split between the neighbour rebuild, CG and the rest, and the log-log slope.
 
-    python benchmarks/scaling.py [--quick] [--dtype float64]
+    python benchmarks/scaling.py [--quick] [--dtype float64] [--nx 50,71,...,1000]
 
 For each nx, the scene (Re = 100, Xu shifting, its own dt = 0.25 h / U) runs ``WARM``
 steps (disordered particles, a warm-started CG, the neighbour capacity it needs), then a
@@ -105,6 +105,7 @@ def measure(nx, dtype):
         "cg_iters_per_step": total_iters / STEPS, "rebuilds_per_step": rebuilds / STEPS,
         "neighbor_capacity": int(state.nbrs.max_occupancy),
         "split_ms_per_step": {k: ms * v for k, v in sorted(frac.items())},
+        "peak_rss_mb": _peak_rss_mb(),
         "memory_mb": {
             "arguments": mem.argument_size_in_bytes / 2**20,
             "outputs": mem.output_size_in_bytes / 2**20,
@@ -114,8 +115,16 @@ def measure(nx, dtype):
     cg_ms = row["split_ms_per_step"].get("cg", 0.0)
     row["cg_ms_per_iteration"] = cg_ms / max(row["cg_iters_per_step"], 1e-9)
     row["memory_mb"]["total"] = sum(row["memory_mb"].values())
+    row["bytes_per_particle"] = row["memory_mb"]["total"] * 2**20 / row["n_particles"]
     print(json.dumps(row), flush=True)
     return row
+
+
+def _peak_rss_mb() -> float:
+    """This process's peak resident memory so far (MiB)."""
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def slope(rows, key):
@@ -129,8 +138,10 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=RESULTS)
     ap.add_argument("--dtype", default="float64", choices=("float32", "float64"))
+    ap.add_argument("--nx", default="50,71,100,141,200,283,400,1000",
+                    help="resolutions (N = nx^2 particles; 1000: a million)")
     a = ap.parse_args(argv)
-    nxs = (16, 24) if a.quick else (50, 71, 100, 141, 200, 283, 400)
+    nxs = (16, 24) if a.quick else tuple(int(v) for v in a.nx.split(","))
     rows = [measure(nx, a.dtype) for nx in nxs]
     slopes = {
         "ms_per_step": slope(rows, lambda r: r["ms_per_step"]),
@@ -141,8 +152,9 @@ def main(argv=None):
     }
     print("slopes", slopes, flush=True)
     os.makedirs(a.out, exist_ok=True)
-    write_json("scaling.json", {"warm_steps": WARM, "timed_steps": STEPS, "rows": rows,
-                                "loglog_slopes": slopes}, out_dir=a.out)
+    write_json("scaling.json", {"command": "python benchmarks/scaling.py " + " ".join(
+        argv if argv is not None else sys.argv[1:]), "warm_steps": WARM, "timed_steps": STEPS,
+        "rows": rows, "loglog_slopes": slopes}, out_dir=a.out)
     n = np.array([r["n_particles"] for r in rows], float)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
     ax = axes[0]
