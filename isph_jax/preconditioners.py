@@ -20,6 +20,13 @@ in the dense-slot form of the neighbour list::
   depends on the block size more than on the resolution.  Measured on the tgv at
   nx = 50 (a mid-run configuration, tolerance 1e-6, warm start, ``E`` of that
   configuration): Jacobi 99 iterations; blocks of 2 / 4 / 8 dx: 16 / 23 / 35.
+
+  Up to :data:`MAX_BLOCKS` blocks, ``E^{-1}`` is dense.  Beyond, the blocks keep their
+  size and ``E^{-1}`` is replaced by a symmetric W-cycle over a hierarchy of Cartesian
+  aggregates (each level 2 x 2 (x 2) blocks of the one below, its operator the
+  Galerkin product, stored as a stencil over neighbouring blocks; damped Jacobi
+  smoothing, the coarsest level of at most ``MAX_BLOCKS`` blocks dense), so the coarse
+  space, and with it the iteration count, does not coarsen as the particles grow.
 """
 from __future__ import annotations
 
@@ -31,7 +38,8 @@ import numpy as np
 
 from . import compilation
 
-__all__ = ["jacobi", "two_level", "galerkin", "CoarseGrid", "CoarseCorrection", "MAX_BLOCKS"]
+__all__ = ["jacobi", "two_level", "galerkin", "CoarseGrid", "CoarseCorrection", "Level",
+           "MAX_BLOCKS"]
 
 # Cap on coarse blocks: the coarse product costs n_c^2 per CG iteration (1e6 multiply-adds
 # at 1024, small against the matrix-free product at the resolutions where the cap binds,
@@ -52,21 +60,24 @@ class CoarseGrid:
     lo: tuple[float, ...]
     counts: tuple[int, ...]
     edges: tuple[float, ...]
+    periodic: tuple[bool, ...] = ()
 
     @classmethod
-    def over(cls, *, lo, hi, block: float, max_blocks: int = MAX_BLOCKS) -> "CoarseGrid":
-        """Blocks of edge about ``block`` covering ``[lo, hi]``; if that gives more than
-        ``max_blocks`` blocks the edge grows uniformly until it does not (this bounds
-        the dense coarse inverse)."""
+    def over(cls, *, lo, hi, block: float, max_blocks: int | None = None,
+             periodic=()) -> "CoarseGrid":
+        """Blocks of edge about ``block`` covering ``[lo, hi]`` (tiling each axis
+        exactly); with ``max_blocks``, the edge grows uniformly until there are no more
+        than that.  ``periodic``: the periodic axes (blocks wrap there)."""
         if block <= 0:
             raise ValueError(f"block must be > 0, got {block}")
         side = np.asarray(hi, float) - np.asarray(lo, float)
         counts = np.maximum(1, np.ceil(side / block - 1e-9)).astype(int)
-        while counts.prod() > max_blocks:
+        while max_blocks is not None and counts.prod() > max_blocks:
             shrink = (max_blocks / counts.prod()) ** (1 / counts.size)
             counts = np.maximum(1, np.minimum(counts - 1, np.floor(counts * shrink))).astype(int)
+        per = tuple(bool(p) for p in periodic) or (False,) * len(counts)
         return cls(lo=tuple(float(v) for v in lo), counts=tuple(int(c) for c in counts),
-                   edges=tuple(float(e) for e in side / counts))
+                   edges=tuple(float(e) for e in side / counts), periodic=per)
 
     @property
     def size(self) -> int:
@@ -101,6 +112,21 @@ def galerkin(*, diag, offdiag, cols, agg, n_coarse: int, rank_one=0.0):
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
+class Level:
+    """One stencil level of the coarse hierarchy (arrays of ``n`` blocks, ``S``
+    neighbour offsets): ``(E z)_I = sum_s vals[I, s] z[nbr[I, s]] + rank_one counts_I
+    (counts . z)`` (``nbr = n``: no neighbour, reads a zero); ``diag`` its diagonal
+    (1 for an empty block); ``parent`` (n,) the block of the next level holding each."""
+
+    nbr: jax.Array
+    vals: jax.Array
+    counts: jax.Array
+    diag: jax.Array
+    parent: jax.Array
+    n_parent: int
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
 class CoarseCorrection:
     """The coarse half of :func:`two_level`: the block layout and ``E^{-1}``.
 
@@ -111,22 +137,139 @@ class CoarseCorrection:
     the tgv at nx = 50 after 150 steps: ``|E(t) - E(0)| / |E(t)| = 0.12``, 21 CG
     iterations with ``E(t)``, 23 with ``E(0)`` (Jacobi alone: 90); the cavity at nx = 50
     after 400 steps: 28 / 29 (Jacobi 190).  Factorising ``E`` inside every step cost
-    more than the iterations it saved (3 ms at n_c = 169 against 0.2 ms per iteration)."""
+    more than the iterations it saved (3 ms at n_c = 169 against 0.2 ms per iteration).
+
+    ``levels`` empty: ``inverse`` is ``E^{-1}`` on the blocks.  Otherwise ``levels[0]``
+    is ``E`` itself as a stencil, each further level its aggregate, and ``inverse`` the
+    dense inverse of the last one's aggregate; :meth:`solve` applies the W-cycle."""
 
     grid: CoarseGrid
-    inverse: jax.Array  # (n_c, n_c)
+    inverse: jax.Array  # (n_c, n_c), or of the coarsest level
+    levels: tuple = ()
+    rank_one: float = 0.0
+
+    SMOOTHING = 2.0 / 3.0  # damped Jacobi (Gershgorin: E is diagonally dominant)
+
 
     @classmethod
-    def of(cls, grid: CoarseGrid, *, x, diag, offdiag, cols, rank_one) -> "CoarseCorrection":
+    def of(cls, grid: CoarseGrid, *, x, diag, offdiag, cols, rank_one,
+           max_dense: int = MAX_BLOCKS) -> "CoarseCorrection":
         """Assemble ``E`` at positions x (N, d) for the operator given as in
-        :func:`galerkin` and invert it (float64 on the host, stored in x's dtype)."""
-        def assemble(x, diag, offdiag, cols, rank_one):
-            return galerkin(diag=diag, offdiag=offdiag, cols=cols, agg=grid.index(x),
-                            n_coarse=grid.size, rank_one=rank_one)
+        :func:`galerkin` and invert it (float64 on the host, stored in x's dtype); with
+        more than ``max_dense`` blocks, the stencil hierarchy down to at most that."""
+        if grid.size <= max_dense:
+            def assemble(x, diag, offdiag, cols, rank_one):
+                return galerkin(diag=diag, offdiag=offdiag, cols=cols, agg=grid.index(x),
+                                n_coarse=grid.size, rank_one=rank_one)
 
-        e = compilation.jit(assemble)(x, diag, offdiag, cols, rank_one)  # one program
-        inv = np.linalg.inv(np.asarray(e, np.float64))
-        return cls(grid=grid, inverse=compilation.to_device(0.5 * (inv + inv.T), x.dtype))
+            e = compilation.jit(assemble)(x, diag, offdiag, cols, rank_one)  # one program
+            inv = np.linalg.inv(np.asarray(e, np.float64))
+            return cls(grid=grid, inverse=compilation.to_device(0.5 * (inv + inv.T), x.dtype))
+        agg = np.asarray(compilation.jit(grid.index)(x))
+        rho1 = float(rank_one)
+        cols, offdiag = np.asarray(cols), np.asarray(offdiag, np.float64)
+        counts = np.asarray(grid.counts)
+        coords = np.stack(np.unravel_index(np.arange(grid.size), grid.counts), axis=1)
+        rows = np.broadcast_to(agg[:, None], cols.shape).ravel()
+        delta = _wrap(coords[agg[cols.ravel()]] - coords[rows], counts, grid.periodic)
+        vals, reach = _stencil(rows, delta, offdiag.ravel(), grid.size, counts.size)
+        centre = (vals.shape[1] - 1) // 2
+        vals[:, centre] += np.bincount(agg, weights=np.asarray(diag, np.float64),
+                                       minlength=grid.size)
+        weight = np.bincount(agg, minlength=grid.size).astype(np.float64)
+        levels = []
+        while counts.prod() > max_dense:
+            nbr = _neighbours(coords, counts, grid.periodic, reach)
+            factor = np.where(counts >= 4, 2, 1)
+            if factor.max() == 1:
+                break
+            pc = coords // factor
+            pcounts = -(-counts // factor)
+            parent = np.ravel_multi_index(tuple(pc.T), tuple(pcounts))
+            levels.append((nbr, vals, weight, parent, int(pcounts.prod())))
+            # the aggregate: every entry (I, s) moves to (parent I, parent J - parent I)
+            real = nbr < len(coords)
+            i_blk = np.broadcast_to(np.arange(len(coords))[:, None], nbr.shape)[real]
+            j_blk = nbr[real]
+            pcoords = np.stack(np.unravel_index(np.arange(pcounts.prod()), tuple(pcounts)), 1)
+            pdelta = _wrap(pc[j_blk] - pc[i_blk], pcounts, grid.periodic)
+            vals, reach = _stencil(parent[i_blk], pdelta, vals[real], int(pcounts.prod()),
+                                   counts.size)
+            weight = np.bincount(parent, weights=weight, minlength=int(pcounts.prod()))
+            coords, counts = pcoords, pcounts
+        nbr = _neighbours(coords, counts, grid.periodic, reach)
+        n = len(coords)
+        dense = np.zeros((n, n))
+        real = nbr < n
+        np.add.at(dense, (np.broadcast_to(np.arange(n)[:, None], nbr.shape)[real], nbr[real]),
+                  vals[real])
+        dense += rho1 * np.outer(weight, weight) + np.diag(weight == 0)
+        inv = np.linalg.inv(0.5 * (dense + dense.T))
+        dt = x.dtype
+        out = []
+        for nbr_l, vals_l, w_l, parent_l, n_parent in levels:
+            d = vals_l[:, (vals_l.shape[1] - 1) // 2] + rho1 * w_l**2
+            out.append(Level(nbr=compilation.to_device(nbr_l, np.int32),
+                             vals=compilation.to_device(vals_l, dt),
+                             counts=compilation.to_device(w_l, dt),
+                             diag=compilation.to_device(np.where(d > 0, d, 1.0), dt),
+                             parent=compilation.to_device(parent_l, np.int32),
+                             n_parent=n_parent))
+        return cls(grid=grid, inverse=compilation.to_device(0.5 * (inv + inv.T), dt),
+                   levels=tuple(out), rank_one=rho1)
+
+    def solve(self, b):
+        """``~E^{-1} b`` on the blocks: exact (dense) or the W-cycle (symmetric positive
+        definite: damped Jacobi before and after two coarse corrections per level)."""
+        return self._cycle(0, b)
+
+    def _cycle(self, k: int, b):
+        inv = jax.lax.stop_gradient(self.inverse)
+        if k == len(self.levels):
+            return inv @ b
+        lv = self.levels[k]
+        vals, counts, diag = (jax.lax.stop_gradient(a) for a in (lv.vals, lv.counts, lv.diag))
+
+        def apply(z):
+            zp = jnp.concatenate([z, jnp.zeros((1,), z.dtype)])
+            return jnp.sum(vals * zp[lv.nbr], axis=1) + self.rank_one * counts * (counts @ z)
+
+        z = self.SMOOTHING * b / diag
+        for _ in range(2):  # W-cycle: two coarse corrections
+            rc = jax.ops.segment_sum(b - apply(z), lv.parent, num_segments=lv.n_parent)
+            z = z + self._cycle(k + 1, rc)[lv.parent]
+        return z + self.SMOOTHING * (b - apply(z)) / diag
+
+
+def _wrap(delta, counts, periodic):
+    """Block offsets with the minimum image on the periodic axes."""
+    per = np.asarray(periodic, bool) if len(periodic) else np.zeros(len(counts), bool)
+    wrapped = (delta + counts // 2) % counts - counts // 2
+    return np.where(per, wrapped, delta)
+
+
+def _stencil(rows, delta, values, n: int, dim: int):
+    """Sum ``values`` into an (n, (2r+1)^dim) stencil at block ``rows`` and offsets
+    ``delta`` (M, dim); returns (stencil, r)."""
+    reach = int(np.abs(delta).max()) if len(delta) else 0
+    width = 2 * reach + 1
+    s = np.ravel_multi_index(tuple((delta + reach).T), (width,) * dim)
+    flat = np.bincount(rows * width**dim + s, weights=values, minlength=n * width**dim)
+    return flat.reshape(n, width**dim), reach
+
+
+def _neighbours(coords, counts, periodic, reach: int):
+    """(n, (2r+1)^dim) the block at each stencil offset, ``n`` where there is none."""
+    dim = len(counts)
+    offsets = np.stack(np.unravel_index(np.arange((2 * reach + 1) ** dim),
+                                        (2 * reach + 1,) * dim), axis=1) - reach
+    per = np.asarray(periodic, bool) if len(periodic) else np.zeros(dim, bool)
+    target = coords[:, None, :] + offsets[None]
+    target = np.where(per, target % counts, target)
+    inside = np.all((target >= 0) & (target < counts), axis=2)
+    flat = np.ravel_multi_index(tuple(np.clip(target, 0, counts - 1).transpose(2, 0, 1)),
+                                tuple(counts))
+    return np.where(inside, flat, len(coords))
 
 
 def two_level(diag, coarse: CoarseCorrection, x):
@@ -139,10 +282,9 @@ def two_level(diag, coarse: CoarseCorrection, x):
     agg = coarse.grid.index(x)
     nc = coarse.grid.size
     d_inv = 1.0 / diag
-    e_inv = jax.lax.stop_gradient(coarse.inverse)
 
     def apply(r):
         rc = jax.ops.segment_sum(r, agg, num_segments=nc)
-        return d_inv * r + (e_inv @ rc)[agg]
+        return d_inv * r + coarse.solve(rc)[agg]
 
     return apply

@@ -457,7 +457,7 @@ def coarse_correction(case: Case, state: State, *, domain: Domain, kernel: Kerne
     solver = case.solver
     if not isinstance(solver, ISPH) or isinstance(solver.cg.preconditioner, Jacobi):
         return None
-    grid = CoarseGrid.over(lo=domain.lo, hi=domain.hi,
+    grid = CoarseGrid.over(lo=domain.lo, hi=domain.hi, periodic=domain.axes,
                            block=solver.cg.preconditioner.block * case.dx)
 
     def operator(st):

@@ -5,11 +5,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from isph_jax import build_scene, run_scene
+from isph_jax import build_scene, run_scene, simulate
 from isph_jax.linalg import cg
 from isph_jax.operators import pair_geometry
 from isph_jax.kernels import QuinticSpline
-from isph_jax.preconditioners import CoarseGrid, jacobi, two_level
+from isph_jax.preconditioners import CoarseCorrection, CoarseGrid, jacobi, two_level
 from isph_jax.setup import coarse_correction
 from isph_jax.run import SimulationError
 from isph_jax.stages.projection import pressure_operator
@@ -129,3 +129,41 @@ def test_cg_cap_stops_with_residual_named():
     with pytest.raises(SimulationError) as info:
         run_scene("tgv", nx=20, t_end=0.1, cg_maxiter=2)
     assert info.value.quantity == "cg_residual" and "cg_residual out of bounds" in str(info.value)
+
+
+def test_coarse_hierarchy_spd_and_close_to_the_dense_inverse():
+    # beyond MAX_BLOCKS blocks the coarse inverse is a W-cycle over aggregates; forced
+    # here with a low max_dense on 16 x 16 blocks (tgv nx = 64): 256 -> 64 -> 16 dense
+    setup, _ = build_scene("tgv", nx=64, t_end=1.0)
+    s0 = setup.state
+    op0 = pressure_operator(s0.replace(pairs=pair_geometry(s0.x, s0.nbrs.idx, domain=setup.domain,
+                                                           kernel=setup.kernel)), h=setup.kernel.h)
+    res = simulate(setup, n_steps=20, save_every=20)  # a shifted, moved configuration
+    s = res.state
+    op = pressure_operator(s.replace(pairs=pair_geometry(s.x, s.nbrs.idx, domain=setup.domain,
+                                                         kernel=setup.kernel)), h=setup.kernel.h)
+    grid = CoarseGrid.over(lo=setup.domain.lo, hi=setup.domain.hi, block=4 * setup.dx,
+                           periodic=setup.domain.axes)
+    assert grid.size == 256
+    rng = np.random.default_rng(3)
+    b = jnp.asarray(rng.normal(size=s.n))
+    b = b - b.mean()
+    iters = {}
+    for max_dense in (1024, 16):
+        coarse = CoarseCorrection.of(grid, x=s0.x, diag=op0.diag_pairs, offdiag=op0.offdiag,
+                                     cols=op0.cols, rank_one=op0.rank_one, max_dense=max_dense)
+        assert len(coarse.levels) == (0 if max_dense == 1024 else 2)
+        m = two_level(op.diag, coarse, s.x)
+        for _ in range(3):  # CG needs M symmetric positive definite
+            u, w = jnp.asarray(rng.normal(size=s.n)), jnp.asarray(rng.normal(size=s.n))
+            assert abs(float(u @ m(w)) - float(m(u) @ w)) <= 1e-12 * abs(float(u @ m(w)))
+            assert float(u @ m(u)) > 0
+        _, info = jax.jit(lambda b: cg(op.matvec, b, tol=1e-6, maxiter=2000, precond=m))(b)
+        assert float(info.residual) <= 1e-6
+        iters[max_dense] = int(info.iterations)
+    _, info_j = jax.jit(lambda b: cg(op.matvec, b, tol=1e-6, maxiter=2000,
+                                     precond=jacobi(op.diag)))(b)
+    # measured: dense 29, two W-cycle levels 35, Jacobi 129; each level of aggregation
+    # costs a few iterations, never the coarse space's benefit
+    assert iters[16] <= 1.3 * iters[1024], iters
+    assert 3 * iters[16] <= int(info_j.iterations), (iters, int(info_j.iterations))
