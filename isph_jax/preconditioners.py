@@ -170,9 +170,10 @@ class CoarseCorrection:
         cols, offdiag = np.asarray(cols), np.asarray(offdiag, np.float64)
         counts = np.asarray(grid.counts)
         coords = np.stack(np.unravel_index(np.arange(grid.size), grid.counts), axis=1)
-        rows = np.broadcast_to(agg[:, None], cols.shape).ravel()
-        delta = _wrap(coords[agg[cols.ravel()]] - coords[rows], counts, grid.periodic)
-        vals, reach = _stencil(rows, delta, offdiag.ravel(), grid.size, counts.size)
+        keep = offdiag != 0  # padded slots point anywhere, with weight 0
+        rows = np.broadcast_to(agg[:, None], cols.shape)[keep]
+        delta = _wrap(coords[agg[cols[keep]]] - coords[rows], counts, grid.periodic)
+        vals, reach = _stencil(rows, delta, offdiag[keep], grid.size, counts.size)
         centre = (vals.shape[1] - 1) // 2
         vals[:, centre] += np.bincount(agg, weights=np.asarray(diag, np.float64),
                                        minlength=grid.size)

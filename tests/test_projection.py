@@ -153,6 +153,8 @@ def test_coarse_hierarchy_spd_and_close_to_the_dense_inverse():
         coarse = CoarseCorrection.of(grid, x=s0.x, diag=op0.diag_pairs, offdiag=op0.offdiag,
                                      cols=op0.cols, rank_one=op0.rank_one, max_dense=max_dense)
         assert len(coarse.levels) == (0 if max_dense == 1024 else 2)
+        # a 3 x 3 stencil: the support (3 dx) reaches the next block of 4 dx, no further
+        assert all(lv.nbr.shape[1] == 9 for lv in coarse.levels)
         m = two_level(op.diag, coarse, s.x)
         for _ in range(3):  # CG needs M symmetric positive definite
             u, w = jnp.asarray(rng.normal(size=s.n)), jnp.asarray(rng.normal(size=s.n))
