@@ -2,6 +2,7 @@
 10^4 to 10^6 particles (tgv, float64 unless ``--dtype``), in at most ``--budget`` s.
 
     python benchmarks/gpu_check.py [--budget 420] [--dtype float64] [--sizes 100,316,1000]
+        [--out DIR]
 
 For each nx (N = nx^2 fluid particles): build, run ``WARM`` steps (the neighbour
 capacity the flow needs, a warm CG), then time one compiled scanned chunk of ``STEPS``
@@ -22,8 +23,8 @@ import jax
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from common import write_json  # noqa: E402
-from scaling import _chunk  # noqa: E402
+from common import RESULTS, write_json  # noqa: E402
+from scaling import timed_chunk  # noqa: E402
 
 from isph_jax import build_scene, simulate  # noqa: E402
 
@@ -35,21 +36,9 @@ def measure(nx: int, dtype: str) -> dict:
     setup, _ = build_scene("tgv", nx=nx, dtype=dtype, t_end=1.0)
     build_s = time.perf_counter() - t0
     warm = simulate(setup, n_steps=WARM, save_every=WARM)
-    state, carry = warm.state, warm.carry
-    fn = _chunk(setup.step, STEPS)
-    for _ in range(4):  # grow the list if the chunk overflows it
-        t1 = time.perf_counter()
-        compiled = fn.lower((state, carry)).compile()
-        compile_s = time.perf_counter() - t1
-        (out, out_carry), iters = compiled((state, carry))
-        if not bool(out.nbrs.did_buffer_overflow):
-            break
-        state = state.replace(nbrs=setup.neighbors.grow(state.nbrs, state.x, out.x))
-    best = np.inf
-    for _ in range(2):
-        t1 = time.perf_counter()
-        jax.block_until_ready(compiled((state, carry)))
-        best = min(best, time.perf_counter() - t1)
+    t = timed_chunk(setup, warm.state, warm.carry, STEPS)
+    compiled, state, iters = t["compiled"], t["state"], t["iters"]
+    compile_s, best = t["compile_s"], t["best_s"]
     mem = compiled.memory_analysis()
     xla_mb = (mem.argument_size_in_bytes + mem.output_size_in_bytes
               + mem.temp_size_in_bytes) / 2**20
@@ -70,6 +59,7 @@ def main(argv=None):
     ap.add_argument("--budget", type=float, default=420.0, help="seconds for all sizes")
     ap.add_argument("--dtype", default="float64", choices=("float32", "float64"))
     ap.add_argument("--sizes", default="100,316,1000", help="nx values (N = nx^2)")
+    ap.add_argument("--out", default=RESULTS)
     a = ap.parse_args(argv)
     start = time.perf_counter()
     rows, skipped, last = [], [], 0.0
@@ -92,7 +82,7 @@ def main(argv=None):
         "command": "python benchmarks/gpu_check.py " + " ".join(argv or sys.argv[1:]),
         "device_kind": dev.device_kind, "platform": dev.platform, "warm_steps": WARM,
         "timed_steps": STEPS, "rows": rows, "skipped": skipped,
-        "elapsed_s": time.perf_counter() - start})
+        "elapsed_s": time.perf_counter() - start}, out_dir=a.out)
     print(path)
 
 

@@ -76,11 +76,10 @@ def _profile(fn, state, total_iters, rebuilds):
     return {k: v / total for k, v in split.items()}
 
 
-def measure(nx, dtype):
-    setup, prm = build_scene("tgv", nx=nx, dtype=dtype, t_end=1.0)
-    warm = simulate(setup, n_steps=WARM, save_every=WARM)
-    state, carry = warm.state, warm.carry
-    fn = _chunk(setup.step, STEPS)
+def timed_chunk(setup, state, carry, steps: int) -> dict:
+    """A compiled chunk of ``steps`` steps from ``(state, carry)`` (the list grown if
+    the chunk overflows it) and its best time of two runs."""
+    fn = _chunk(setup.step, steps)
     for _ in range(4):  # grow the list if this chunk overflows it
         t0 = time.perf_counter()
         compiled = fn.lower((state, carry)).compile()
@@ -94,6 +93,17 @@ def measure(nx, dtype):
         t0 = time.perf_counter()
         jax.block_until_ready(compiled((state, carry)))
         best = min(best, time.perf_counter() - t0)
+    return {"compiled": compiled, "state": state, "out_carry": out_carry, "iters": iters,
+            "compile_s": compile_s, "best_s": best}
+
+
+def measure(nx, dtype):
+    setup, prm = build_scene("tgv", nx=nx, dtype=dtype, t_end=1.0)
+    warm = simulate(setup, n_steps=WARM, save_every=WARM)
+    carry = warm.carry
+    t = timed_chunk(setup, warm.state, carry, STEPS)
+    compiled, state, out_carry, iters = t["compiled"], t["state"], t["out_carry"], t["iters"]
+    compile_s, best = t["compile_s"], t["best_s"]
     total_iters = int(np.sum(np.asarray(iters)))
     rebuilds = int(out_carry["neighbors"]) - int(carry["neighbors"])
     frac = _profile(compiled, (state, carry), total_iters, rebuilds)

@@ -14,7 +14,10 @@ peak resident memory from ``wait4``):
   PySPH 1.0b2's ISPH TGV at nx = 50 (``peers/pysph_tgv.py``, its Cython already
   built), interleaved ``--pairs`` times, cold cache (a new folder each time) and warm.
 
-    python benchmarks/startup.py [--pairs 3] [--pysph-venv DIR]
+    python benchmarks/startup.py [--pairs 3] [--pysph-venv DIR] [--quick] [--out DIR]
+
+``--quick``: nx = 16 to t = 0.1, one pair, no PySPH, no whole-jax-md import (what the
+test suite runs so the script cannot rot).
 
 Writes ``results/startup.json``.  The medians are what RESULTS.md quotes.
 """
@@ -30,7 +33,7 @@ import tempfile
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from common import PEERS, write_json  # noqa: E402
+from common import PEERS, RESULTS, write_json  # noqa: E402
 
 CACHE_ENV = "ISPH_JAX_COMPILATION_CACHE"
 
@@ -84,7 +87,11 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--pairs", type=int, default=3)
     ap.add_argument("--pysph-venv", default=os.path.expanduser("~/.cache/isph_jax_peers/pysph"))
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", default=RESULTS)
     a = ap.parse_args(argv)
+    nx, t_end = (16, 0.1) if a.quick else (50, 1.0)
+    pairs = 1 if a.quick else a.pairs
     py = sys.executable
     cli = [py, "-m", "isph_jax.cli"]
     work = tempfile.mkdtemp(prefix="isph_startup_")
@@ -93,8 +100,10 @@ def main(argv=None):
     imports = {}
     for name, code in (("isph_jax", "import isph_jax"),
                        ("engine (jax + jax-md space, partition)", "import isph_jax.neighbors"),
-                       ("import jax_md (whole package)", "import jax_md"),
+                       ("import jax_md (whole package)", None if a.quick else "import jax_md"),
                        ("import jax", "import jax")):
+        if code is None:
+            continue
         rows = [timed([py, "-c", code]) for _ in range(3)]
         imports[name] = {"median_s": median(rows), "peak_mib": rows[-1]["peak_mib"]}
     res["imports"] = imports
@@ -107,22 +116,24 @@ def main(argv=None):
     inside = {}
     for label in ("cold", "warm"):
         cache = os.path.join(work, "cache-inside")
-        r = timed([py, "-c", INSIDE], env={CACHE_ENV: cache})
+        r = timed([py, "-c", INSIDE.replace("nx=50", f"nx={nx}, t_end={t_end}")],
+                  env={CACHE_ENV: cache})
         assert r["rc"] == 0, r["stderr"][-2000:]
         inside[label] = json.loads(r["stdout"].strip().splitlines()[-1])
     res["inside_one_process"] = inside
 
     pysph = os.path.join(a.pysph_venv, "bin", "python")
-    have_peer = os.path.exists(pysph)
+    have_peer = os.path.exists(pysph) and not a.quick
     if have_peer:  # its Cython build once, not timed
         timed([pysph, os.path.join(PEERS, "pysph_tgv.py"), "--scheme", "isph", "--nx", "50",
                "--tf", "1.0"], cwd=PEERS)
     warm_cache = os.path.join(work, "cache-warm")
-    run = cli + ["run", "tgv", "--set", "nx=50", "--no-figures", "--quiet"]
+    run = cli + ["run", "tgv", "--set", f"nx={nx}", "--set", f"t_end={t_end}", "--no-figures",
+                 "--quiet"]
     timed(run + ["--out", os.path.join(work, "warm-up")], env={CACHE_ENV: warm_cache})
     rows = {"isph-jax cold cache": [], "isph-jax warm cache": [], "PySPH 1.0b2 isph": []}
     metrics = {}
-    for i in range(a.pairs):
+    for i in range(pairs):
         cold = timed(run + ["--out", os.path.join(work, f"cold{i}")],
                      env={CACHE_ENV: os.path.join(work, f"cache-cold{i}")})
         warm = timed(run + ["--out", os.path.join(work, f"warm{i}")], env={CACHE_ENV: warm_cache})
@@ -150,8 +161,8 @@ def main(argv=None):
         for key in ("isph-jax cold cache", "isph-jax warm cache"):
             whole[key]["speedup_vs_pysph"] = p["median_s"] / whole[key]["median_s"]
             whole[key]["memory_vs_pysph"] = whole[key]["peak_mib"] / p["peak_mib"]
-    res["whole_process_tgv_nx50"] = whole
-    path = write_json("startup.json", res)
+    res[f"whole_process_tgv_nx{nx}"] = whole
+    path = write_json("startup.json", res, out_dir=a.out)
     print(json.dumps({k: v for k, v in res.items() if k != "inside_one_process"}, indent=1))
     print(json.dumps(inside, indent=1))
     print(path)

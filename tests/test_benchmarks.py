@@ -161,3 +161,21 @@ def test_two_phase_flows_hydrostatic_quick(tmp_path):
     # the one-density gradient moves the column (measured 0.89 against 3.7e-3 here)
     for a, b in zip(pair, one):
         assert b["status"] == "failed" or b["umax_max"] > 10 * a["umax_max"]
+
+
+@pytest.mark.slow
+def test_startup_quick(tmp_path):
+    _script("startup").main(["--quick", "--out", str(tmp_path)])
+    res = json.load(open(tmp_path / "startup.json"))
+    assert res["bad_input"]["median_s"] > 0
+    inside = res["inside_one_process"]
+    assert inside["warm"]["second_simulate_compilations"] == 0
+    assert set(res["whole_process_tgv_nx16"]) == {"isph-jax cold cache", "isph-jax warm cache"}
+
+
+@pytest.mark.slow
+def test_gpu_check_runs_on_the_cpu(tmp_path):
+    _script("gpu_check").main(["--sizes", "16,20", "--budget", "120", "--out", str(tmp_path)])
+    res = json.load(open(tmp_path / "gpu_check_cpu.json"))
+    assert [r["nx"] for r in res["rows"]] == [16, 20] and res["platform"] == "cpu"
+    assert all(r["cg_iters_per_step"] > 0 and r["bytes_per_particle"] > 0 for r in res["rows"])
