@@ -143,6 +143,37 @@ def slope(rows, key):
     return float(np.polyfit(np.log(n), np.log(y), 1)[0])
 
 
+def plot(rows, slopes, out, dtype):
+    """``scaling.png``: time per step and its split, memory and CG iterations."""
+    n = np.array([r["n_particles"] for r in rows], float)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
+    ax = axes[0]
+    ax.loglog(n, [r["ms_per_step"] for r in rows], "o-", label=f"per step (slope {slopes['ms_per_step']:.2f})")
+    for k, m in (("cg", "s--"), ("neighbour rebuild", "^--"), ("rest", "v--")):
+        ax.loglog(n, [max(r["split_ms_per_step"].get(k, 0.0), 1e-3) for r in rows], m, label=k)
+    ax.loglog(n, [r["cg_ms_per_iteration"] for r in rows], "x:",
+              label=f"one CG iteration (slope {slopes['cg_ms_per_iteration']:.2f})")
+    ax.loglog(n, rows[0]["ms_per_step"] * n / n[0], "k:", lw=0.8, label="linear")
+    ax.set_xlabel("particles")
+    ax.set_ylabel("ms")
+    ax.set_title(f"tgv, {dtype}: time per step and its split")
+    ax.legend(fontsize=7)
+    ax.grid(True, which="both", alpha=0.3)
+    ax = axes[1]
+    ax.loglog(n, [r["memory_mb"]["total"] for r in rows], "o-",
+              label=f"XLA buffers of a {STEPS}-step chunk (slope {slopes['memory_mb']:.2f})")
+    ax2 = ax.twinx()
+    ax2.semilogx(n, [r["cg_iters_per_step"] for r in rows], "s--", color="#e53935")
+    ax2.set_ylim(0, 1.3 * max(r["cg_iters_per_step"] for r in rows))
+    ax2.set_ylabel("CG iterations per step", color="#e53935")
+    ax.set_xlabel("particles")
+    ax.set_ylabel("MB")
+    ax.legend(fontsize=7, loc="upper left")
+    ax.grid(True, which="both", alpha=0.3)
+    fig.savefig(os.path.join(out, "scaling.png"), dpi=120)
+    plt.close(fig)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
@@ -165,32 +196,7 @@ def main(argv=None):
     write_json("scaling.json", {"command": "python benchmarks/scaling.py " + " ".join(
         argv if argv is not None else sys.argv[1:]), "warm_steps": WARM, "timed_steps": STEPS,
         "rows": rows, "loglog_slopes": slopes}, out_dir=a.out)
-    n = np.array([r["n_particles"] for r in rows], float)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
-    ax = axes[0]
-    ax.loglog(n, [r["ms_per_step"] for r in rows], "o-", label=f"per step (slope {slopes['ms_per_step']:.2f})")
-    for k, m in (("cg", "s--"), ("neighbour rebuild", "^--"), ("rest", "v--")):
-        ax.loglog(n, [max(r["split_ms_per_step"].get(k, 0.0), 1e-3) for r in rows], m, label=k)
-    ax.loglog(n, [r["cg_ms_per_iteration"] for r in rows], "x:",
-              label=f"one CG iteration (slope {slopes['cg_ms_per_iteration']:.2f})")
-    ax.loglog(n, rows[0]["ms_per_step"] * n / n[0], "k:", lw=0.8, label="linear")
-    ax.set_xlabel("particles")
-    ax.set_ylabel("ms")
-    ax.set_title(f"tgv, {a.dtype}: time per step and its split")
-    ax.legend(fontsize=7)
-    ax.grid(True, which="both", alpha=0.3)
-    ax = axes[1]
-    ax.loglog(n, [r["memory_mb"]["total"] for r in rows], "o-",
-              label=f"XLA buffers of a {STEPS}-step chunk (slope {slopes['memory_mb']:.2f})")
-    ax2 = ax.twinx()
-    ax2.semilogx(n, [r["cg_iters_per_step"] for r in rows], "s--", color="#e53935")
-    ax2.set_ylabel("CG iterations per step", color="#e53935")
-    ax.set_xlabel("particles")
-    ax.set_ylabel("MB")
-    ax.legend(fontsize=7, loc="upper left")
-    ax.grid(True, which="both", alpha=0.3)
-    fig.savefig(os.path.join(a.out, "scaling.png"), dpi=120)
-    plt.close(fig)
+    plot(rows, slopes, a.out, a.dtype)
 
 
 if __name__ == "__main__":
