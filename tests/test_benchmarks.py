@@ -179,3 +179,13 @@ def test_gpu_check_runs_on_the_cpu(tmp_path):
     res = json.load(open(tmp_path / "gpu_check_cpu.json"))
     assert [r["nx"] for r in res["rows"]] == [16, 20] and res["platform"] == "cpu"
     assert all(r["cg_iters_per_step"] > 0 and r["bytes_per_particle"] > 0 for r in res["rows"])
+
+
+def test_equal_error_interpolates_log_log():
+    at = _script("equal_error").at_error
+    pts = [(0.04, 1.0), (0.01, 8.0), (0.0025, 64.0)]  # error halves per doubling of time^(2/3)
+    t, how = at(pts, 0.02)
+    assert how == "interpolated" and t == pytest.approx(8.0 ** 0.5, rel=1e-12)
+    t, how = at(pts, 0.001)  # beyond the finest: from the last two, and said so
+    assert how == "extrapolated" and t == pytest.approx(64.0 * 8.0 ** (np.log(2.5) / np.log(4)),
+                                                        rel=1e-12)
