@@ -18,8 +18,8 @@ from .config import config_of, dump_toml
 from .io import TrajectoryWriter, atomic_write, read_trajectory
 from .params import ParameterError
 from .run import RunInterrupted, SimulationError, simulate
-from .runfolder import (OutputError, RunFolderError, RunLock, check_out, prepare,
-                        remove_temp_files, run_identity)
+from .runfolder import (OutputError, RunFolderError, RunLock, check_out, check_resumable,
+                        prepare, remove_temp_files, run_identity)
 from .setup import Setup, build, stable_dt
 from .targets import (case_sha256, check_case_file, file_sha256, resolve_case,
                       resolve_config)
@@ -317,9 +317,7 @@ def resume(out, *, progress: bool = False, figures: bool = True,
     checkpoint, index or frame of another run (their identities named); a missing,
     truncated or corrupted file; a folder another live run holds."""
     out = check_out(out)
-    if not os.path.isdir(out):
-        raise CheckpointError(f"checkpoint: no checkpoint at {os.path.join(out, CHECKPOINT)} "
-                              f"({out} is not a folder: no run to resume)")
+    check_resumable(out)
     with RunLock(out):
         remove_temp_files(out)
         return _resume_locked(out, progress=progress, figures=figures,

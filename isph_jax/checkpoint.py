@@ -29,18 +29,13 @@ import numpy as np
 
 from . import __version__
 from .io import TrajectoryError, atomic_write, check_seal, seal
-from .params import ParameterError
+from .runfolder import CheckpointError
 from .state import State
 
 __all__ = ["write_checkpoint", "read_checkpoint", "restore", "CheckpointError", "FORMAT"]
 
 FORMAT = 2  # the layout below; a checkpoint of another format is refused
 _STATE = ("x", "v", "phi", "kind", "volume", "t", "step", "p", "rho", "mu")
-
-
-class CheckpointError(ParameterError):
-    """A checkpoint that cannot be used: missing, truncated, corrupted, or from an
-    incompatible version.  The message names the file and what is wrong."""
 
 
 def _put(group, name, value):

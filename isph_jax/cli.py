@@ -196,7 +196,7 @@ def _main(argv=None) -> int:
         print(path)
         return 0
     _logging(args)
-    from .runfolder import OutputError, check_free, check_out
+    from .runfolder import OutputError, check_free, check_out, check_resumable
 
     out = args.dir if args.cmd == "resume" else args.out
     try:
@@ -204,6 +204,8 @@ def _main(argv=None) -> int:
             raise ParameterError("--out: an output folder is required")
         out = check_out(out)
         _OUT.append(out)
+        if args.cmd == "resume":
+            check_resumable(out)
         if args.cmd == "run":
             if args.checkpoint_every is not None and args.checkpoint_every < 1:
                 raise ParameterError(f"--checkpoint-every: must be a positive multiple of "

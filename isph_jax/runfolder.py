@@ -27,7 +27,7 @@ import time
 from . import __version__
 from .params import ParameterError
 
-__all__ = ["check_free", "RunFolderError", "OutputError", "check_out", "run_identity", "RunLock", "prepare",
+__all__ = ["check_free", "check_resumable", "CheckpointError", "RunFolderError", "OutputError", "check_out", "run_identity", "RunLock", "prepare",
            "remove_temp_files", "LOCK", "RUN_FILES"]
 
 log = logging.getLogger("isph_jax")
@@ -42,6 +42,27 @@ _TEMP = re.compile(r"\.tmp\d+$")
 class RunFolderError(ParameterError):
     """A run folder that cannot be used as asked: another run's files, a lock held by a
     live run, a missing, truncated or corrupted frame.  The message names the file."""
+
+
+class CheckpointError(ParameterError):
+    """A checkpoint that cannot be used: missing, truncated, corrupted, or from an
+    incompatible version.  The message names the file and what is wrong."""
+
+
+CHECKPOINT = "checkpoint.h5"
+INDEX = "trajectory.h5"
+
+
+def check_resumable(out) -> None:
+    """Refuse (:class:`CheckpointError`) a folder that holds no run to resume: not a
+    folder, or neither a checkpoint nor a trajectory in it (the rest is checked by
+    :func:`isph_jax.resume` with the files read)."""
+    path = os.path.join(out, CHECKPOINT)
+    if not os.path.isdir(out):
+        raise CheckpointError(f"checkpoint: no checkpoint at {path} ({out} is not a folder: "
+                              "no run to resume)")
+    if not os.path.exists(path) and not os.path.exists(os.path.join(out, INDEX)):
+        raise CheckpointError(f"checkpoint: no checkpoint at {path} (no run in {out})")
 
 
 class OutputError(RuntimeError):

@@ -161,3 +161,15 @@ def test_persistent_cache_default_folder_and_opt_out(tmp_path):
         str(tmp_path / "c")
     mine = str(tmp_path / "mine")  # a folder set for JAX itself is left as it is
     assert _python(code, env={"JAX_COMPILATION_CACHE_DIR": mine}) == mine
+
+
+def test_resume_of_a_folder_without_a_run_is_answered_before_jax_is_imported(tmp_path):
+    (tmp_path / "empty").mkdir()
+    for folder in (tmp_path / "empty", tmp_path / "missing"):
+        out = _python(f"""
+            import sys
+            from isph_jax import cli
+            rc = cli.main(["resume", {str(folder)!r}])
+            print(rc, "jax" in sys.modules)
+        """)
+        assert out == "2 False"
