@@ -1,6 +1,6 @@
 """Two-phase flows with a density jump and gravity (issue 16), measured.
 
-    python benchmarks/two_phase_flows.py [--only hydrostatic|cg|rt|growth|droplet|bubble|capillary|failure-map|peer]
+    python benchmarks/two_phase_flows.py [--only hydrostatic|cg|cg-sizes|rt|growth|droplet|bubble|capillary|failure-map|peer]
                                           [--quick]
 
 * ``hydrostatic``: ``hydrostatic-column`` (heavy below, density ratio 10 and 1000) to
@@ -542,10 +542,35 @@ def _failure_map_outputs(rows, out_dir, *, quick, cfls, t_rt, t_bub):
                            + (" --quick" if quick else "")}, out_dir)
 
 
+def cg_sizes(out_dir, quick):
+    """CG iterations against resolution on the density-ratio-1000 column, past the
+    1024 coarse blocks where the preconditioner's coarse solve becomes the W-cycle."""
+    rows = []
+    for nx in ((12, 16) if quick else (40, 80, 160)):
+        kw = dict(nx=nx, t_end=0.05 if quick else 0.1)
+        setup, _ = build_scene("hydrostatic-column", density_ratio=1000.0, **kw)
+        coarse = _setup.coarse_correction(setup.case, setup.state, domain=setup.domain,
+                                          kernel=setup.kernel)
+        m, fail = _run("hydrostatic-column", density_ratio=1000.0, **kw)
+        row = {"scene": "hydrostatic-column", "density_ratio": 1000.0, **kw,
+               "n_particles": int(setup.state.n), "coarse_blocks": coarse.grid.size,
+               "coarse_levels": len(coarse.levels),
+               **(fail or {"status": "ok", **{k: m[k] for k in ("steps_total", "cg_iters_mean",
+                                                                "cg_iters_max", "cg_not_converged",
+                                                                "umax", "wall_s") if k in m}})}
+        rows.append(row)
+        print("cg-sizes", row, flush=True)
+    write_json("cg_column_sizes.json", {
+        "rows": rows, "preconditioner": "TwoLevel (default): dense coarse inverse up to 1024 "
+        "blocks, the W-cycle beyond",
+        "command": "python benchmarks/two_phase_flows.py --only cg-sizes"}, out_dir)
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", choices=("hydrostatic", "cg", "rt", "growth", "droplet", "bubble",
-                                       "capillary", "failure-map", "peer"))
+    ap.add_argument("--only", choices=("hydrostatic", "cg", "cg-sizes", "rt", "growth", "droplet",
+                                       "bubble", "capillary", "failure-map", "peer"))
     ap.add_argument("--pysph-venv", default=os.path.expanduser("~/.cache/isph_jax_peers/pysph"))
     ap.add_argument("--pysph-from", default=None,
                     help="peer: read PySPH's fronts from the output folder of an earlier "
@@ -554,7 +579,8 @@ def main(argv=None):
     ap.add_argument("--out", default=RESULTS)
     a = ap.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
-    for name, fn in (("hydrostatic", hydrostatic), ("cg", cg), ("rt", rt), ("growth", growth),
+    for name, fn in (("hydrostatic", hydrostatic), ("cg", cg), ("cg-sizes", cg_sizes),
+                     ("rt", rt), ("growth", growth),
                      ("droplet", droplet), ("bubble", bubble), ("capillary", capillary),
                      ("failure-map", failure_map)):
         if a.only in (None, name):

@@ -189,3 +189,11 @@ def test_equal_error_interpolates_log_log():
     t, how = at(pts, 0.001)  # beyond the finest: from the last two, and said so
     assert how == "extrapolated" and t == pytest.approx(64.0 * 8.0 ** (np.log(2.5) / np.log(4)),
                                                         rel=1e-12)
+
+
+@pytest.mark.slow
+def test_two_phase_flows_cg_sizes_quick(tmp_path):
+    _script("two_phase_flows").main(["--quick", "--only", "cg-sizes", "--out", str(tmp_path)])
+    rows = json.load(open(tmp_path / "cg_column_sizes.json"))["rows"]
+    assert [r["nx"] for r in rows] == [12, 16]
+    assert all(r["status"] == "ok" and r["cg_not_converged"] == 0 for r in rows)
