@@ -1,10 +1,12 @@
 """Shared helpers for the benchmark scripts: results folder, JSON with provenance."""
 from __future__ import annotations
 
+import contextlib
 import datetime
 import json
 import os
 import platform
+import signal
 import subprocess
 
 RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
@@ -37,3 +39,23 @@ def write_json(name: str, payload: dict, out_dir: str = RESULTS) -> str:
     with open(path, "w") as f:
         json.dump({"provenance": provenance(), **payload}, f, indent=1)
     return path
+
+
+@contextlib.contextmanager
+def sigterm_after_frame(step: int):
+    """Within the block, a real SIGTERM is sent to this process right after the frame of
+    ``step`` is written (a kill at a known moment, for the run-folder probes)."""
+    from isph_jax.io import TrajectoryWriter
+
+    real = TrajectoryWriter.write_frame
+
+    def write_frame(self, state, rows=None):
+        real(self, state, rows)
+        if int(state.step) == step:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    TrajectoryWriter.write_frame = write_frame
+    try:
+        yield
+    finally:
+        TrajectoryWriter.write_frame = real

@@ -24,6 +24,7 @@ Writes ``benchmarks/results/fault_injection.json``; *other* must be 0.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import random
 import shutil
@@ -35,10 +36,10 @@ import time
 
 import numpy as np
 
-from common import RESULTS, write_json
+from common import RESULTS, sigterm_after_frame, write_json
 
 import isph_jax as ij  # noqa: E402
-from isph_jax.io import TrajectoryWriter, frame_steps, read_trajectory  # noqa: E402
+from isph_jax.io import frame_steps, read_trajectory  # noqa: E402
 from isph_jax.params import ParameterError  # noqa: E402
 
 SCENE = "tg-transport"
@@ -53,20 +54,8 @@ def _equal(a: dict, b: dict) -> bool:
 
 
 def _stopped(out, prm, every, stop_at):
-    real = TrajectoryWriter.write_frame
-
-    def write_frame(self, state, rows=None):
-        real(self, state, rows)
-        if int(state.step) == stop_at:
-            os.kill(os.getpid(), signal.SIGTERM)
-
-    TrajectoryWriter.write_frame = write_frame
-    try:
+    with sigterm_after_frame(stop_at), contextlib.suppress(ij.RunInterrupted):
         ij.run_scene(SCENE, out=out, figures=False, checkpoint_every=every, **prm)
-    except ij.RunInterrupted:
-        pass
-    finally:
-        TrajectoryWriter.write_frame = real
 
 
 def _damage(path, kind, rng):

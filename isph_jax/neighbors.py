@@ -82,16 +82,16 @@ class Neighbors:
         for 2,500 particles on a 2-core CPU); it remains the fallback where the host
         count fell short."""
         xh = np.asarray(x)
-        rel = compilation.to_device(xh - np.asarray(self.domain.lo, xh.dtype))  # _rel on the host
-        nbrs = self._compiled_allocate(rel, extra_capacity)
+        rel_h = xh - np.asarray(self.domain.lo, xh.dtype)  # _rel on the host
+        rel = compilation.to_device(rel_h)
+        nbrs = self._compiled_allocate(xh, rel_h, rel, extra_capacity)
         return self._fns.allocate(rel, extra_capacity=extra_capacity) if nbrs is None else nbrs
 
-    def _compiled_allocate(self, rel, extra_capacity: int):
-        n, dim = rel.shape
+    def _compiled_allocate(self, xh, rel_h, rel, extra_capacity: int):
+        n, dim = rel_h.shape
         cut = self.cutoff + self.skin  # jax-md's cell size and list radius
         box = self._box
-        xh = np.asarray(rel, dtype=np.float64)
-        if n < 2 or not np.all(np.isfinite(xh)):
+        if n < 2 or not np.all(np.isfinite(rel_h)):
             return None
         use_cells = bool(np.all(cut < box / 3.0))
         if use_cells:
@@ -103,15 +103,15 @@ class Neighbors:
             size = b32 / np.floor(b32 / np.float32(cut))
             grid = np.floor(b32 / size)
             size = b32 / grid
-            cell = np.mod((np.asarray(rel) / size.astype(rel.dtype)).astype(np.int64),
+            cell = np.mod((rel_h / size.astype(rel_h.dtype)).astype(np.int64),
                           grid.astype(np.int64))
             flat = np.ravel_multi_index(tuple(cell.T), tuple(grid.astype(np.int64)))
             c_cap = int(np.bincount(flat).max() * self.capacity_multiplier) + extra_capacity
             width = min(3**dim * c_cap, n - 1)
         else:
             c_cap, width = None, n - 1
-        width = min(width, max(self.block_peak(xh + np.asarray(self.domain.lo)), 1))
-        ref = np.asarray(rel) + np.asarray(0.5 * box, rel.dtype)
+        width = min(width, max(self.block_peak(xh), 1))
+        ref = rel_h + np.asarray(0.5 * box, rel_h.dtype)
         template = partition.NeighborList(
             compilation.to_device(np.full((n, width), n, np.int32)), compilation.to_device(ref),
             partition.PartitionError(compilation.to_device(np.zeros((), np.uint8))), c_cap, width,

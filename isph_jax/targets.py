@@ -109,9 +109,8 @@ def resolve_config(config: dict, *, sets: dict | None = None, target=None,
     for key in ("scene", "case", "case_sha256"):
         if key in config and not isinstance(config[key], str):
             raise ParameterError(f"{key}: must be a string{where}, got {config[key]!r}")
-    named = config.pop("scene", None) or config.pop("case", None)
-    config.pop("scene", None)
-    config.pop("case", None)
+    scene, case = config.pop("scene", None), config.pop("case", None)
+    named = scene or case
     digest = config.pop("case_sha256", None)
     sets = dict(sets or {})
     name = target or named

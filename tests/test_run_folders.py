@@ -22,6 +22,10 @@ from isph_jax import cli
 from isph_jax.io import TrajectoryError, TrajectoryWriter, frame_steps, read_trajectory
 from isph_jax.runfolder import LOCK, RunFolderError, RunLock, run_identity
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                                "benchmarks"))
+from common import sigterm_after_frame  # noqa: E402  (shared with fault_injection.py)
+
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
@@ -33,19 +37,8 @@ TIMING = ("wall_s", "compile_s", "ms_per_step", "figures", "config")
 
 def _interrupted(out, prm, *, stop_at, every=None, scene="tgv"):
     """A run of ``scene`` stopped by a real SIGTERM after frame ``stop_at``."""
-    real = TrajectoryWriter.write_frame
-
-    def write_frame(self, state, rows=None):
-        real(self, state, rows)
-        if int(state.step) == stop_at:
-            os.kill(os.getpid(), signal.SIGTERM)
-
-    TrajectoryWriter.write_frame = write_frame
-    try:
-        with pytest.raises(ij.RunInterrupted):
-            ij.run_scene(scene, out=out, figures=False, checkpoint_every=every, **prm)
-    finally:
-        TrajectoryWriter.write_frame = real
+    with sigterm_after_frame(stop_at), pytest.raises(ij.RunInterrupted):
+        ij.run_scene(scene, out=out, figures=False, checkpoint_every=every, **prm)
 
 
 def _same(a, b):
