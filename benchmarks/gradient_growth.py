@@ -57,7 +57,8 @@ from common import RESULTS, write_json  # noqa: E402
 jax.config.update("jax_enable_x64", True)
 import isph_jax.stages.shifting as shifting  # noqa: E402
 from isph_jax.api import build_scene, resolve_case  # noqa: E402
-from isph_jax.differentiable import freeze_links, scene_function, with_smoothing  # noqa: E402
+from isph_jax import scene_function  # noqa: E402
+from isph_jax.differentiable import freeze_links, with_smoothing  # noqa: E402
 from isph_jax.setup import build  # noqa: E402
 
 import matplotlib  # noqa: E402

@@ -27,7 +27,8 @@ from common import RESULTS, write_json  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 from isph_jax import compilation  # noqa: E402
-from isph_jax.differentiable import (ensemble, neighbor_overflow, scene_function,  # noqa: E402
+from isph_jax import scene_function  # noqa: E402
+from isph_jax.differentiable import (ensemble, neighbor_overflow,  # noqa: E402
                                      smoothed_phase_volume, value_and_grad)
 
 

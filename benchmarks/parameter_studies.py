@@ -41,7 +41,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 from isph_jax import build_scene, compilation  # noqa: E402
-from isph_jax.differentiable import (fit, neighbor_overflow, scene_function,  # noqa: E402
+from isph_jax import scene_function  # noqa: E402
+from isph_jax.differentiable import (fit, neighbor_overflow,  # noqa: E402
                                      smoothed_heaviside, smoothed_phase_volume)
 from isph_jax.operators import interpolate, pair_geometry  # noqa: E402
 

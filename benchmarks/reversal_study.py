@@ -33,7 +33,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from isph_jax import build_scene, run_scene, simulate  # noqa: E402
-from isph_jax.metrics import host_sdf, misclassification  # noqa: E402
+from isph_jax.metrics import host_sdf, misclassification, summarize  # noqa: E402
 
 VARIANTS = {"none": dict(shifting="none"), "xu": dict(shifting="xu", phi_correction=False),
             "xu+phi": dict(shifting="xu", phi_correction=True)}
@@ -65,7 +65,7 @@ def paired_run(scene, **prm):
     """One xu+Φ run; returns both the corrected and the carried-colour ("xu") counts."""
     setup, p = build_scene(scene, shifting="xu", phi_correction=True, **prm)
     res = simulate(setup, save_every=setup.n_steps)
-    m = setup.summarize(res)
+    m = summarize(res, setup)
     nf = m["n_fluid"]
     xf = np.asarray(res.state.x[:nf], np.float64)
     exact = host_sdf(setup.case.phases[1].region, xf)  # the exact disc

@@ -35,6 +35,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from isph_jax import SimulationError, build_scene, run_scene, simulate  # noqa: E402
+from isph_jax.metrics import summarize  # noqa: E402
 from isph_jax.scenes.tgv import umax_error_samples  # noqa: E402
 
 TGV_KEYS = ("n_particles", "steps_total", "dt", "vel_l1_error", "umax_rel_error", "ke_rel_error",
@@ -63,7 +64,7 @@ def tgv(out_dir, quick):
                             ("no shifting", {"shifting": "none"}), *plain):
             setup, prm = build_scene("tgv", nx=nx, t_end=t_end, **kw)
             res = simulate(setup, save_every=max(1, setup.n_steps // 4))
-            m = setup.summarize(res)
+            m = summarize(res, setup)
             row = {"nx": nx, "variant": variant, "shifting": kw["shifting"],
                    "velocity_correction": prm["velocity_correction"],
                    "perturb": prm["perturb"], "courant": prm["courant"],
@@ -194,7 +195,7 @@ def shift_sweep(out_dir, quick):
         for label, kw in SWEEP_VARIANTS:
             setup, prm = build_scene("tgv", nx=nx, t_end=t_end, **kw)
             res = simulate(setup, save_every=setup.n_steps)
-            m = setup.summarize(res)
+            m = summarize(res, setup)
             k, err = umax_error_samples(res.history["umax"], dt=setup.dt, nu=1.0 / prm["re"])
             rows.append({"nx": nx, "variant": label, **kw,
                          **{key: m[key] for key in ("vel_l1_error", "umax_rel_error", "umax_rms_error",

@@ -76,7 +76,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import isph_jax.setup as _setup  # noqa: E402
-from isph_jax import SimulationError, build_scene, run_scene  # noqa: E402
+from isph_jax import SimulationError, build, build_scene, run_scene  # noqa: E402
 from isph_jax.io import read_trajectory  # noqa: E402
 
 COLUMN_KEYS = ("n_fluid", "steps_total", "dt", "umax_end", "umax_max", "pressure_l2_error",
@@ -303,7 +303,7 @@ def _net_csf_force(nx, t_end):
     # the plain Taylor correction (no re-distancing): Φ as the flow stretches it
     case = rising_bubble.case(nx=nx, t_end=t_end, solver=ij.ISPH(
         density_relaxation=0.05, viscosity_mean="harmonic", interface=ij.TaylorPhi()))
-    setup = case.build()
+    setup = build(case)
     s = ij.simulate(setup).state
     nb = setup.neighbors.allocate(s.x)
     s = s.replace(pairs=pair_geometry(s.x, nb.idx, domain=setup.domain, kernel=setup.kernel))
@@ -353,7 +353,7 @@ def _oscillating_drop(nx, *, eps=0.08, radius=0.25, sigma=1.0, nu=0.01):
                    solver=ij.ISPH(density_relaxation=0.05, viscosity_mean="harmonic"),
                    u_ref=4.0 * eps * radius * omega, observe=observe, frames=1)
     t0 = time.perf_counter()
-    setup = case.build()
+    setup = build(case)
     res = ij.simulate(setup)
     a = np.asarray(res.history["anisotropy"])
     t = setup.dt * np.arange(1, len(a) + 1)

@@ -8,19 +8,20 @@ too, by name (``run_scene("tgv", nx=50)``).
 The names below are imported on first use, so ``import isph_jax`` (and the command
 line's listing and help) do not pay for JAX and jax-md until something needs them.
 """
-__version__ = "0.2.1"
-
 import importlib
+
+from ._version import __version__
 
 _WHERE = {
     "sdf": None, "io": None, "plots": None, "scenes": None, "operators": None,
     "stages": None, "metrics": None, "compilation": None, "checkpoint": None,
     "build_scene": "api", "run_scene": "api", "resume": "api",
     "Box": "case", "Case": "case", "NoSlip": "case", "FreeSlip": "case", "Phase": "case", "Solid": "case",
+    "Insert": "case", "Replace": "case",
     "settings": "case", "with_settings": "case",
     "ensemble": "differentiable", "ensemble_value_and_grad": "differentiable",
     "fit": "differentiable", "neighbor_overflow": "differentiable",
-    "rollout": "differentiable", "scene_function": "differentiable",
+    "rollout": "differentiable", "scene_function": "api",
     "smoothed_phase_volume": "differentiable", "value_and_grad": "differentiable",
     "CG": "options", "ISPH": "options", "Explicit": "options", "Implicit": "options",
     "Jacobi": "options", "Numerics": "options", "Prescribed": "options", "TaylorPhi": "options",

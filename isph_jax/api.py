@@ -12,10 +12,13 @@ import os
 
 import numpy as np
 
+from . import plots
 from .case import settings
 from .checkpoint import CheckpointError, read_checkpoint, restore, write_checkpoint
 from .config import config_of, dump_toml
+from .differentiable import setup_function, with_smoothing
 from .io import TrajectoryWriter, atomic_write, read_trajectory
+from .metrics import summarize
 from .params import ParameterError
 from .run import RunInterrupted, SimulationError, simulate
 from .runfolder import (OutputError, RunFolderError, RunLock, check_out, check_resumable,
@@ -24,7 +27,7 @@ from .setup import Setup, build, stable_dt
 from .targets import (case_sha256, check_case_file, file_sha256, resolve_case,
                       resolve_config)
 
-__all__ = ["run_scene", "build_scene", "resolve_case", "resume", "setup_from_config",
+__all__ = ["run_scene", "build_scene", "scene_function", "resolve_case", "resume", "setup_from_config",
            "check_time_step", "check_case_file", "case_sha256", "file_sha256",
            "DT_REFUSE_FACTOR"]
 
@@ -57,6 +60,34 @@ def build_scene(target, **params):
     every setting by path)."""
     case, config = resolve_case(target, params)
     return build(case, config=config), config
+
+
+def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
+                   observe=None, checkpoint_every: int | None = None,
+                   capacity_factor: float = 1.5, grad_window: int | None = None,
+                   frozen: tuple[str, ...] = (), smooth: tuple[str, ...] = (),
+                   smooth_width: float = 0.05, **params):
+    """A scene (by name, with its flat parameters) or a Case (with setting overrides by
+    path) as a pure function of its continuous settings: ``(fn, theta0)``,
+    ``fn(theta) -> (final_state, history)``, ``theta`` a dict over ``wrt`` (paths among
+    ``Setup.differentiable``: ``phases.0.mu``, ``solver.shifting.c``, ``body_force``,
+    ...; ``theta0`` the built values).  Compose with ``jax.grad``, ``jit``, ``vmap``.
+    Time step, step count and particles are the concrete build's; everything is
+    validated before anything is traced.
+
+    ``checkpoint_every = k``: the backward pass keeps chunk-boundary states only.
+    ``grad_window = W``: sensitivities restart every W steps (bounded whole-run
+    gradients).  ``capacity_factor`` (>= 1): neighbour head room (the list cannot grow
+    under a trace; check with :func:`isph_jax.neighbor_overflow`).  ``frozen``: chain
+    links whose derivative in the state is cut (:func:`isph_jax.stages.freeze`), e.g.
+    ``("shift",)`` or ``("neighbors",)``.  ``smooth``: ``"v_max"`` and/or ``"limiter"``
+    replaced in the derivative by smooth stand-ins of relative width ``smooth_width``.
+    Measurements: ``benchmarks/RESULTS.md``, "Gradients over a whole run"."""
+    case, config = resolve_case(target, params)
+    setup = build(with_smoothing(case, smooth, width=smooth_width), config=config)
+    return setup_function(setup, wrt=wrt, n_steps=n_steps, observe=observe,
+                          checkpoint_every=checkpoint_every, capacity_factor=capacity_factor,
+                          grad_window=grad_window, frozen=frozen)
 
 
 def setup_from_config(config: dict, *, trust: bool = False) -> Setup:
@@ -215,10 +246,10 @@ def _run(setup: Setup, config: dict, *, out, progress, figures, checkpoint_every
     res.wall_s += prior.get("wall_s", 0.0)
     res.compile_s += prior.get("compile_s", 0.0)
     res.reallocations += prior.get("reallocations", 0)
-    metrics = {"status": "ok", **setup.summarize(res), "config": flat}
+    metrics = {"status": "ok", **summarize(res, setup), "config": flat}
     if out is not None:
         if figures:
-            metrics["figures"] = [os.path.basename(p) for p in setup.figures(frames, res, out)]
+            metrics["figures"] = [os.path.basename(p) for p in plots.figures(setup, frames, res, out)]
         failure = os.path.join(out, "failure.json")
         if os.path.exists(failure):
             os.remove(failure)  # a resumed run that finished

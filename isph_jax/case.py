@@ -13,7 +13,7 @@
         solver=ij.ISPH(shifting=ij.Xu(c=0.04), interface=ij.TaylorPhi()),
         t_end=20.0,
     )
-    setup = case.build()          # particles, chain of stages, time step: a Setup
+    setup = ij.build(case)        # particles, chain of stages, time step: a Setup
 
 A case holds no particles and no stages: :func:`isph_jax.setup.build` makes them.
 Every float setting that is not *static* (viscosities, densities, the body force, a
@@ -39,7 +39,8 @@ from .options import (ISPH, Numerics, Options, Prescribed, check_field, is_trace
                       setting)
 from .params import ParameterError
 
-__all__ = ["Case", "Box", "NoSlip", "FreeSlip", "Phase", "Solid", "settings", "traceable",
+__all__ = ["Case", "Box", "NoSlip", "FreeSlip", "Phase", "Solid", "Insert", "Replace",
+           "settings", "traceable",
            "with_settings", "parse_value", "SIDES"]
 
 SIDES = ("left", "right", "bottom", "top", "back", "front")  # (axis 0 lo, hi), (axis 1 ...), ...
@@ -182,6 +183,65 @@ class Phase(Options):
                                  f"positions (N, d) -> (N,), got {self.region!r}")
 
 
+def _check_edit(edit, what: str):
+    if not callable(edit.stage) and not hasattr(edit.stage, "apply"):
+        raise ParameterError(f"{what}.stage: must be a Stage or a function "
+                             f"make(case, dt, **params) -> Stage, got {edit.stage!r}")
+    if not isinstance(edit.params, Mapping) or not all(isinstance(k, str) for k in edit.params):
+        raise ParameterError(f"{what}.params: must be a mapping of names to numbers, "
+                             f"got {edit.params!r}")
+
+
+def _made(edit, case, dt):
+    """The edit's stage: given, or made by ``stage(case, dt, **params)``."""
+    if hasattr(edit.stage, "apply") and hasattr(edit.stage, "init"):
+        return edit.stage
+    return edit.stage(case, dt, **dict(edit.params))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Insert:
+    """A chain edit (``Case(stages=[Insert(...)])``): ``stage``, a
+    :class:`~isph_jax.stages.Stage` or ``make(case, dt, **params) -> Stage`` (called at
+    every build with the time step ``dt``, so traced settings and ``params`` reach it), right after the first
+    link named ``after`` or before the first named ``before``.  ``params``: the stage's
+    own numbers, settings of the case at ``stages.<i>.params.<name>`` (``--set``,
+    recorded with the run, traceable by :func:`isph_jax.scene_function`)."""
+
+    stage: Any = dataclasses.field(metadata={"opaque": True})  # code, not a setting
+    after: str | None = None
+    before: str | None = None
+    params: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self):
+        _check_edit(self, "Insert")
+        if (self.after is None) == (self.before is None):
+            raise ParameterError("Insert: give exactly one of after= or before= (a stage name)")
+
+    def apply(self, chain, case, dt):
+        """``chain`` with the stage inserted (``Chain.insert``); ``dt`` the time step."""
+        return chain.insert(_made(self, case, dt), after=self.after, before=self.before)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Replace:
+    """A chain edit: every link named ``name`` replaced by ``stage`` (a Stage or
+    ``make(case, dt, **params) -> Stage``, as for :class:`Insert`)."""
+
+    name: str
+    stage: Any = dataclasses.field(metadata={"opaque": True})
+    params: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self):
+        _check_edit(self, "Replace")
+        if not isinstance(self.name, str) or not self.name:
+            raise ParameterError(f"Replace.name: must be a stage name, got {self.name!r}")
+
+    def apply(self, chain, case, dt):
+        """``chain`` with the link replaced (``Chain.replace``); ``dt`` the time step."""
+        return chain.replace(self.name, _made(self, case, dt))
+
+
 @options
 class Case(Options):
     """A flow: geometry, fluids, initial fields, forcing, the solver and its numerics,
@@ -210,6 +270,8 @@ class Case(Options):
     dict`` of per-step scalars, ``summarize(result, setup) -> dict``,
     ``figures(frames, result, setup, out_dir) -> [paths]``, ``until(history, setup) ->
     bool`` (stop early, checked after every saved chunk).
+    Physics of one's own: ``stages``, :class:`Insert` / :class:`Replace` edits applied
+    in order to the chain the solver's scheme builds.
     """
 
     box: Box = setting(doc="the box", types=(Box,))
@@ -243,11 +305,16 @@ class Case(Options):
     summarize: Callable | None = setting(None, "summary measures of the case")
     figures: Callable | None = setting(None, "figures of the case")
     until: Callable | None = setting(None, "early stop rule")
+    stages: Sequence = setting((), "edits of the scheme's chain: Insert / Replace")
 
     def validate(self):
         dim = self.box.dim
         object.__setattr__(self, "phases", tuple(self.phases))
         object.__setattr__(self, "solids", tuple(self.solids))
+        object.__setattr__(self, "stages", tuple(self.stages))
+        if not all(isinstance(e, (Insert, Replace)) for e in self.stages):
+            raise ParameterError(f"Case.stages: must be Insert(...) or Replace(...) edits, "
+                                 f"got {self.stages!r}")
         if not 1 <= len(self.phases) <= 2 or not all(isinstance(p, Phase) for p in self.phases):
             raise ParameterError("Case.phases: one or two Phase(...) (one Φ field separates "
                                  f"two phases), got {self.phases!r}")
@@ -287,19 +354,14 @@ class Case(Options):
             raise ParameterError(f"Prescribed.reverse_at: must be within the run (t_end = "
                                  f"{self.t_end:g}), got {self.solver.reverse_at:g}")
 
-    def build(self):
-        """The :class:`~isph_jax.setup.Setup` of this case (particles, chain, time step)."""
-        from .setup import build
-
-        return build(self)
-
 
 # --- settings by path -------------------------------------------------------------------
 
 def _children(obj):
     """(key, value, field-or-None) of a case node's children."""
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return [(f.name, getattr(obj, f.name), f) for f in dataclasses.fields(obj)]
+        return [(f.name, getattr(obj, f.name), f) for f in dataclasses.fields(obj)
+                if not f.metadata.get("opaque")]
     if isinstance(obj, Mapping):
         return [(str(k), v, None) for k, v in obj.items()]
     if isinstance(obj, (list, tuple)) and obj and all(

@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from .io import TrajectoryError, atomic_write, check_seal, seal
 from .runfolder import CheckpointError
 from .state import State

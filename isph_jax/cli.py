@@ -38,7 +38,7 @@ import signal
 import sys
 import threading
 
-from . import __version__
+from ._version import __version__
 
 
 def _scene_lines(s) -> list[str]:

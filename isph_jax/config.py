@@ -16,13 +16,18 @@ resolved configuration back, so a run's ``config.toml`` reproduces it.
 """
 from __future__ import annotations
 
+import ast
 import dataclasses
+import importlib
+import importlib.util
 import inspect
 import json
 import math
+import os
 import tomllib
 from typing import Any, Callable, Mapping, Sequence
 
+from .case import Case
 from .options import CG, Explicit, Fickian, Implicit, Jacobi, TaylorPhi, TwoLevel, Xu
 from .params import Param, ParameterError
 
@@ -304,7 +309,6 @@ def config_of(value: Any) -> Any:
 
 def _check_defines(path: str, name: str) -> None:
     """Refuse (before the file runs) a source file that binds no top-level ``name``."""
-    import ast
 
     try:
         with open(path, "rb") as f:
@@ -332,12 +336,6 @@ def load_object(spec: str):
     :class:`~isph_jax.case.Case`), ``path/to/file.py:name`` or ``package.module:name``.
     Returns ``(object, spec)`` with the spec made absolute (a file's path), so that a
     saved configuration finds it again from anywhere."""
-    import importlib
-    import importlib.util
-    import os
-
-    from .case import Case
-
     path, _, name = spec.partition(":") if not spec.endswith(".py") else (spec, "", "")
     if path.endswith(".py"):
         path = os.path.abspath(path)

@@ -39,17 +39,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import compilation
-from .targets import resolve_case
 from .case import with_settings
 from .options import TaylorPhi, Xu
 from .params import ParameterError
 from .run import as_chain
-from .setup import build
 from .stages.chain import Chain, freeze
 from .stages.neighbors import NEIGHBOR_LIST
 from .state import State
 
-__all__ = ["rollout", "scene_function", "freeze_links", "smoothed_heaviside", "smoothed_phase_volume",
+__all__ = ["rollout", "setup_function", "freeze_links", "smoothed_heaviside", "smoothed_phase_volume",
            "neighbor_overflow", "ensemble", "ensemble_value_and_grad", "fit", "value_and_grad",
            "with_smoothing"]
 
@@ -126,67 +124,16 @@ def _saved_in_step(prim, *_, **params) -> bool:
             or (prim.name == "name" and params.get("name") == NEIGHBOR_LIST))
 
 
-def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
+def setup_function(setup, *, wrt: tuple[str, ...], n_steps: int | None = None,
                    observe: Callable[[State], dict] | None = None,
                    checkpoint_every: int | None = None, capacity_factor: float = 1.5,
-                   grad_window: int | None = None, frozen: tuple[str, ...] = (),
-                   smooth: tuple[str, ...] = (), smooth_width: float = 0.05, **params):
-    """A scene (by name, with its flat parameters) or a Case (with setting overrides by
-    path) as a function of its continuous settings.
-
-    ``wrt``: setting paths among the built case's ``Setup.differentiable`` (every float
-    setting that is not static: ``phases.0.mu``, ``solver.shifting.c``, ``body_force``,
-    ``box.walls.top.velocity``, ...); everything else is fixed, and validated now,
-    before anything is traced.  The time step, step count and particles stay those of
-    the concrete build.  Returns ``(fn, theta0)``: ``fn(theta) -> (final_state,
-    history)`` with ``theta`` a dict over ``wrt`` (``theta0``: the built values, vectors
-    as arrays).  Compose with ``jax.grad``, ``jax.jit``, ``jax.vmap`` as usual.
-
-    ``grad_window = W``: truncated differentiation (:func:`rollout`): the sensitivities
-    restart every W steps, counted back from the end, so the final state is
-    differentiated through its last W steps and each observation through at most the
-    W steps before it.  For an objective on the final state that is the gradient of
-    the last W steps; for a time average over the history it is the sum of each
-    window's own gradient (the "ensemble adjoint" of chaotic systems, Lea, Allen and
-    Haine 2000), which misses how the state entering each window depends on the
-    parameters.  Through the shifting dynamics the full-horizon sensitivities grow
-    exponentially with the number of steps (``benchmarks/gradient_growth.py``); a
-    window keeps them bounded, and ``benchmarks/parameter_studies.py`` measures what
-    it gets right.
-
-    The neighbour list cannot grow inside a traced run: ``capacity_factor`` (>= 1)
-    allocates that many times the initial (lattice) capacity.  The default 1.5 covers
-    the disorder of the ISPH scenes measured here (tgv nx = 50 needs 1.3x within 100
-    steps); check the result with
-    :func:`neighbor_overflow` (outside ``jax.grad``) and raise it if needed.
-
-    ``frozen``: names of chain links whose derivative in the state is frozen
-    (:func:`isph_jax.stages.chain.freeze`: the link acts as the identity on tangents,
-    keeps its dependence on ``theta``, and its values are unchanged to round-off).  The
-    exact derivative of a whole run grows exponentially, and the Xu shift's response to
-    the positions (4.1) carries that growth (``benchmarks/gradient_growth.py``):
-
-    * ``("shift",)`` treats the shift as a non-physical regularisation.  The particles'
-      sensitivities then follow the flow map, plus the shift's direct response to the
-      parameters (its ``C``); the Taylor corrections stay differentiated.
-    * ``("neighbors",)`` freezes the pair geometry: no kernel weight responds to the
-      positions.  This is the derivative of the fields on the particle arrangement the
-      run realised, and the shift is frozen with it.  It is the whole-run mode that
-      follows the physics for objectives on the fields (KE, Φ, the phase volume).
-
-    ``smooth``: the non-smooth parts whose derivative is replaced by that of a smooth
-    stand-in of relative width ``smooth_width`` (in (0, 1]), values unchanged
-    (:mod:`isph_jax.surrogate`): ``"v_max"``, the maximum speed in Xu's
-    ``alpha = V_max dt`` (4.2), by a soft maximum (the setting
-    ``solver.shifting.soft_v_max``); ``"limiter"``, the clip of the Φ limiter (5.3), by
-    a soft clip (``solver.interface.soft_limiter``).  They approximate the exact
-    derivative away from the switches (the maximum moving to another particle, a value
-    reaching the limiter's bound) and remove its jumps there; they do not change the
-    exponential growth over a whole run (``benchmarks/RESULTS.md``).
-
-    ``benchmarks/RESULTS.md`` ("Gradients over a whole run") has the measurements."""
-    case, config = resolve_case(target, params)
-    setup = build(with_smoothing(case, smooth, width=smooth_width), config=config)
+                   grad_window: int | None = None, frozen: tuple[str, ...] = ()):
+    """A built :class:`~isph_jax.setup.Setup` as a function of its continuous settings
+    ``wrt`` (paths among ``setup.differentiable``): ``(fn, theta0)`` with
+    ``fn(theta) -> (final_state, history)`` through :func:`rollout`.  The arguments are
+    :func:`isph_jax.scene_function`'s, which resolves a scene or a case, applies
+    ``smooth`` and builds it, then calls this; every one is checked before anything is
+    traced."""
     frozen = _names("frozen", frozen, setup.step.names, "the chain's links ")
     wrt = _names("wrt", wrt, sorted(setup.differentiable), "", f" for {setup.case.name!r}")
     theta0 = {w: (jnp.asarray(v) if isinstance(v, tuple) else v)

@@ -41,7 +41,7 @@ from xml.sax.saxutils import quoteattr
 import h5py
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from .runfolder import OutputError, RunFolderError
 from .state import State
 

@@ -11,10 +11,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .options import ISPH
 from .state import State
 
-__all__ = ["phase_volume", "accumulated_volume_error", "misclassification", "observations",
-           "summary", "cg_metrics", "linear_r2", "BLOWUP_FACTOR", "host_sdf"]
+__all__ = ["summarize", "phase_volume", "accumulated_volume_error", "misclassification",
+           "observations", "summary", "cg_metrics", "linear_r2", "BLOWUP_FACTOR", "host_sdf"]
 
 BLOWUP_FACTOR = 10.0  # a fluid speed this many times the case's u_ref ends the run
 
@@ -69,8 +70,6 @@ def misclassification(phase1, exact_phi, *, dx: float, n_phase1: int, tie=1e-6, 
 
 
 def _is_flow(setup) -> bool:
-    from .options import ISPH
-
     return isinstance(setup.case.solver, ISPH)
 
 
@@ -140,4 +139,12 @@ def summary(res, setup) -> dict:
                    volume_error_max=float(np.max(np.abs(1.0 - vn))),
                    volume_error_final=float(abs(1.0 - vn[-1])), E_V_final=float(ev[-1]),
                    E_V_linear_r2=linear_r2(np.arange(ev.size) * setup.dt, ev))
+    return out
+
+
+def summarize(res, setup) -> dict:
+    """:func:`summary` with the case's own measures (``Case.summarize``) on top."""
+    out = summary(res, setup)
+    if setup.case.summarize is not None:
+        out.update(setup.case.summarize(res, setup))
     return out

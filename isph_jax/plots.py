@@ -19,8 +19,8 @@ def _subplots(*grid, figsize):
     axes = fig.subplots(*grid)
     return fig, axes
 
-__all__ = ["snapshots", "interface_zoom", "volume_history", "error_history", "speed_map",
-           "centrelines", "final_frame"]
+__all__ = ["figures", "snapshots", "interface_zoom", "volume_history", "error_history",
+           "speed_map", "centrelines", "final_frame"]
 
 PHASE_COLORS = ("#c6d7ea", "#1f3b73")  # phase 2 light, phase 1 dark (as in the paper)
 
@@ -179,6 +179,14 @@ def centrelines(s, u_line, v_line, ref, *, path, title=""):
     fig.suptitle(title, fontsize=9)
     fig.savefig(path, dpi=150)
     return path
+
+
+def figures(setup, frames, res, out_dir) -> list:
+    """The case's figures (``Case.figures``), or the shared final-frame picture; the
+    paths written."""
+    if setup.case.figures is not None:
+        return list(setup.case.figures(frames, res, setup, out_dir))
+    return final_frame(frames[max(frames)], setup=setup, path=f"{out_dir}/final.png")
 
 
 def final_frame(frame, *, setup, path):

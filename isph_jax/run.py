@@ -32,6 +32,7 @@ from tqdm.auto import tqdm
 
 from . import compilation
 from .neighbors import Clumped, Neighbors
+from .setup import Setup
 from .stages.chain import Chain, Stage, chain
 from .state import State
 
@@ -278,7 +279,8 @@ def simulate(
 
     ``simulate(setup, ...)`` takes the state, chain, step count, neighbour builder,
     observations, frame interval and stop rule from a built case
-    (:class:`~isph_jax.setup.Setup`, or a :class:`~isph_jax.case.Case`, built here);
+    (:class:`~isph_jax.setup.Setup`; a case or a scene name is built first, by
+    :func:`isph_jax.build` or :func:`isph_jax.build_scene`);
     keywords given override them.  ``simulate(state, step, n_steps=...)`` is the same
     runner on a state and a chain of your own.
 
@@ -300,16 +302,17 @@ def simulate(
     chunk is re-run from its start to the bad step to find them); frames already handed
     out stay valid.
     """
-    if not isinstance(state, State):
-        from .setup import as_setup
-
-        setup = as_setup(state)
+    if isinstance(state, Setup):
+        setup = state
         state, step = setup.state, setup.step if step is None else step
         n_steps = setup.n_steps if n_steps is None else n_steps
         neighbors = setup.neighbors if neighbors is None else neighbors
         observe = setup.observe if observe is None else observe
         save_every = setup.save_every if save_every is None else save_every
         until = setup.until if until is None else until
+    elif not isinstance(state, State):
+        raise TypeError(f"simulate: expected a Setup (isph_jax.build(case), "
+                        f"isph_jax.build_scene(name)) or a State, got {type(state).__name__}")
     if step is None or n_steps is None:
         raise ValueError("simulate: give a setup, or a state with step= and n_steps=")
     step = as_chain(step)

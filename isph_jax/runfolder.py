@@ -24,7 +24,7 @@ import shutil
 import socket
 import time
 
-from . import __version__
+from ._version import __version__
 from .params import ParameterError
 
 __all__ = ["check_free", "check_resumable", "CheckpointError", "RunFolderError", "OutputError", "check_out", "run_identity", "RunLock", "prepare",

@@ -32,6 +32,7 @@ from .case import SIDES, Case, FreeSlip, traceable, with_settings
 from .chains import flow_chain, transport_chain
 from .domain import Domain
 from .kernels import Kernel, make_kernel
+from .metrics import observations
 from .neighbors import Neighbors
 from .operators import pair_geometry
 from .options import ISPH, Explicit, Jacobi, is_traced
@@ -44,7 +45,7 @@ from .stages.projection import pressure_operator
 from .state import FLUID, WALL, State
 from .walls import Boundaries, BoxWalls, WallMotion, lattice
 
-__all__ = ["Setup", "build", "as_setup", "stable_dt", "ensure_dtype", "coarse_correction"]
+__all__ = ["Setup", "build", "stable_dt", "ensure_dtype", "coarse_correction"]
 
 
 def ensure_dtype(dtype: str):
@@ -112,36 +113,6 @@ class Setup:
     def fluid(self) -> np.ndarray:
         """(N,) bool: the fluid rows."""
         return np.arange(self.state.n) < self.n_fluid
-
-    def summarize(self, res) -> dict:
-        """The shared summary (:func:`isph_jax.metrics.summary`) and the case's own."""
-        from .metrics import summary
-
-        out = summary(res, self)
-        if self.case.summarize is not None:
-            out.update(self.case.summarize(res, self))
-        return out
-
-    def figures(self, frames, res, out_dir) -> list:
-        """The case's figures, or the shared final-frame picture."""
-        from . import plots
-
-        if self.case.figures is not None:
-            return list(self.case.figures(frames, res, self, out_dir))
-        return plots.final_frame(frames[max(frames)], setup=self, path=f"{out_dir}/final.png")
-
-
-def as_setup(obj) -> Setup:
-    """A Setup from a Setup, a Case (built) or a registered scene name (its defaults)."""
-    if isinstance(obj, Setup):
-        return obj
-    if isinstance(obj, Case):
-        return build(obj)
-    if isinstance(obj, str):
-        from .api import build_scene
-
-        return build_scene(obj)[0]
-    raise TypeError(f"expected a Setup, a Case or a scene name, got {obj!r}")
 
 
 # --- layout (concrete) ----------------------------------------------------------------
@@ -471,6 +442,17 @@ def coarse_correction(case: Case, state: State, *, domain: Domain, kernel: Kerne
 
 
 def _chain(case: Case, lay: _Layout, *, dt: float, motion, coarse, consts) -> Chain:
+    """The scheme's chain for the case, then the case's own edits (``Case.stages``)."""
+    step = _scheme(case, lay, dt=dt, motion=motion, coarse=coarse, consts=consts)
+    for i, edit in enumerate(case.stages):
+        try:
+            step = edit.apply(step, case, dt)
+        except (ValueError, TypeError) as err:
+            raise ParameterError(f"Case.stages.{i} ({type(edit).__name__}): {err}") from None
+    return step
+
+
+def _scheme(case: Case, lay: _Layout, *, dt: float, motion, coarse, consts) -> Chain:
     solver = case.solver
     common = dict(dt=dt, dx=case.dx, kernel=lay.kernel, domain=lay.domain,
                   neighbors=lay.neighbors, boundaries=lay.boundaries, n=len(lay.x),
@@ -594,8 +576,6 @@ def build(case: Case, *, config: dict | None = None) -> Setup:
         return st, _chain(c, lay, dt=dt, motion=m, coarse=coarse, consts=consts)
 
     step = _chain(case, lay, dt=dt, motion=motion, coarse=coarse, consts=consts)
-    from .metrics import observations
-
     save_every = case.save_every or max(1, -(-n_steps // case.frames))
     setup = Setup(case=case, state=state, step=step, n_steps=n_steps, dt=dt, dx=case.dx,
                   kernel=lay.kernel, domain=lay.domain, neighbors=lay.neighbors,

@@ -59,9 +59,12 @@ def check_case_file(spec: str, digest: str | None, *, trust: bool = False) -> No
 
 def resolve_case(target, params: dict | None = None) -> tuple[Case, dict]:
     """The Case and the resolved configuration for a scene (name or :class:`Scene`) and
-    its flat parameters, or for a Case and setting overrides by path
-    (``{"solver.shifting.c": 0.02}``)."""
+    its flat parameters, for a Case and setting overrides by path
+    (``{"solver.shifting.c": 0.02}``), or for a case file or module spec
+    (``path/to/case.py[:NAME]``, ``module:NAME``; :func:`resolve_spec`)."""
     params = dict(params or {})
+    if isinstance(target, str) and (target.endswith(".py") or ":" in target):
+        return resolve_spec(target, params)
     if isinstance(target, str):
         target = get_scene(target)
     if isinstance(target, Scene):

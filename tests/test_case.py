@@ -69,7 +69,7 @@ def test_what_needs_the_particles_fails_at_build_before_compiling(kw, text, monk
 
     monkeypatch.setattr(isph_jax.run, "simulate", None)  # nothing may run
     with pytest.raises(ParameterError) as info:
-        _flow(**kw).build()
+        ij.build(_flow(**kw))
     assert text in str(info.value)
 
 
@@ -137,7 +137,7 @@ def test_a_stage_of_your_own_in_a_chain_with_its_carry():
 def test_mixed_periodicity_neighbours_are_complete():
     # a channel: periodic along x, walled in y (wall layers only there)
     case = _flow(box=ij.Box(lo=(0, 0), hi=(1, 0.5), periodic=(True, False)), dx=1 / 24)
-    setup = case.build()
+    setup = ij.build(case)
     x = np.asarray(setup.state.x)
     assert setup.walls.axes == (False, True) and np.all((x[:, 0] >= 0) & (x[:, 0] < 1))
     rng = np.random.default_rng(1)
@@ -162,7 +162,7 @@ def test_solid_obstacle_ramped_wall_and_body_force_run():
                                                                          0.0 * t]))}),
         dx=1 / 20, phases=[ij.Phase(rho=1.0, mu=0.05)], body_force=(0.1, 0.0), t_end=0.5,
         solids=[ij.Solid(region=ij.sdf.circle((0.5, 0.5), 0.15))], u_ref=1.0)
-    setup = case.build()
+    setup = ij.build(case)
     cyl = np.linalg.norm(np.asarray(setup.state.x) - [0.5, 0.5], axis=1) < 0.15
     assert not np.any(cyl & setup.fluid) and np.any(cyl)  # the cylinder holds wall particles
     top = np.asarray(setup.state.x)[:, 1] > 1.0

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from isph_jax import build_scene
-from isph_jax.differentiable import (ensemble, neighbor_overflow, rollout, scene_function,
+from isph_jax import scene_function
+from isph_jax.differentiable import (ensemble, neighbor_overflow, rollout,
                                      smoothed_phase_volume)
 from isph_jax.params import ParameterError
 
@@ -129,7 +130,8 @@ def test_sharded_ensemble_on_two_host_devices():
     code = textwrap.dedent("""
         import jax, jax.numpy as jnp, numpy as np
         jax.config.update("jax_enable_x64", True)
-        from isph_jax.differentiable import ensemble, scene_function
+        from isph_jax import scene_function
+        from isph_jax.differentiable import ensemble
         assert len(jax.devices()) == 2, jax.devices()
         fn, _ = scene_function("tgv", wrt=("phases.0.mu",), nx=16, n_steps=5)
         def energy(th):

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from isph_jax.api import build_scene
-from isph_jax.differentiable import freeze_links, scene_function, value_and_grad
+from isph_jax import scene_function
+from isph_jax.differentiable import freeze_links, value_and_grad
 from isph_jax.params import ParameterError
 from isph_jax.stages import freeze
 

@@ -79,7 +79,7 @@ def test_scene_parameters(drawn):
     params = {**TINY[scene], name: value}
     try:
         case, _ = resolve_case(scene, params)
-        setup = case.build()
+        setup = ij.build(case)
     except ParameterError as err:
         # the message names the parameter, or what it fed (an option or a case setting)
         assert _named(err, name, "Case", "Numerics", "ISPH", "Xu", "CG", "dt", "h_factor",

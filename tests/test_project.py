@@ -21,15 +21,31 @@ def test_the_readme_own_case_is_the_shipped_scene():
     (its settings, path by path, and its particles)."""
     import numpy as np
 
-    from isph_jax import build_scene, settings
+    from isph_jax import build, build_scene, settings
 
     readme = (ROOT / "README.md").read_text()
     part = readme.split("## Your own case", 1)[1].split("\n## ", 1)[0]
-    (code,) = re.findall(r"```python\n(.*?)```", part, flags=re.S)
+    code = re.findall(r"```python\n(.*?)```", part, flags=re.S)[0]
     env = {}
     exec(code, env)
     mine = env["case"]
     shipped, _ = build_scene("layered-couette")
     ours, theirs = settings(mine), settings(shipped.case)
     assert ours == theirs
-    np.testing.assert_array_equal(np.asarray(mine.build().state.x), np.asarray(shipped.state.x))
+    np.testing.assert_array_equal(np.asarray(build(mine).state.x), np.asarray(shipped.state.x))
+
+
+def test_the_readme_user_stage_runs_and_differentiates():
+    """The README's "A stage of your own" example: the stage is in the chain, and the
+    gradient of the mean x-velocity in the ramp's g is positive (it pushes in x)."""
+    import jax
+    import jax.numpy as jnp
+
+    readme = (ROOT / "README.md").read_text()
+    part = readme.split("### A stage of your own", 1)[1].split("\n## ", 1)[0]
+    (code,) = re.findall(r"```python\n(.*?)```", part, flags=re.S)
+    env = {}
+    exec(code, env)
+    fn, theta0 = env["fn"], env["theta0"]
+    dv = jax.grad(lambda th: jnp.mean(fn(th)[0].v[:, 0]))(theta0)["stages.0.params.g"]
+    assert float(dv) > 0

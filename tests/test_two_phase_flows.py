@@ -84,14 +84,14 @@ def test_sdf_above_is_the_distance_to_the_graph():
 def test_displacement_moves_the_lattice_and_is_checked():
     base = dict(box=ij.Box(lo=(0.0, 0.0), hi=(1.0, 1.0)), dx=0.1, t_end=0.1, u_ref=1.0,
                 phases=[ij.Phase(mu=0.01)])
-    plain = ij.Case(**base).build()
-    moved = ij.Case(**base, displacement=lambda x: 0.01 * jnp.ones_like(x)).build()
+    plain = ij.build(ij.Case(**base))
+    moved = ij.build(ij.Case(**base, displacement=lambda x: 0.01 * jnp.ones_like(x)))
     f = np.asarray(plain.fluid)
     assert np.allclose(np.asarray(moved.state.x)[f] - np.asarray(plain.state.x)[f], 0.01)
     with pytest.raises(ParameterError, match="Case.displacement: moves"):
-        ij.Case(**base, displacement=lambda x: 0.2 * jnp.ones_like(x)).build()
+        ij.build(ij.Case(**base, displacement=lambda x: 0.2 * jnp.ones_like(x)))
     with pytest.raises(ParameterError, match="Case.displacement: must return"):
-        ij.Case(**base, displacement=lambda x: x[:, 0]).build()
+        ij.build(ij.Case(**base, displacement=lambda x: x[:, 0]))
 
 
 def test_two_phase_cavity_takes_a_density_ratio():
@@ -166,7 +166,7 @@ def test_free_slip_wall_mirrors_the_normal_component_only():
                               walls={"left": ij.FreeSlip(), "right": ij.FreeSlip()}),
                    dx=0.1, t_end=0.1, u_ref=1.0, phases=[ij.Phase(mu=0.01)],
                    velocity=lambda x: jnp.stack([jnp.ones(len(x)), jnp.ones(len(x))], 1))
-    setup = case.build()
+    setup = ij.build(case)
     wall = setup.step["wall_velocity"]
     s = setup.state
     s = s.replace(pairs=pair_geometry(s.x, s.nbrs.idx, domain=setup.domain, kernel=setup.kernel))

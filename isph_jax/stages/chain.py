@@ -42,16 +42,22 @@ def no_carry(state: State):
 @dataclasses.dataclass(frozen=True, eq=False)
 class Stage:
     """A named link of a time step: ``init``, ``apply`` and optionally ``observe``
-    (see the module docstring for their signatures)."""
+    (see the module docstring for their signatures).  ``reads``: the names of the
+    links whose carries ``apply`` reads from ``links``; a chain checks, when it is
+    built, that each comes earlier in it."""
 
     name: str
     apply: Callable[[State, Any, Mapping[str, Any]], tuple[State, Any]]
     init: Callable[[State], Any] = no_carry
     observe: Callable[[Any], dict] | None = None
+    reads: tuple[str, ...] = ()
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"stage name: must be a non-empty string, got {self.name!r}")
+        if isinstance(self.reads, str) or not all(isinstance(r, str) for r in self.reads):
+            raise ValueError(f"stage {self.name!r}: reads must be a tuple of link names, "
+                             f"got {self.reads!r}")
 
     def renamed(self, name: str) -> "Stage":
         return dataclasses.replace(self, name=name)
@@ -91,6 +97,13 @@ class Chain:
             if by_name.setdefault(link.name, link) is not link:
                 raise ValueError(f"chain: two different stages are named {link.name!r}; "
                                  "rename one (named_chain)")
+        seen: set[str] = set()
+        for link in flat:
+            missing = [r for r in link.reads if r not in seen]
+            if missing:
+                raise ValueError(f"chain: stage {link.name!r} reads {missing} from links that "
+                                 f"do not come before it (the chain is {[s.name for s in flat]})")
+            seen.add(link.name)
         self.links = tuple(flat)
         self._by_name = by_name
 
@@ -106,6 +119,28 @@ class Chain:
 
     def __contains__(self, name) -> bool:
         return name in self._by_name
+
+    def _position(self, name: str, what: str) -> int:
+        for i, link in enumerate(self.links):
+            if link.name == name:
+                return i
+        raise ValueError(f"{what}: no stage {name!r} in this chain; it has {list(self.names)}")
+
+    def insert(self, stage: Stage, *, after: str | None = None,
+               before: str | None = None) -> "Chain":
+        """A new chain with ``stage`` right after the first link named ``after`` or
+        right before the first named ``before`` (exactly one of them)."""
+        if (after is None) == (before is None):
+            raise ValueError("insert: give exactly one of after= or before=")
+        i = self._position(after or before, "insert")
+        links = list(self.links)
+        links.insert(i + 1 if after is not None else i, stage)
+        return Chain(links)
+
+    def replace(self, name: str, stage: Stage) -> "Chain":
+        """A new chain with every occurrence of the link ``name`` replaced by ``stage``."""
+        self._position(name, "replace")
+        return Chain([stage if link.name == name else link for link in self.links])
 
     def init(self, state: State) -> dict:
         return {name: link.init(state) for name, link in self._by_name.items()}
