@@ -55,6 +55,7 @@ import numpy as np
 from common import RESULTS, write_json  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+from isph_jax.metrics import kinetic_energy  # noqa: E402
 import isph_jax.stages.shifting as shifting  # noqa: E402
 from isph_jax.api import build_scene, resolve_case  # noqa: E402
 from isph_jax import scene_function  # noqa: E402
@@ -170,9 +171,6 @@ def tangent_growth(scene, *, nx, n_steps, frozen=(), part=None, smooth=(), seed=
             "ftle": float(np.sum(logg) / (n_steps * setup.dt)),
             "total_log10_growth": float(np.sum(logg) / np.log(10))}
 
-
-def kinetic_energy(s):
-    return 0.5 * jnp.sum(jnp.where(s.fluid, s.volume * jnp.sum(s.v**2, axis=1), 0.0))
 
 
 def nu_sensitivity(*, nx, frozen=(), part=None, n_steps=None):

@@ -26,14 +26,12 @@ import numpy as np
 from common import RESULTS, write_json  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+from isph_jax.metrics import kinetic_energy  # noqa: E402
 from isph_jax import compilation  # noqa: E402
 from isph_jax import scene_function  # noqa: E402
 from isph_jax.differentiable import (ensemble, neighbor_overflow,  # noqa: E402
                                      smoothed_phase_volume, value_and_grad)
 
-
-def kinetic_energy(s):
-    return 0.5 * jnp.sum(jnp.where(s.fluid, s.volume * jnp.sum(s.v**2, axis=1), 0.0))
 
 
 NU = "phases.0.mu"  # the tgv's viscosity (rho = 1: mu = nu)

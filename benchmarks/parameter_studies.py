@@ -40,6 +40,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+from isph_jax.metrics import kinetic_energy  # noqa: E402
 from isph_jax import build_scene, compilation  # noqa: E402
 from isph_jax import scene_function  # noqa: E402
 from isph_jax.differentiable import (fit, neighbor_overflow,  # noqa: E402
@@ -50,9 +51,6 @@ from isph_jax.operators import interpolate, pair_geometry  # noqa: E402
 NU = "phases.0.mu"  # the tgv's viscosity (rho = 1: mu = nu)
 C = "solver.shifting.c"  # Xu's C
 
-
-def kinetic_energy(s):
-    return 0.5 * jnp.sum(jnp.where(s.fluid, s.volume * jnp.sum(s.v**2, axis=1), 0.0))
 
 
 def viscosity_study(quick: bool) -> dict:

@@ -23,7 +23,8 @@ from .params import ParameterError
 from .run import RunInterrupted, SimulationError, simulate
 from .runfolder import (OutputError, RunFolderError, RunLock, check_out, check_resumable,
                         prepare, remove_temp_files, run_identity)
-from .setup import Setup, build, stable_dt
+from .options import ISPH
+from .setup import Setup, build, stable_limit, viscous_nu_max
 from .targets import (case_sha256, check_case_file, file_sha256, resolve_case,
                       resolve_config)
 
@@ -110,17 +111,12 @@ def _flat_attrs(config: dict) -> dict:
 
 def _suggestion(err: SimulationError, setup: Setup) -> str | None:
     """What the failure suggests, where something is known."""
-    from .options import ISPH, Explicit
-
     case = setup.case
     if err.quantity in ("umax", "x", "v", "p", "phi") and err.state is not None:
         fluid = np.asarray(err.state.fluid)
         vmax = float(np.max(np.linalg.norm(np.asarray(err.state.v)[fluid], axis=1)))
-        nu = None
-        if isinstance(case.solver, ISPH) and isinstance(case.solver.viscous, Explicit):
-            nu = max(p.mu / p.rho for p in case.phases) or None
-        dt_max = stable_dt(h=setup.kernel.h, u_ref=max(vmax, setup.u_ref), nu_max=nu,
-                           courant=case.numerics.courant)
+        nu = viscous_nu_max(case)
+        dt_max = stable_limit(case, h=setup.kernel.h, u_ref=max(vmax, setup.u_ref))
         vc = isinstance(case.solver, ISPH) and case.solver.velocity_correction
         return (f"the stability limit at the last good state (V_max = {vmax:.3g}"
                 + ("" if nu is None else f", nu_max = {nu:.3g}") + f") is dt <= {dt_max:.3g}; "

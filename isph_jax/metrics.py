@@ -12,18 +12,25 @@ import jax.numpy as jnp
 import numpy as np
 
 from .options import ISPH
+from .stages.phi_correction import phase_volume as _phase_volume
 from .state import State
 
-__all__ = ["summarize", "phase_volume", "accumulated_volume_error", "misclassification",
+__all__ = ["summarize", "phase_volume", "kinetic_energy", "accumulated_volume_error", "misclassification",
            "observations", "summary", "cg_metrics", "linear_r2", "BLOWUP_FACTOR", "host_sdf"]
 
 BLOWUP_FACTOR = 10.0  # a fluid speed this many times the case's u_ref ends the run
 
 
 def phase_volume(state: State) -> jnp.ndarray:
-    """Volume (area in 2D) of phase 1: sum of fluid particle volumes with ``Phi < 0``."""
-    inside = state.fluid & (state.phi < 0)
-    return jnp.sum(jnp.where(inside, state.volume, 0.0))
+    """Volume (area in 2D) of phase 1 of a state (the paper's §5 ``V``:
+    :func:`isph_jax.stages.phi_correction.phase_volume`)."""
+    return _phase_volume(state.phi, state.volume, state.fluid)
+
+
+def kinetic_energy(state: State) -> jnp.ndarray:
+    """``0.5 sum_i V_i |v_i|^2`` over the fluid particles (the observation ``ke``)."""
+    return 0.5 * jnp.sum(jnp.where(state.fluid, state.volume * jnp.sum(state.v**2, axis=1),
+                                   0.0))
 
 
 def accumulated_volume_error(vn, dt: float) -> np.ndarray:
@@ -88,8 +95,7 @@ def observations(setup):
         if flow:
             sp2 = jnp.sum(s.v**2, axis=1)
             umax = jnp.sqrt(jnp.max(jnp.where(s.fluid, sp2, 0.0)))
-            out.update(ke=0.5 * jnp.sum(jnp.where(s.fluid, s.volume * sp2, 0.0)), umax=umax,
-                       ok_umax=umax <= limit)
+            out.update(ke=kinetic_energy(s), umax=umax, ok_umax=umax <= limit)
         if two:
             out["volume1"] = phase_volume(s)
         if own is not None:

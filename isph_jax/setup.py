@@ -29,7 +29,7 @@ import numpy as np
 
 from . import compilation
 from .case import SIDES, Case, FreeSlip, traceable, with_settings
-from .chains import flow_chain, transport_chain
+from .schemes import flow_chain, transport_chain
 from .domain import Domain
 from .kernels import Kernel, make_kernel
 from .metrics import observations
@@ -45,7 +45,7 @@ from .stages.projection import pressure_operator
 from .state import FLUID, WALL, State
 from .walls import Boundaries, BoxWalls, WallMotion, lattice
 
-__all__ = ["Setup", "build", "stable_dt", "ensure_dtype", "coarse_correction"]
+__all__ = ["Setup", "build", "stable_dt", "stable_limit", "viscous_nu_max", "ensure_dtype", "coarse_correction"]
 
 
 def ensure_dtype(dtype: str):
@@ -481,24 +481,29 @@ def _steps(case: Case, t_end: float, dt: float, rounding) -> int:
     return max(1, int(rounding(n)))
 
 
-def _stable_limit(case: Case, lay: _Layout, u_ref: float) -> float:
-    """The stable step of the time-step rule at cfl = 1: advective, viscous (explicit
-    predictor) and capillary limits."""
-    num = case.numerics
-    nu_max = None
-    if isinstance(case.solver, ISPH) and isinstance(case.solver.viscous, Explicit):
-        nu_max = max(p.mu / p.rho for p in case.phases)
-        if len(case.phases) == 2 and case.solver.viscosity_mean == "arithmetic":
-            # a pair across the interface: mu_ij / 2 = (mu_a + mu_b) / 2 over the lighter
-            # density (a light particle next to a heavy, viscous one)
-            a, b = case.phases
-            nu_max = max(nu_max, 0.5 * (a.mu + b.mu) / min(a.rho, b.rho))
-        nu_max = None if nu_max == 0 else nu_max
-    limit = stable_dt(h=lay.kernel.h, u_ref=u_ref, nu_max=nu_max, courant=num.courant)
+def viscous_nu_max(case: Case) -> float | None:
+    """The kinematic viscosity of the explicit viscous step's limit (None: no limit):
+    the largest ``mu / rho`` of the phases and, with the arithmetic mean, of a pair
+    across the interface (``(mu_a + mu_b) / 2`` over the lighter density)."""
+    if not (isinstance(case.solver, ISPH) and isinstance(case.solver.viscous, Explicit)):
+        return None
+    nu_max = max(p.mu / p.rho for p in case.phases)
+    if len(case.phases) == 2 and case.solver.viscosity_mean == "arithmetic":
+        a, b = case.phases
+        nu_max = max(nu_max, 0.5 * (a.mu + b.mu) / min(a.rho, b.rho))
+    return None if nu_max == 0 else nu_max
+
+
+def stable_limit(case: Case, *, h: float, u_ref: float) -> float:
+    """The stable step of the time-step rule at cfl = 1 (the one rule, used by the build
+    and by a failed run's suggestion): advective, viscous (explicit predictor) and
+    capillary limits."""
+    limit = stable_dt(h=h, u_ref=u_ref, nu_max=viscous_nu_max(case),
+                      courant=case.numerics.courant)
     sigma = case.surface_tension
     if not is_traced(sigma) and sigma > 0:  # the capillary limit (Brackbill et al. 1992)
         rho_mean = 0.5 * sum(p.rho for p in case.phases)
-        limit = min(limit, math.sqrt(rho_mean * lay.kernel.h**3 / (2 * math.pi * sigma)))
+        limit = min(limit, math.sqrt(rho_mean * h**3 / (2 * math.pi * sigma)))
     return limit
 
 
@@ -507,11 +512,11 @@ def _time_step(case: Case, lay: _Layout, u_ref: float) -> tuple[float, int, floa
     num = case.numerics
     if num.dt is not None:
         try:
-            limit = float(_stable_limit(case, lay, u_ref))
+            limit = float(stable_limit(case, h=lay.kernel.h, u_ref=u_ref))
         except jax.errors.ConcretizationTypeError:
             limit = None
         return num.dt, _steps(case, case.t_end, num.dt, round), limit
-    limit = _stable_limit(case, lay, u_ref)
+    limit = stable_limit(case, h=lay.kernel.h, u_ref=u_ref)
     dt_max = num.cfl * limit
     n = _steps(case, case.t_end, dt_max, lambda v: math.ceil(v - 1e-9))
     return case.t_end / n, n, limit

@@ -23,6 +23,9 @@ __all__ = ["resolve_case", "resolve_config", "resolve_spec", "case_sha256",
            "check_case_file", "file_sha256"]
 
 
+PYTHON = "python:"  # the recorded case of a run made from a Case object, not a file
+
+
 def file_sha256(path) -> str:
     """The SHA-256 of a file's content (hex)."""
     with open(path, "rb") as f:
@@ -72,7 +75,9 @@ def resolve_case(target, params: dict | None = None) -> tuple[Case, dict]:
         return target.make_case(prm), {"scene": target.name, **prm}
     if isinstance(target, Case):
         case = with_settings(target, params) if params else target
-        return case, {"case": case.name, **settings(case)}
+        # a Case object made in Python: recorded as such (a case file or module spec
+        # replaces it in resolve_spec), so that a replay names what it needs
+        return case, {"case": f"{PYTHON}{case.name}", **settings(case)}
     raise ParameterError(f"scene: must be a scene name or a Case, got {target!r}")
 
 
@@ -120,6 +125,12 @@ def resolve_config(config: dict, *, sets: dict | None = None, target=None,
     if name is None:
         raise ParameterError("scene: give a scene name, a case file or a configuration "
                              "with scene = ... or case = ...")
+    if name.startswith(PYTHON):
+        raise ParameterError(
+            f"case: the run{where} was made from a Case object in Python "
+            f"({name[len(PYTHON):]!r}), which a configuration cannot import; put the case "
+            "in a file and run that (isph-jax run my_case.py --config ...), or run it from "
+            "Python again")
     if name in SCENES:  # an unset (None) parameter takes its default
         return resolve_case(name, {**{k: v for k, v in config.items() if v is not None},
                                    **sets})

@@ -118,3 +118,27 @@ def test_scene_from_a_toml_config_with_set_overriding_it(tmp_path, capsys):
     cfg.write_text('scene = "tg-transport"\nshift_c = 7.0\n')
     assert cli.main(["run", "--config", str(cfg), "--out", str(tmp_path / "x")]) == 2
     assert "shift_c: must be a number in (0, 1]" in capsys.readouterr().err
+
+
+def test_a_run_of_a_python_case_object_says_how_to_replay_it(tmp_path, capsys):
+    """A Case made in Python is recorded as such; --config on its run names the cause
+    (it cannot be imported) instead of listing the scenes, and a case file replays."""
+    import isph_jax as ij
+    from isph_jax.config import load_object
+
+    path = tmp_path / "my_case.py"
+    path.write_text(USER_CASE)
+    case = load_object(str(path))[0]
+    ij.run_scene(case, out=tmp_path / "a", figures=False)
+    toml = (tmp_path / "a" / "config.toml").read_text()
+    assert 'case = "python:my-shear"' in toml
+    rc = cli.main(["run", "--config", str(tmp_path / "a" / "config.toml"), "--quiet",
+                   "--out", str(tmp_path / "b")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "made from a Case object in Python" in err and "put the case" in err
+    rc = cli.main(["run", str(path), "--config", str(tmp_path / "a" / "config.toml"), "--quiet",
+                   "--no-figures", "--out", str(tmp_path / "c")])
+    assert rc == 0, capsys.readouterr().err
+    a = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    c = json.loads((tmp_path / "c" / "metrics.json").read_text())
+    assert a["n_phase1"] == c["n_phase1"] and a["steps_total"] == c["steps_total"]

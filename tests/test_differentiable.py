@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from isph_jax.metrics import kinetic_energy
 from isph_jax import build_scene
 from isph_jax import scene_function
 from isph_jax.differentiable import (ensemble, neighbor_overflow, rollout,
@@ -18,9 +19,6 @@ from isph_jax.params import ParameterError
 
 jax.config.update("jax_enable_x64", True)
 
-
-def kinetic_energy(s):
-    return 0.5 * jnp.sum(jnp.where(s.fluid, s.volume * jnp.sum(s.v**2, axis=1), 0.0))
 
 
 def central_difference(f, x, rel):

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from isph_jax.metrics import kinetic_energy
 from isph_jax.api import build_scene
 from isph_jax import scene_function
 from isph_jax.differentiable import freeze_links, value_and_grad
@@ -21,9 +22,6 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
 NU = "phases.0.mu"
 C = "solver.shifting.c"
 
-
-def kinetic_energy(s):
-    return 0.5 * jnp.sum(jnp.where(s.fluid, s.volume * jnp.sum(s.v**2, axis=1), 0.0))
 
 
 def _shift_inputs():

@@ -1,7 +1,7 @@
 """Stages of a time step, composed like optax transformations (:mod:`.chain`).
 
 A *stage* is a named ``(init, apply)`` pair built from keyword-only configuration; a
-case picks its chain (:mod:`isph_jax.chains` builds the ISPH and the transport chains
+case picks its chain (:mod:`isph_jax.schemes` builds the ISPH and the transport chains
 from a case's options).  The paper's transport test with interface correction is::
 
     nb = refresh_neighbors(neighbors=nbrs, kernel=kernel)

@@ -3,7 +3,7 @@
 A step is ``begin_step`` (3.1) -> ``refresh_neighbors`` -> a viscous predictor (3.2)
 (:mod:`isph_jax.stages.viscosity`) ->
 ``pressure_project`` (3.3)-(3.4) -> ``update_positions`` (3.5), optionally followed by
-shifting (:func:`isph_jax.chains.flow_chain` composes it).  Boundary treatment (paper §3,
+shifting (:func:`isph_jax.schemes.flow_chain` composes it).  Boundary treatment (paper §3,
 last paragraph): wall particles carry a velocity (prescribed, or
 extrapolated for no-slip by :func:`isph_jax.walls.extrapolated_wall_velocity`) that
 enters the velocity divergence and the viscous sum.  The pressure Poisson equation is
