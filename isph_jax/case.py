@@ -186,24 +186,25 @@ class Phase(Options):
 def _check_edit(edit, what: str):
     if not callable(edit.stage) and not hasattr(edit.stage, "apply"):
         raise ParameterError(f"{what}.stage: must be a Stage or a function "
-                             f"make(case, dt, **params) -> Stage, got {edit.stage!r}")
+                             f"make(ctx, **params) -> Stage, got {edit.stage!r}")
     if not isinstance(edit.params, Mapping) or not all(isinstance(k, str) for k in edit.params):
         raise ParameterError(f"{what}.params: must be a mapping of names to numbers, "
                              f"got {edit.params!r}")
 
 
-def _made(edit, case, dt):
-    """The edit's stage: given, or made by ``stage(case, dt, **params)``."""
+def _made(edit, ctx):
+    """The edit's stage: given, or made by ``stage(ctx, **params)``."""
     if hasattr(edit.stage, "apply") and hasattr(edit.stage, "init"):
         return edit.stage
-    return edit.stage(case, dt, **dict(edit.params))
+    return edit.stage(ctx, **dict(edit.params))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Insert:
     """A chain edit (``Case(stages=[Insert(...)])``): ``stage``, a
-    :class:`~isph_jax.stages.Stage` or ``make(case, dt, **params) -> Stage`` (called at
-    every build with the time step ``dt``, so traced settings and ``params`` reach it), right after the first
+    :class:`~isph_jax.stages.Stage` or ``make(ctx, **params) -> Stage`` (called at
+    every build with a :class:`~isph_jax.setup.StageContext`: the case, its traced
+    settings included, the time step, kernel, domain, neighbour builder), right after the first
     link named ``after`` or before the first named ``before``.  ``params``: the stage's
     own numbers, settings of the case at ``stages.<i>.params.<name>`` (``--set``,
     recorded with the run, traceable by :func:`isph_jax.scene_function`)."""
@@ -218,15 +219,16 @@ class Insert:
         if (self.after is None) == (self.before is None):
             raise ParameterError("Insert: give exactly one of after= or before= (a stage name)")
 
-    def apply(self, chain, case, dt):
-        """``chain`` with the stage inserted (``Chain.insert``); ``dt`` the time step."""
-        return chain.insert(_made(self, case, dt), after=self.after, before=self.before)
+    def apply(self, chain, ctx):
+        """``chain`` with the stage inserted (``Chain.insert``); ``ctx`` the build's
+        :class:`~isph_jax.setup.StageContext`."""
+        return chain.insert(_made(self, ctx), after=self.after, before=self.before)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Replace:
     """A chain edit: every link named ``name`` replaced by ``stage`` (a Stage or
-    ``make(case, dt, **params) -> Stage``, as for :class:`Insert`)."""
+    ``make(ctx, **params) -> Stage``, as for :class:`Insert`)."""
 
     name: str
     stage: Any = dataclasses.field(metadata={"opaque": True})
@@ -237,9 +239,9 @@ class Replace:
         if not isinstance(self.name, str) or not self.name:
             raise ParameterError(f"Replace.name: must be a stage name, got {self.name!r}")
 
-    def apply(self, chain, case, dt):
-        """``chain`` with the link replaced (``Chain.replace``); ``dt`` the time step."""
-        return chain.replace(self.name, _made(self, case, dt))
+    def apply(self, chain, ctx):
+        """``chain`` with the link replaced (``Chain.replace``)."""
+        return chain.replace(self.name, _made(self, ctx))
 
 
 @options

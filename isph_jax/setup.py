@@ -45,7 +45,7 @@ from .stages.projection import pressure_operator
 from .state import FLUID, WALL, State
 from .walls import Boundaries, BoxWalls, WallMotion, lattice
 
-__all__ = ["Setup", "build", "stable_dt", "stable_limit", "viscous_nu_max", "ensure_dtype", "coarse_correction"]
+__all__ = ["Setup", "StageContext", "build", "stable_dt", "stable_limit", "viscous_nu_max", "ensure_dtype", "coarse_correction"]
 
 
 def ensure_dtype(dtype: str):
@@ -168,6 +168,25 @@ class _Layout:
     kernel: Kernel
     neighbors: Neighbors
     dtype: Any
+
+
+@dataclasses.dataclass(frozen=True)
+class StageContext:
+    """What a user stage's factory (``Insert`` / ``Replace`` of ``Case.stages``) is
+    called with: ``make(ctx, **params) -> Stage``.  ``case`` (its traced settings
+    included), ``dt``, ``dx``, ``kernel``, ``domain``, ``neighbors`` (the jax-md
+    builder), ``boundaries`` (box walls and solids, or None), ``n`` particles,
+    ``n_fluid`` (fluid rows come first)."""
+
+    case: Case
+    dt: float
+    dx: float
+    kernel: Kernel
+    domain: Domain
+    neighbors: Neighbors
+    boundaries: Boundaries | None
+    n: int
+    n_fluid: int
 
 
 MAX_STEPS = 10**7  # a run asking for more is refused (a time step far too small)
@@ -444,9 +463,12 @@ def coarse_correction(case: Case, state: State, *, domain: Domain, kernel: Kerne
 def _chain(case: Case, lay: _Layout, *, dt: float, motion, coarse, consts) -> Chain:
     """The scheme's chain for the case, then the case's own edits (``Case.stages``)."""
     step = _scheme(case, lay, dt=dt, motion=motion, coarse=coarse, consts=consts)
+    ctx = StageContext(case=case, dt=dt, dx=case.dx, kernel=lay.kernel, domain=lay.domain,
+                       neighbors=lay.neighbors, boundaries=lay.boundaries, n=len(lay.x),
+                       n_fluid=lay.n_fluid)
     for i, edit in enumerate(case.stages):
         try:
-            step = edit.apply(step, case, dt)
+            step = edit.apply(step, ctx)
         except (ValueError, TypeError) as err:
             raise ParameterError(f"Case.stages.{i} ({type(edit).__name__}): {err}") from None
     return step

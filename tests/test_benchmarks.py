@@ -197,3 +197,16 @@ def test_two_phase_flows_cg_sizes_quick(tmp_path):
     rows = json.load(open(tmp_path / "cg_column_sizes.json"))["rows"]
     assert [r["nx"] for r in rows] == [12, 16]
     assert all(r["status"] == "ok" and r["cg_not_converged"] == 0 for r in rows)
+
+
+def test_pair_layout_quick(tmp_path):
+    """The compacted pair layout (a user Replace of the neighbour refresh) computes the
+    run the default does: it only drops pairs outside the kernel support, whose terms
+    are zero, so the kinetic energies agree to round-off of the reordered sums (1e-10
+    relative after 2 x 10 steps); float32 to its precision with CG at 1e-6."""
+    _script("pair_layout").main(["--quick", "--out", str(tmp_path)])
+    data = json.load(open(tmp_path / "pair_layout.json"))
+    assert data["slots_compacted"] < data["slots_padded"]
+    ke = data["final_ke"]
+    np.testing.assert_allclose(ke["compacted"], ke["default"], rtol=1e-10)
+    np.testing.assert_allclose(ke["float32"], ke["default"], rtol=1e-4)

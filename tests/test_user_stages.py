@@ -26,12 +26,12 @@ CASE_FILE = textwrap.dedent('''
     from isph_jax.stages import stage
 
 
-    def ramped_force(case, dt, *, g=1.0, t_ramp=0.1):
+    def ramped_force(ctx, *, g=1.0, t_ramp=0.1):
         def push(s):
             a = g * jnp.minimum(s.t / t_ramp, 1.0)
             fluid = (s.kind == 0)[:, None]
-            return s.replace(v=s.v + jnp.where(fluid, dt * a * jnp.asarray([1.0, 0.0], s.v.dtype),
-                                               0.0))
+            push = ctx.dt * a * jnp.asarray([1.0, 0.0], s.v.dtype)
+            return s.replace(v=s.v + jnp.where(fluid, push, 0.0))
         return stage(push, name="ramp")
 
 
@@ -144,6 +144,6 @@ def test_bad_chain_edits_are_refused_before_compilation(case_file):
     with pytest.raises(ParameterError, match=r"Case.stages.0 \(Insert\): .*no stage 'nowhere'"):
         ij.build(case.replace(stages=[ij.Insert(stage(lambda s: s, name="x"), after="nowhere")]))
     with pytest.raises(ParameterError, match=r"Case.stages.0 \(Replace\): chain: every link"):
-        ij.build(case.replace(stages=[ij.Replace("shift", lambda case, dt: 42)]))
+        ij.build(case.replace(stages=[ij.Replace("shift", lambda ctx: 42)]))
     with pytest.raises(ParameterError, match="Insert.params: must be a mapping"):
         ij.Insert(stage(lambda s: s, name="x"), after="shift", params=[1.0])

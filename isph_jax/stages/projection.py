@@ -95,60 +95,22 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
                      coarse: CoarseCorrection | None = None, fail_factor: float = 100.0,
                      variable_density: bool = False, gravity=None, mirror=None,
                      name: str = "project") -> Stage:
-    """Solve ``div((1/rho) grad p) = div(v*) / dt`` (3.3) by preconditioned,
-    matrix-free CG warm-started from the previous pressure, then
-    ``v^{n+1} = v* - dt (1/rho) grad p`` (3.4) with the difference-form gradient (2.6).
+    """The projection (3.3)-(3.4): solve ``div((1/rho) grad p) = div(v*) / dt`` by
+    matrix-free preconditioned CG warm-started from the previous ``p`` (Jacobi, or the
+    multilevel ``coarse`` correction), then ``v = v* - dt (1/rho) grad p`` (2.6).
 
-    Fluid rows carry ``div(v*)/dt``, wall rows zero; the right-hand side is projected
-    onto zero mean (all-Neumann / periodic null space) and the mean pressure is pinned
-    to zero.  Stores ``p``; the carry is the solve's :class:`~isph_jax.linalg.CGInfo`,
-    observed as ``cg_iters`` and ``cg_residual``, with the guard ``ok_cg_residual``: a
-    relative residual above ``fail_factor x tol`` ends the run (one between 1x and
-    ``fail_factor`` x is kept, and counted as not converged).  The preconditioner is
-    Jacobi, or with ``coarse`` the two-level Jacobi + coarse-grid correction of
-    :func:`isph_jax.preconditioners.two_level`.
-
-    ``density_relaxation = alpha > 0`` adds the density-invariance source of stabilised
-    ISPH (Asai et al. 2012): fluid rows read
-    ``div(v*)/dt + alpha (n0 - n_i) / (n0 dt^2)`` with ``n_i = sum_j V_j W_ij``
-    (``j = i`` included, ``w0 = W(0)``) and ``n0`` its value on the initial lattice.
-    The projection alone keeps the velocity divergence-free but lets position errors
-    accumulate (voids, fluid packed against walls); the extra source pushes particles
-    from over- to under-populated regions.  ``alpha = 0`` is the paper's method.
-
-    ``gravity``: the body force of the viscous predictor (None, a (d,) vector or
-    ``g(x, t)``).  The walls then carry the hydrostatic Neumann condition ``(1/rho)
-    dp/dn = g . n``: in the divergence of ``v*`` wall particles count as falling with
-    the fluid, ``v_w + 2 dt g`` (their velocity mirrors the fluid's, ``v_w = 2 u_w -
-    v~``, :func:`~isph_jax.stages.walls.wall_velocity`, so the gravity-free part of the
-    mirror is ``v_w + dt g``; plus the fluid's own ``dt g``; a component a free-slip
-    wall copies, ``mirror = 0`` of :class:`~isph_jax.walls.WallMotion`, already falls
-    with the fluid and is left as it is): a fluid at rest sees no
-    velocity jump at a wall, and a non-uniform ``g`` keeps its divergence; and
-    wall rows carry ``b_w = sum_j c_wj (rho_w + rho_j)/2 g . (x_w - x_j)`` (``c_wj >= 0``
-    the operator's pair weights), the operator applied to a pressure of slope
-    ``rho g`` in the pair density, so the solution continues the hydrostatic pressure
-    into the wall layers.  Without it the wall layers' truncated supports hold the
-    pressure flat (``dp/dn = 0``) and the fluid next to a wall sinks into it: a column
-    at rest (scene ``hydrostatic-column``, nx = 20) compressed at 0.03 per unit time.
-    (A moving wall's own acceleration is not included.)
-
-    ``variable_density``: the case has two phases of different density (or a traced
-    one).  The pressure acceleration is then the difference form with the pair density
-    of the Laplacian (2.8), ``(1/rho grad p)_i = sum_j V_j 2/(rho_i + rho_j)
-    (p_j - p_i) grad_i W_ij``: the PPE's operator is the divergence of exactly this
-    gradient's pair weights (Cummins & Rudman 1999's multiphase form), so the projected
-    velocity is divergence-free across the jump and a hydrostatic pressure, whose slope
-    jumps with rho, balances gravity on both sides (``1/rho_i`` of the one-density form
-    would apply the average slope near the interface with one side's density).  With
-    one density it is that form exactly, so it is used only where the density varies.
-
-    ``gradient_form = "symmetric"``: the momentum-conserving
-    ``sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad_i W_ij`` (an option), evaluated
-    with the pressure offset to a zero minimum: the sum is not invariant to the
-    arbitrary constant of the ISPH pressure, and with ``p >= 0`` every pair term is
-    repulsive (no tensile clumping); the offset adds the regularising
-    ``2 p_0 sum_j V_j grad W_ij`` that a background pressure gives."""
+    Shapes: every field (N,) or (N, d); fluid rows carry the source, wall rows 0; the
+    right-hand side is projected onto zero mean and the mean pressure pinned to 0.
+    Carry: :class:`~isph_jax.linalg.CGInfo`, observed as ``cg_iters``, ``cg_residual``
+    and the guard ``ok_cg_residual`` (a residual above ``fail_factor x tol`` ends the
+    run).  Options: ``density_relaxation = alpha`` adds Asai et al.'s (2012) source
+    ``alpha (n0 - n_i) / (n0 dt^2)`` (``n_i = sum_j V_j W_ij``, ``w0 = W(0)``);
+    ``gravity`` gives the walls the hydrostatic condition ``(1/rho) dp/dn = g . n``
+    (``mirror``: the walls' :class:`~isph_jax.walls.WallMotion` mirror factors);
+    ``variable_density`` uses Cummins & Rudman's pair density ``2 / (rho_i + rho_j)`` in
+    the gradient so that it matches the Laplacian (2.8) across a density jump;
+    ``gradient_form = "symmetric"`` the momentum-conserving form on ``p - min p``.
+    Why each is as it is: ``benchmarks/RESULTS.md``, "The projection's options"."""
     if gradient_form not in GRADIENT_FORMS:
         raise ValueError(f"gradient_form: must be one of {'|'.join(GRADIENT_FORMS)}, "
                          f"got {gradient_form!r}")
