@@ -24,7 +24,8 @@ from .run import RunInterrupted, SimulationError, simulate
 from .runfolder import (OutputError, RunFolderError, RunLock, check_out, check_resumable,
                         prepare, remove_temp_files, run_identity)
 from .options import ISPH
-from .setup import Setup, build, stable_limit, viscous_nu_max
+from .setup import Setup, build
+from .timestep import stable_limit, viscous_nu_max
 from .targets import (case_sha256, check_case_file, file_sha256, resolve_case,
                       resolve_config)
 

@@ -199,7 +199,7 @@ def test_two_phase_cavity_is_differentiable_in_a_viscosity():
 
 
 def test_contradictions_and_memory_are_refused_before_allocating(monkeypatch):
-    import isph_jax.setup as st
+    import isph_jax.layout as st
 
     with pytest.raises(ParameterError, match="h_factor .* half the box's shortest side"):
         ij.build_scene("tgv", nx=8, h_factor=3.0)

@@ -15,7 +15,7 @@ LAYERS = (
               "preconditioners", "surrogate", "sdf", "walls"}),
     ("stages", {"stages", "stages."}),
     ("case", {"options", "case"}),
-    ("build", {"schemes", "metrics", "markers", "setup"}),
+    ("build", {"schemes", "metrics", "markers", "layout", "timestep", "setup"}),
     ("run", {"run", "differentiable", "runfolder", "io", "checkpoint"}),
     ("app", {"config", "scenes", "scenes.", "targets", "api", "plots", "cli", ""}),
 )
