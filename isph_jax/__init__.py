@@ -18,7 +18,7 @@ _WHERE = {
     "build_scene": "api", "run_scene": "api", "resume": "api",
     "Box": "case", "Case": "case", "NoSlip": "case", "FreeSlip": "case", "Phase": "case", "Solid": "case",
     "Insert": "case", "Replace": "case",
-    "settings": "case", "with_settings": "case",
+    "settings": "paths", "with_settings": "paths",
     "ensemble": "differentiable", "ensemble_value_and_grad": "differentiable",
     "fit": "differentiable", "neighbor_overflow": "differentiable",
     "rollout": "differentiable", "scene_function": "api",

@@ -13,7 +13,7 @@ import os
 import numpy as np
 
 from . import plots
-from .case import settings
+from .paths import settings
 from .checkpoint import CheckpointError, read_checkpoint, restore, write_checkpoint
 from .config import config_of, dump_toml
 from .differentiable import setup_function, with_smoothing

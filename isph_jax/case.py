@@ -19,8 +19,8 @@ A case holds no particles and no stages: :func:`isph_jax.setup.build` makes them
 Every float setting that is not *static* (viscosities, densities, the body force, a
 wall's velocity, the shift's C, ...) can be traced by :func:`isph_jax.scene_function`
 through its dotted path (``"phases.1.mu"``, ``"solver.shifting.c"``,
-``"box.walls.top.velocity"``); :func:`settings` lists the paths and
-:func:`with_settings` replaces values by path (the CLI's ``--set`` on a case).
+``"box.walls.top.velocity"``); :func:`isph_jax.paths.settings` lists the paths and
+:func:`isph_jax.paths.with_settings` replaces values by path (the CLI's ``--set`` on a case).
 
 Conventions: the phase of a particle is ``sign(Phi)`` (paper §5); ``phases[1]``
 occupies its region, where ``Phi = region(x) < 0`` (the paper's "phase 1"), and
@@ -30,7 +30,6 @@ signed distance (negative inside) or a boolean mask (True inside); Φ needs a di
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
@@ -40,13 +39,12 @@ from .options import (ISPH, Numerics, Options, Prescribed, check_field, is_trace
 from .params import ParameterError
 
 __all__ = ["Case", "Box", "NoSlip", "FreeSlip", "Phase", "Solid", "Insert", "Replace",
-           "settings", "traceable",
-           "with_settings", "parse_value", "SIDES"]
+           "SIDES", "is_vector"]
 
 SIDES = ("left", "right", "bottom", "top", "back", "front")  # (axis 0 lo, hi), (axis 1 ...), ...
 
 
-def _is_vector(value, dim=None) -> bool:
+def is_vector(value, dim=None) -> bool:
     if is_traced(value):
         return dim is None or np.shape(value) == (dim,)
     if isinstance(value, (str, bytes)) or not np.ndim(value) == 1:
@@ -59,7 +57,7 @@ def _is_vector(value, dim=None) -> bool:
 
 
 def _velocity_ok(value, dim) -> bool:
-    return value is None or callable(value) or _is_vector(value, dim)
+    return value is None or callable(value) or is_vector(value, dim)
 
 
 @options
@@ -127,7 +125,7 @@ class Box(Options):
         return (bool(p),) * self.dim if isinstance(p, (bool, np.bool_)) else tuple(map(bool, p))
 
     def validate(self):
-        if not (_is_vector(self.lo) and _is_vector(self.hi)) or len(self.lo) != len(self.hi):
+        if not (is_vector(self.lo) and is_vector(self.hi)) or len(self.lo) != len(self.hi):
             raise ParameterError(f"Box.lo, Box.hi: must be two vectors of the same length, "
                                  f"got {self.lo!r}, {self.hi!r}")
         if len(self.lo) not in (2, 3):
@@ -343,7 +341,7 @@ class Case(Options):
             if value is not None and not callable(value):
                 raise ParameterError(f"Case.{name}: must be a function or None, got {value!r}")
         bf = self.body_force
-        if bf is not None and not callable(bf) and not _is_vector(bf, dim):
+        if bf is not None and not callable(bf) and not is_vector(bf, dim):
             raise ParameterError(f"Case.body_force: must be a vector of {dim} numbers or a "
                                  f"function g(x, t) -> (N, {dim}), got {bf!r}")
         if not is_traced(self.dx):
@@ -355,110 +353,3 @@ class Case(Options):
                 and self.t_end is not None and self.solver.reverse_at > self.t_end:
             raise ParameterError(f"Prescribed.reverse_at: must be within the run (t_end = "
                                  f"{self.t_end:g}), got {self.solver.reverse_at:g}")
-
-
-# --- settings by path -------------------------------------------------------------------
-
-def _children(obj):
-    """(key, value, field-or-None) of a case node's children."""
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return [(f.name, getattr(obj, f.name), f) for f in dataclasses.fields(obj)
-                if not f.metadata.get("opaque")]
-    if isinstance(obj, Mapping):
-        return [(str(k), v, None) for k, v in obj.items()]
-    if isinstance(obj, (list, tuple)) and obj and all(
-            dataclasses.is_dataclass(v) for v in obj):
-        return [(str(i), v, None) for i, v in enumerate(obj)]
-    return None
-
-
-def _leaf(value) -> bool:
-    if isinstance(value, (bool, int, float, str, np.number)) and not isinstance(value, bytes):
-        return True
-    return _is_vector(value) and len(value) > 0
-
-
-def settings(obj, *, static: bool | None = None, prefix: str = "") -> dict[str, Any]:
-    """Every setting of a case (or an option) by dotted path: numbers, strings, bools
-    and vectors; functions and ``None`` are not settings.  ``static=False``: only those
-    that can be traced; ``static=True``: only the static ones."""
-    out: dict[str, Any] = {}
-    for key, value, f in _children(obj) or []:
-        path = f"{prefix}{key}"
-        is_static = bool(f is not None and f.metadata.get("static"))
-        kids = _children(value)
-        if kids is not None and not _leaf(value):
-            if not is_static or static is not False:
-                out.update(settings(value, static=static, prefix=path + "."))
-        elif _leaf(value):
-            if static is None or static == is_static:
-                out[path] = tuple(value) if isinstance(value, (list, tuple)) else value
-    return out
-
-
-def traceable(case) -> dict[str, Any]:
-    """The float settings (numbers and vectors) a differentiable run may trace."""
-    def is_float(v):
-        return (isinstance(v, (float, np.floating)) or
-                (isinstance(v, tuple) and not any(isinstance(e, bool) for e in v)))
-    return {k: v for k, v in settings(case, static=False).items() if is_float(v)}
-
-
-def _replace_path(obj, keys: list[str], value, full: str):
-    key = keys[0]
-    if dataclasses.is_dataclass(obj):
-        names = [f.name for f in dataclasses.fields(obj)]
-        if key not in names:
-            raise ParameterError(f"{full}: {type(obj).__name__} has no setting {key!r}; it has "
-                                 f"{', '.join(names)}")
-        old = getattr(obj, key)
-        new = value if len(keys) == 1 else _replace_path(old, keys[1:], value, full)
-        return dataclasses.replace(obj, **{key: new})
-    if isinstance(obj, Mapping):
-        if key not in obj:
-            raise ParameterError(f"{full}: no entry {key!r}; there are {', '.join(map(str, obj))}")
-        new = value if len(keys) == 1 else _replace_path(obj[key], keys[1:], value, full)
-        return {**obj, key: new}
-    if isinstance(obj, (list, tuple)):
-        if not key.isdigit() or int(key) >= len(obj):
-            raise ParameterError(f"{full}: index {key!r} out of range (0..{len(obj) - 1})")
-        items = list(obj)
-        i = int(key)
-        items[i] = value if len(keys) == 1 else _replace_path(items[i], keys[1:], value, full)
-        return type(obj)(items) if isinstance(obj, tuple) else items
-    raise ParameterError(f"{full}: {key!r} is not a setting")
-
-
-def _coerce_like(old, value, path):
-    """A value from a file or the command line, converted to the type of the setting
-    it replaces (an int for a float, a list for a vector)."""
-    if is_traced(value) or old is None or callable(old):
-        return value
-    if isinstance(old, bool):
-        return value
-    if isinstance(old, float) and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if isinstance(old, tuple) and isinstance(value, list):
-        return tuple(value)
-    return value
-
-
-def with_settings(obj, values: Mapping[str, Any]):
-    """A copy of a case with settings replaced by dotted path (validated again)."""
-    current = settings(obj)
-    for path, value in values.items():
-        if not isinstance(path, str) or not path:
-            raise ParameterError(f"setting path: must be a dotted name, got {path!r}")
-        value = _coerce_like(current.get(path), value, path)
-        obj = _replace_path(obj, path.split("."), value, path)
-    return obj
-
-
-def parse_value(text: str):
-    """A command-line value: a TOML literal (``0.5``, ``true``, ``[1.0, 0.0]``,
-    ``"quintic"``), else the text itself."""
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
-

@@ -39,7 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import compilation
-from .case import with_settings
+from .paths import with_settings
 from .options import TaylorPhi, Xu
 from .params import ParameterError
 from .run import as_chain

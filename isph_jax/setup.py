@@ -28,7 +28,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import compilation
-from .case import Case, traceable, with_settings
+from .case import Case
+from .paths import traceable, with_settings
 from .schemes import flow_chain, transport_chain
 from .domain import Domain
 from .kernels import Kernel

@@ -14,7 +14,8 @@ from __future__ import annotations
 import hashlib
 import os
 
-from .case import Case, parse_value, settings, with_settings
+from .case import Case
+from .paths import parse_value, settings, with_settings
 from .config import load_object
 from .params import ParameterError
 from .scenes import SCENES, Scene, get_scene

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import isph_jax as ij
-from isph_jax.case import settings, traceable, with_settings
+from isph_jax.paths import settings, traceable, with_settings
 from isph_jax.domain import Domain
 from isph_jax.neighbors import Neighbors, brute_force_pairs, pair_set
 from isph_jax.params import ParameterError

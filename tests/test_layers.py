@@ -14,7 +14,7 @@ LAYERS = (
     ("core", {"state", "kernels", "domain", "neighbors", "operators", "linalg",
               "preconditioners", "surrogate", "sdf", "walls"}),
     ("stages", {"stages", "stages."}),
-    ("case", {"options", "case"}),
+    ("case", {"options", "case", "paths"}),
     ("build", {"schemes", "metrics", "markers", "layout", "timestep", "setup"}),
     ("run", {"run", "differentiable", "runfolder", "io", "checkpoint"}),
     ("app", {"config", "scenes", "scenes.", "targets", "api", "plots", "cli", ""}),
