@@ -20,7 +20,8 @@ from .differentiable import setup_function, with_smoothing
 from .io import TrajectoryWriter, atomic_write, read_trajectory
 from .metrics import summarize
 from .params import ParameterError
-from .run import RunInterrupted, SimulationError, simulate
+from .errors import RunInterrupted, SimulationError
+from .run import simulate
 from .runfolder import (OutputError, RunFolderError, RunLock, check_out, check_resumable,
                         prepare, remove_temp_files, run_identity)
 from .options import ISPH
@@ -291,11 +292,11 @@ def run_scene(target, *, out=None, progress: bool = False, figures: bool = True,
     ``progress``: a tqdm bar; ``figures``: draw them.  ``checkpoint_every = k`` (a
     multiple of the frame interval) writes ``out/checkpoint.h5`` every k steps, from
     which :func:`resume` continues.  With ``out``, SIGINT / SIGTERM stop the run after
-    the chunk under way with a checkpoint (:class:`~isph_jax.run.RunInterrupted`).
+    the chunk under way with a checkpoint (:class:`~isph_jax.errors.RunInterrupted`).
     ``force``: run a ``dt`` more than :data:`DT_REFUSE_FACTOR` times the stable step.
 
     Returns ``(final_state, metrics)``.  A run that goes unstable raises a
-    :class:`~isph_jax.run.SimulationError` subclass; the trajectory written so far
+    :class:`~isph_jax.errors.SimulationError` subclass; the trajectory written so far
     stays readable, and ``out`` gets the last good state as a checkpoint and a
     ``failure.json`` (step, time, quantity and value, the particles involved, the last
     good frame, a suggestion).  A write that fails raises

@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._version import __version__
-from .io import TrajectoryError, atomic_write, check_seal, seal
+from .files import TrajectoryError, atomic_write, check_seal, seal
 from .runfolder import CheckpointError
 from .state import State
 

@@ -219,7 +219,7 @@ def _main(argv=None) -> int:
         print(f"isph-jax: error: {err}", file=sys.stderr)
         return 2
     from . import api
-    from .run import RunInterrupted, SimulationError
+    from .errors import RunInterrupted, SimulationError
 
     progress = not args.quiet
     try:

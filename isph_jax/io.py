@@ -32,18 +32,18 @@ missing, truncated, corrupted or of another run: never zeros.
 from __future__ import annotations
 
 import glob
-import hashlib
 import json
 import os
 import re
-from xml.sax.saxutils import quoteattr
 
 import h5py
 import numpy as np
 
 from ._version import __version__
+from .files import SEAL, TrajectoryError, atomic_write, attr_value, check_seal, plain, put, seal
 from .runfolder import OutputError, RunFolderError
 from .state import State
+from .xdmf import xdmf_text
 
 __all__ = ["TrajectoryWriter", "read_trajectory", "atomic_write", "FRAMES", "TrajectoryError",
            "seal", "check_seal", "frame_steps"]
@@ -51,92 +51,6 @@ __all__ = ["TrajectoryWriter", "read_trajectory", "atomic_write", "FRAMES", "Tra
 FRAMES = "frames"
 _FRAME_RE = re.compile(r"f(\d{8})\.h5$")
 _FIELDS = ("x", "v", "p", "phi", "phase")
-SEAL = "sha256_attrs"
-
-
-class TrajectoryError(RunFolderError):
-    """A trajectory that cannot be read back whole: its index or a frame it lists is
-    missing, truncated, corrupted or of another run.  The message names the file."""
-
-
-def _plain(value):
-    if isinstance(value, bytes):
-        return value.decode("utf-8", "replace")
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
-def _attrs_digest(f) -> str:
-    items = []
-
-    def add(name, obj):
-        items.append([name, sorted([k, _plain(v)] for k, v in obj.attrs.items() if k != SEAL)])
-
-    add("/", f)
-    f.visititems(add)
-    text = json.dumps(items, sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()
-
-
-def seal(f):
-    """Seal every attribute of an open (writable) HDF5 file: a SHA-256 over all of them,
-    stored as the root attribute ``sha256_attrs``.  Call after the last attribute."""
-    f.attrs[SEAL] = _attrs_digest(f)
-
-
-def check_seal(f, path) -> None:
-    """Raise :class:`TrajectoryError` naming ``path`` if ``f``'s attributes do not match
-    their seal (a file without a seal, from an earlier version, is not checked)."""
-    if SEAL in f.attrs and _plain(f.attrs[SEAL]) != _attrs_digest(f):
-        raise TrajectoryError(f"{path}: its attributes do not match their checksum "
-                              "(corrupted)")
-
-
-def _put(f, name, value):
-    """A dataset with the Fletcher-32 checksum (chunked: scalars are stored as (1,))."""
-    f.create_dataset(name, data=np.atleast_1d(np.asarray(value)), fletcher32=True)
-
-
-def _attr(value):
-    if isinstance(value, (bool, int, float, str, np.number)):
-        return value
-    return json.dumps(value)
-
-
-def _fsync_dir(path):
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def atomic_write(path, write):
-    """Write a file atomically: ``write(tmp_path)`` writes it under a temporary name in
-    the same folder, which is then synced to disk and renamed over ``path`` (and the
-    folder synced), so ``path`` is always either the old file or the whole new one."""
-    path = os.fspath(path)
-    tmp = f"{path}.tmp{os.getpid()}"
-    try:
-        try:
-            write(tmp)
-            fd = os.open(tmp, os.O_RDONLY)
-            try:
-                os.fsync(fd)
-            finally:
-                os.close(fd)
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.remove(tmp)
-        _fsync_dir(os.path.dirname(os.path.abspath(path)))
-    except (OutputError, RunFolderError):
-        raise
-    except OSError as err:
-        raise OutputError(f"could not write {path}: {err.strerror or err}") from err
 
 
 def frame_steps(out_dir) -> list[int]:
@@ -173,7 +87,7 @@ class TrajectoryWriter:
                               f"{err.strerror or err}") from err
         self.attrs = {"isph_jax_version": __version__,
                       **({} if run_id is None else {"run_id": run_id}),
-                      **{k: _attr(v) for k, v in (attrs or {}).items() if v is not None}}
+                      **{k: attr_value(v) for k, v in (attrs or {}).items() if v is not None}}
         self.frames: dict[int, dict] = {}  # step -> {"t": time, "rows": {name: count}}
         self.meta: dict | None = None  # shapes and dtypes of the frame datasets
         if resume_at is None:  # a new run in this folder: no frame of an earlier one stays
@@ -209,9 +123,9 @@ class TrajectoryWriter:
         with _open(path) as f:
             try:
                 check_seal(f, path)
-                if self.run_id is not None and _plain(f.attrs.get("run_id")) != self.run_id:
+                if self.run_id is not None and plain(f.attrs.get("run_id")) != self.run_id:
                     raise RunFolderError(
-                        f"{path} belongs to run {_plain(f.attrs.get('run_id'))}, this run is "
+                        f"{path} belongs to run {plain(f.attrs.get('run_id'))}, this run is "
                         f"{self.run_id}: the folder mixes two runs; nothing was removed")
                 if not keep:
                     return {}
@@ -239,10 +153,10 @@ class TrajectoryWriter:
 
         def write_particles(tmp):
             with h5py.File(tmp, "w", libver="latest") as f:
-                _put(f, "kind", np.asarray(state.kind, np.int8))
-                _put(f, "volume", np.asarray(state.volume))
+                put(f, "kind", np.asarray(state.kind, np.int8))
+                put(f, "volume", np.asarray(state.volume))
                 # the Polyvertex topology, explicit (some readers want it)
-                _put(f, "connectivity", np.arange(state.n, dtype=np.int64)[:, None])
+                put(f, "connectivity", np.arange(state.n, dtype=np.int64)[:, None])
                 if self.run_id is not None:
                     f.attrs["run_id"] = self.run_id
                 seal(f)
@@ -260,14 +174,14 @@ class TrajectoryWriter:
             with h5py.File(tmp, "w", libver="latest") as f:
                 for k, val in fields.items():
                     if val is not None:
-                        _put(f, k, np.asarray(val))
+                        put(f, k, np.asarray(val))
                 if state.phi is not None:
-                    _put(f, "phase", (np.asarray(state.phi) < 0).astype(np.int8))
-                _put(f, "t", np.asarray([float(state.t)], np.float64))
-                _put(f, "step", np.asarray([step], np.int64))
+                    put(f, "phase", (np.asarray(state.phi) < 0).astype(np.int8))
+                put(f, "t", np.asarray([float(state.t)], np.float64))
+                put(f, "step", np.asarray([step], np.int64))
                 g = f.create_group("history")
                 for k, val in (rows or {}).items():
-                    _put(g, k, np.atleast_1d(np.asarray(val)))
+                    put(g, k, np.atleast_1d(np.asarray(val)))
                 f.attrs["step"] = step
                 if self.run_id is not None:
                     f.attrs["run_id"] = self.run_id
@@ -298,8 +212,8 @@ class TrajectoryWriter:
                 f.attrs["frames"] = n_frames
                 f.attrs["frame_steps"] = json.dumps(steps)
                 with h5py.File(os.path.join(self.dir, FRAMES, "particles.h5"), "r") as pf:
-                    _put(f, "kind", pf["kind"][()])
-                    _put(f, "volume", pf["volume"][()])
+                    put(f, "kind", pf["kind"][()])
+                    put(f, "volume", pf["volume"][()])
                 for k in (*_FIELDS, "t", "step"):
                     if k not in meta:
                         continue
@@ -323,48 +237,13 @@ class TrajectoryWriter:
                 seal(f)
 
         atomic_write(self.index_path, write)
-        xdmf = self._xdmf(names, [self.frames[s]["t"] for s in steps])
+        xdmf = xdmf_text(self.meta, names, [self.frames[s]["t"] for s in steps], frames=FRAMES)
 
         def write_xdmf(tmp):
             with open(tmp, "w") as f:
                 f.write(xdmf)
 
         atomic_write(os.path.join(self.dir, "trajectory.xdmf"), write_xdmf)
-
-    def _xdmf(self, names, times) -> str:
-        """XDMF 3 for the frames: a temporal collection of Polyvertex grids."""
-        meta = self.meta
-        n, d = meta["x"][0]
-
-        def item(src, shape, dtype):
-            kind = "Int" if np.issubdtype(dtype, np.integer) else "Float"
-            dims = " ".join(str(s) for s in shape)
-            return (f'<DataItem Dimensions="{dims}" NumberType="{kind}" '
-                    f'Precision="{np.dtype(dtype).itemsize}" Format="HDF">{src}</DataItem>')
-
-        attrs = [("velocity", "v", "Vector"), ("pressure", "p", "Scalar"),
-                 ("phi", "phi", "Scalar"), ("phase", "phase", "Scalar")]
-        out = ['<?xml version="1.0" ?>', '<Xdmf Version="3.0">', "<Domain>",
-               '<Grid Name="particles" GridType="Collection" CollectionType="Temporal">']
-        for name, t in zip(names, times):
-            out += [f'<Grid Name={quoteattr(name)} GridType="Uniform">',
-                    f'<Time Value="{t!r}"/>',
-                    f'<Topology TopologyType="Polyvertex" NumberOfElements="{n}" '
-                    'NodesPerElement="1">',
-                    item(f"{FRAMES}/particles.h5:/connectivity", (n, 1), np.int64),
-                    "</Topology>",
-                    f'<Geometry GeometryType="{"XY" if d == 2 else "XYZ"}">',
-                    item(f"{name}:/x", (n, d), meta["x"][1]), "</Geometry>"]
-            for label, key, kind in attrs:
-                if key in meta:
-                    shape, dtype = meta[key]
-                    out += [f'<Attribute Name="{label}" AttributeType="{kind}" Center="Node">',
-                            item(f"{name}:/{key}", shape, dtype), "</Attribute>"]
-            out += ['<Attribute Name="kind" AttributeType="Scalar" Center="Node">',
-                    item(f"{FRAMES}/particles.h5:/kind", (n,), np.int8), "</Attribute>",
-                    "</Grid>"]
-        out += ["</Grid>", "</Domain>", "</Xdmf>", ""]
-        return "\n".join(out)
 
     def close(self, *, complete: bool = False):
         """Finish: the index marks the run complete (or not: stopped, failed)."""
@@ -399,8 +278,8 @@ def _read_frame(path, run_id, step) -> dict:
     with _open(path) as f:
         try:
             check_seal(f, path)
-            if run_id is not None and _plain(f.attrs.get("run_id")) != run_id:
-                raise TrajectoryError(f"{path}: belongs to run {_plain(f.attrs.get('run_id'))}, "
+            if run_id is not None and plain(f.attrs.get("run_id")) != run_id:
+                raise TrajectoryError(f"{path}: belongs to run {plain(f.attrs.get('run_id'))}, "
                                       f"the index to run {run_id}")
             out = {k: f[k][()] for k in (*_FIELDS, "t", "step") if k in f}
             out["t"], out["step"] = out["t"][0], out["step"][0]

@@ -34,57 +34,14 @@ from . import compilation
 from .neighbors import Clumped, Neighbors
 from .setup import Setup
 from .stages.chain import Chain, Stage, chain
+from .errors import CAUSES, BoundError, NeighborListError, NonFiniteError, RunInterrupted
 from .state import State
 
-__all__ = ["simulate", "RunResult", "SimulationError", "NonFiniteError", "BoundError",
-           "SolverError", "NeighborListError", "RunInterrupted"]
+__all__ = ["simulate", "RunResult", "as_chain"]
 
 _CHECKED = ("x", "v", "phi", "p")
 
 
-class SimulationError(RuntimeError):
-    """A run went unstable or was stopped.  ``step``: the first bad step; ``quantity``:
-    what failed; ``value``: its value there (or None); ``state`` / ``carry``: the last
-    good state and the stages' carries (the start of the chunk that failed);
-    ``particles``: indices of the particles involved (may be empty); ``positions``: their
-    positions at the bad step (or the last good one); ``time``: the bad step's time.
-    Subclasses name the cause: :class:`NonFiniteError`, :class:`BoundError`,
-    :class:`SolverError`, :class:`NeighborListError`, :class:`RunInterrupted`."""
-
-    def __init__(self, message: str, *, step: int, quantity: str, state: State | None = None,
-                 carry=None, value=None, particles=(), positions=(), time=None):
-        super().__init__(message)
-        self.step = step
-        self.quantity = quantity
-        self.state = state
-        self.carry = carry
-        self.value = value
-        self.particles = [int(i) for i in particles]
-        self.positions = np.asarray(positions, np.float64).tolist()
-        self.time = time
-
-
-class NonFiniteError(SimulationError):
-    """A field (positions, velocities, pressure, Φ) became NaN or infinite."""
-
-
-class BoundError(SimulationError):
-    """A case's bound (an ``ok_<quantity>`` observation, e.g. the fluid speed) failed."""
-
-
-class SolverError(SimulationError):
-    """A linear solve failed: its residual stayed far above the tolerance."""
-
-
-class NeighborListError(SimulationError):
-    """The neighbour list overflowed and could not be grown (repeatedly, or no memory)."""
-
-
-class RunInterrupted(SimulationError):
-    """The run was stopped by SIGINT or SIGTERM after finishing its current chunk."""
-
-
-_CAUSES = {"cg_residual": SolverError}
 
 
 @dataclasses.dataclass
@@ -193,7 +150,7 @@ def _check(obs, state, carries, length, get, fail, fluid):
     value = float(np.asarray(obs[name])[first_bad]) if name in obs else None
     detail = "" if value is None else f" (value {value:.3g})"
     (bad_state, _), _ = get(first_bad + 1, (state, carries))((state, carries))
-    cls = NonFiniteError if prefix == "finite_" else _CAUSES.get(name, BoundError)
+    cls = NonFiniteError if prefix == "finite_" else CAUSES.get(name, BoundError)
     fail(cls, f"{what.format(name)} at step {bad_step}{detail}; last good frame: step "
          f"{int(state.step)}, t = {float(state.t):.6g}", at_step=bad_step, quantity=name,
          value=value, particles=_involved(name, bad_state, fluid), bad=bad_state)

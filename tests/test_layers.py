@@ -16,7 +16,7 @@ LAYERS = (
     ("stages", {"stages", "stages."}),
     ("case", {"options", "case", "paths"}),
     ("build", {"schemes", "metrics", "markers", "layout", "timestep", "setup"}),
-    ("run", {"run", "differentiable", "runfolder", "io", "checkpoint"}),
+    ("run", {"errors", "run", "differentiable", "runfolder", "files", "xdmf", "io", "checkpoint"}),
     ("app", {"config", "scenes", "scenes.", "targets", "api", "plots", "cli", ""}),
 )
 

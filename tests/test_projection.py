@@ -11,7 +11,7 @@ from isph_jax.operators import pair_geometry
 from isph_jax.kernels import QuinticSpline
 from isph_jax.preconditioners import CoarseCorrection, CoarseGrid, jacobi, two_level
 from isph_jax.setup import coarse_correction
-from isph_jax.run import SimulationError
+from isph_jax.errors import SimulationError
 from isph_jax.stages.projection import pressure_operator
 
 

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from isph_jax.io import TrajectoryWriter, read_trajectory
-from isph_jax.run import NonFiniteError, simulate
+from isph_jax.errors import NonFiniteError
+from isph_jax.run import simulate
 from isph_jax.stages import advance_clock, chain, stage
 from isph_jax.state import FLUID, State
 
