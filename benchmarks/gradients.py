@@ -29,12 +29,13 @@ jax.config.update("jax_enable_x64", True)
 from isph_jax.metrics import kinetic_energy  # noqa: E402
 from isph_jax import compilation  # noqa: E402
 from isph_jax import scene_function  # noqa: E402
-from isph_jax.differentiable import (ensemble, neighbor_overflow,  # noqa: E402
+from isph_jax.differentiable import (Forward, Reverse, ensemble, neighbor_overflow,  # noqa: E402
                                      smoothed_phase_volume, value_and_grad)
 
 
 
 NU = "phases.0.mu"  # the tgv's viscosity (rho = 1: mu = nu)
+ADJOINT = {"reverse": Reverse(), "forward": Forward()}
 C = "solver.shifting.c"  # Xu's C
 LID = "box.walls.top.velocity"  # the cavity lid's velocity vector
 
@@ -90,7 +91,8 @@ def memory(quick: bool) -> dict:
     nx, n_steps, every = (20, 100, 10) if quick else (50, 1000, 20)
     out = {"scene": "tgv", "nx": nx, "n_steps": n_steps}
     for label, ck in (("plain", None), ("checkpointed", every)):
-        fn, th = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps, checkpoint_every=ck)
+        fn, th = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps,
+                                adjoint=Reverse(checkpoint_every=ck))
         grad = compilation.jit(jax.grad(lambda t: kinetic_energy(fn(t)[0])))
         t0 = time.perf_counter()
         compiled = grad.lower(th).compile()
@@ -125,8 +127,7 @@ def _stored_intermediates():
     loads every step's stored intermediates (for the comparison only)."""
     import isph_jax.differentiable as d
 
-    def rollout(step, state, *, n_steps, observe=None, checkpoint_every=None, carry=None,
-                grad_window=None):
+    def rollout(step, state, *, n_steps, observe=None, carry=None, adjoint=None):
         def body(sc, _):
             return step.apply(*sc), {}
         (final, _), hist = jax.lax.scan(body, (state, step.init(state)), None, length=n_steps)
@@ -158,8 +159,10 @@ def speed(quick: bool) -> dict:
                                 ("forward, shift frozen", ("shift",), "forward"),
                                 ("forward, neighbours frozen", ("neighbors",), "forward")):
         with (_stored_intermediates() if "before" in label else contextlib.nullcontext()):
-            f2, _ = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps, frozen=frozen)
-            vg = compilation.jit(value_and_grad(lambda t: kinetic_energy(f2(t)[0]), mode=mode))
+            f2, _ = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps, frozen=frozen,
+                                   adjoint=ADJOINT[mode])
+            vg = compilation.jit(value_and_grad(lambda t: kinetic_energy(f2(t)[0]),
+                                                adjoint=ADJOINT[mode]))
             temp = vg.lower(th).compile().memory_analysis().temp_size_in_bytes / 1e9
             tg = _timed(vg, th)  # (traced here, inside the context)
             grad = float(vg(th)[1][NU])
@@ -223,7 +226,8 @@ def profile(quick: bool) -> dict:
             with context():
                 f2, _ = scene_function("tgv", wrt=(NU,), nx=nx, n_steps=n_steps)
                 loss = lambda t: kinetic_energy(f2(t)[0])  # noqa: E731
-                f = compilation.jit(loss if mode is None else value_and_grad(loss, mode=mode))
+                f = compilation.jit(loss if mode is None else
+                                    value_and_grad(loss, adjoint=ADJOINT[mode]))
                 hlo = f.lower(th).compile().as_text()
                 jax.block_until_ready(f(th))
                 out[label] = _op_times(f, th, hlo, os.path.join(tmp, "trace"))

@@ -10,7 +10,7 @@
     unshifted run is back on its lattice).  Objective, both terms dimensionless:
     ``J(C) = <(V_s(t) / V_s(0) - 1)^2 + mean_i (n_i / n_0 - 1)^2>`` (``<>``: mean over the
     last 10 steps before the reversal time, through which alone it is differentiated:
-    ``grad_window``) with ``V_s`` the smoothed
+    ``Reverse(window=...)``) with ``V_s`` the smoothed
     phase-1 volume (``H_eps(-Phi)``, eps = dx) and ``n_i = sum_j V_j W_ij`` the particle
     number density (uniformity penalty: clumping without enough shifting, disorder with
     too much).  Adam over log(C) from C = 0.01; a grid scan of J, with the
@@ -43,7 +43,7 @@ jax.config.update("jax_enable_x64", True)
 from isph_jax.metrics import kinetic_energy  # noqa: E402
 from isph_jax import build_scene, compilation  # noqa: E402
 from isph_jax import scene_function  # noqa: E402
-from isph_jax.differentiable import (fit, neighbor_overflow,  # noqa: E402
+from isph_jax.differentiable import (Forward, Reverse, fit, neighbor_overflow,  # noqa: E402
                                      smoothed_heaviside, smoothed_phase_volume)
 from isph_jax.operators import interpolate, pair_geometry  # noqa: E402
 
@@ -97,11 +97,11 @@ def shift_study(quick: bool) -> dict:
 
     window = 10
     fn, _ = scene_function("tg-transport", wrt=(C,), n_steps=steps, capacity_factor=2.5,
-                           observe=observe, grad_window=window, **kw)
+                           observe=observe, adjoint=Reverse(window=window), **kw)
 
     def terms(c):
         # over the last `window` steps before the reversal, differentiated through those
-        # steps only (grad_window): full-horizon gradients through 100 steps of shifting
+        # steps only (Reverse(window=...)): full-horizon gradients through 100 steps of shifting
         # in a clumping particle system explode (|dJ/dlogC| 1e7-1e9, up to 1e177 where
         # the shifting is unstable: measured with an earlier version of this study)
         s, h = fn({C: c})
@@ -144,7 +144,7 @@ def shift_study(quick: bool) -> dict:
 def viscosity_full(quick: bool, modes=(("neighbours frozen", ("neighbors",)),)) -> dict:
     """(c) nu from the KE history of a whole tgv run to t = 1 (nx = 50, 400 steps of dt =
     0.0025: below the explicit viscous limit for every nu the fit visits), forward-mode
-    gradients (:func:`value_and_grad` ``mode="forward"``: one tangent, no stored
+    gradients (:func:`value_and_grad` ``adjoint=Forward()``: one tangent, no stored
     steps), per gradient mode."""
     nx, dt, t_end, iters = (16, 0.01, 0.2, 10) if quick else (50, 0.0025, 1.0, 25)
     n_steps = int(round(t_end / dt))
@@ -164,7 +164,7 @@ def viscosity_full(quick: bool, modes=(("neighbours frozen", ("neighbors",)),)) 
             return jnp.mean((ke / target - 1.0) ** 2)
 
         t0 = time.perf_counter()
-        th, hist = fit(loss, {"log_nu": jnp.log(2 * nu_true)}, mode="forward",
+        th, hist = fit(loss, {"log_nu": jnp.log(2 * nu_true)}, adjoint=Forward(),
                        optimizer=optax.adam(optax.cosine_decay_schedule(0.1, iters), b1=0.5,
                                             b2=0.9),
                        steps=iters, callback=lambda k, t, v: print(
@@ -181,9 +181,10 @@ def viscosity_full(quick: bool, modes=(("neighbours frozen", ("neighbors",)),)) 
     return out
 
 
-SHIFT_MODES = {"window 10": dict(grad_window=10), "window 50": dict(grad_window=50),
+SHIFT_MODES = {"window 10": dict(adjoint=Reverse(window=10)),
+               "window 50": dict(adjoint=Reverse(window=50)),
                "shift frozen": dict(frozen=("shift",)),
-               "window 10 smoothed": dict(grad_window=10, smooth=("v_max", "limiter"))}
+               "window 10 smoothed": dict(adjoint=Reverse(window=10), smooth=("v_max", "limiter"))}
 
 
 def shift_full(quick: bool, mode: str = "window 10", nx: int = 100, grid_modes=None,
@@ -204,7 +205,7 @@ def shift_full(quick: bool, mode: str = "window 10", nx: int = 100, grid_modes=N
     C = 0.01 with the gradient ``mode``:
 
     * ``"window 10"``: the exact derivative, its sensitivities restarted every 10 steps
-      (``scene_function(grad_window=10)``): each step's uniformity is differentiated
+      (``scene_function(adjoint=Reverse(window=10))``): each step's uniformity is differentiated
       through the 10 steps before it, the end state's terms through the last 10;
     * ``"window 50"``: the same with 50-step windows;
     * ``"shift frozen"``: every step differentiated, the shift's response to the
@@ -253,7 +254,7 @@ def shift_full(quick: bool, mode: str = "window 10", nx: int = 100, grid_modes=N
     out = {"scene": "tg-transport", "nx": nx, "steps": 2 * steps, "dt": kw["dt"],
            "objective": "(V_s(T)/V_s(0)-1)^2 + (M_s(T)/V_s(0))^2 + mean over steps of "
                         "mean_i (n_i/n_0-1)^2, T the end of the reversal",
-           "mode_settings": {m: {k: list(v) if isinstance(v, tuple) else v
+           "mode_settings": {m: {k: list(v) if isinstance(v, tuple) else repr(v)
                                  for k, v in SHIFT_MODES[m].items()} for m in SHIFT_MODES}}
     if part in ("grid", "both"):
         t0 = time.perf_counter()
@@ -284,7 +285,7 @@ def shift_full(quick: bool, mode: str = "window 10", nx: int = 100, grid_modes=N
     # clip: the exact derivative explodes where the shift itself goes unstable (C >= 0.25
     # at nx = 50, measured); one such step must not throw the iterate out of range
     opt = optax.chain(optax.clip(1.0), optax.adam(optax.cosine_decay_schedule(0.4, iters), b1=0.5))
-    th, hist = fit(loss, {"log_c": jnp.log(C_START)}, mode="forward", optimizer=opt,
+    th, hist = fit(loss, {"log_c": jnp.log(C_START)}, adjoint=Forward(), optimizer=opt,
                    steps=iters,
                    callback=lambda k, t, v: print("shift-full fit", k,
                                                   float(np.exp(t["log_c"])), float(np.exp(v)),

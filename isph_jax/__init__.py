@@ -21,7 +21,7 @@ _WHERE = {
     "settings": "paths", "with_settings": "paths",
     "ensemble": "differentiable", "ensemble_value_and_grad": "differentiable",
     "fit": "differentiable", "neighbor_overflow": "differentiable",
-    "rollout": "differentiable", "scene_function": "api",
+    "rollout": "differentiable", "Reverse": "differentiable", "Forward": "differentiable", "scene_function": "api",
     "smoothed_phase_volume": "differentiable", "value_and_grad": "differentiable",
     "CG": "options", "ISPH": "options", "Explicit": "options", "Implicit": "options",
     "Jacobi": "options", "Numerics": "options", "Prescribed": "options", "TaylorPhi": "options",

@@ -16,7 +16,7 @@ from . import plots
 from .paths import settings
 from .checkpoint import CheckpointError, read_checkpoint, restore, write_checkpoint
 from .config import config_of, dump_toml
-from .differentiable import setup_function, with_smoothing
+from .differentiable import Forward, Reverse, setup_function, with_smoothing
 from .io import TrajectoryWriter, atomic_write, read_trajectory
 from .metrics import summarize
 from .params import ParameterError
@@ -66,10 +66,9 @@ def build_scene(target, **params):
 
 
 def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
-                   observe=None, checkpoint_every: int | None = None,
-                   capacity_factor: float = 1.5, grad_window: int | None = None,
-                   frozen: tuple[str, ...] = (), smooth: tuple[str, ...] = (),
-                   smooth_width: float = 0.05, **params):
+                   observe=None, adjoint: Reverse | Forward = Reverse(),
+                   capacity_factor: float = 1.5, frozen: tuple[str, ...] = (),
+                   smooth: tuple[str, ...] = (), smooth_width: float = 0.05, **params):
     """A scene (by name, with its flat parameters) or a Case (with setting overrides by
     path) as a pure function of its continuous settings: ``(fn, theta0)``,
     ``fn(theta) -> (final_state, history)``, ``theta`` a dict over ``wrt`` (paths among
@@ -78,9 +77,10 @@ def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
     Time step, step count and particles are the concrete build's; everything is
     validated before anything is traced.
 
-    ``checkpoint_every = k``: the backward pass keeps chunk-boundary states only.
-    ``grad_window = W``: sensitivities restart every W steps (bounded whole-run
-    gradients).  ``capacity_factor`` (>= 1): neighbour head room (the list cannot grow
+    ``adjoint``: :class:`~isph_jax.differentiable.Reverse` (``checkpoint_every = k``:
+    the backward pass keeps chunk-boundary states only; ``window = W``: sensitivities
+    restart every W steps, bounded whole-run gradients) or
+    :class:`~isph_jax.differentiable.Forward`.  ``capacity_factor`` (>= 1): neighbour head room (the list cannot grow
     under a trace; check with :func:`isph_jax.neighbor_overflow`).  ``frozen``: chain
     links whose derivative in the state is cut (:func:`isph_jax.stages.freeze`), e.g.
     ``("shift",)`` or ``("neighbors",)``.  ``smooth``: ``"v_max"`` and/or ``"limiter"``
@@ -88,9 +88,8 @@ def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
     Measurements: ``benchmarks/RESULTS.md``, "Gradients over a whole run"."""
     case, config = resolve_case(target, params)
     setup = build(with_smoothing(case, smooth, width=smooth_width), config=config)
-    return setup_function(setup, wrt=wrt, n_steps=n_steps, observe=observe,
-                          checkpoint_every=checkpoint_every, capacity_factor=capacity_factor,
-                          grad_window=grad_window, frozen=frozen)
+    return setup_function(setup, wrt=wrt, n_steps=n_steps, observe=observe, adjoint=adjoint,
+                          capacity_factor=capacity_factor, frozen=frozen)
 
 
 def setup_from_config(config: dict, *, trust: bool = False) -> Setup:

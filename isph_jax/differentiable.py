@@ -31,7 +31,7 @@ indicator :func:`smoothed_phase_volume` instead.
 """
 from __future__ import annotations
 
-import functools
+import dataclasses
 from typing import Callable
 
 import jax
@@ -47,42 +47,75 @@ from .stages.chain import Chain, freeze
 from .stages.neighbors import NEIGHBOR_LIST
 from .state import State
 
-__all__ = ["rollout", "setup_function", "freeze_links", "smoothed_heaviside", "smoothed_phase_volume",
+__all__ = ["Reverse", "Forward", "rollout", "setup_function", "freeze_links", "smoothed_heaviside", "smoothed_phase_volume",
            "neighbor_overflow", "ensemble", "ensemble_value_and_grad", "fit", "value_and_grad",
            "with_smoothing"]
 
 
+@dataclasses.dataclass(frozen=True)
+class Reverse:
+    """Reverse mode (``jax.grad``: one backward pass, whatever the number of
+    parameters).  Each step is rematerialised in the backward pass but for its CG
+    solutions and neighbour list; ``checkpoint_every = k`` also rematerialises chunks
+    of k steps (only chunk-boundary states stored, one more forward pass);
+    ``window = W`` restarts the sensitivities every W steps counted back from the end
+    (each observation and the final state differentiated through at most W steps)."""
+
+    checkpoint_every: int | None = None
+    window: int | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class Forward:
+    """Forward mode (``jax.jacfwd``): one tangent per scalar parameter carried beside
+    the run, nothing stored, no rematerialisation: the cheaper choice for a few scalars
+    over a long run.  ``window`` as for :class:`Reverse`."""
+
+    window: int | None = None
+
+
+ADJOINTS = (Reverse, Forward)
+
+
+def _check_adjoint(adjoint, n_steps: int):
+    if not isinstance(adjoint, ADJOINTS):
+        raise ParameterError(f"adjoint: must be Reverse(...) or Forward(...), got {adjoint!r}")
+    every = getattr(adjoint, "checkpoint_every", None)
+    if every is not None and (every < 1 or n_steps % every):
+        raise ParameterError(f"Reverse.checkpoint_every: must divide n_steps={n_steps}, "
+                             f"got {every}")
+    if adjoint.window is not None and not 1 <= adjoint.window <= n_steps:
+        raise ParameterError(f"{type(adjoint).__name__}.window: must be in [1, n_steps="
+                             f"{n_steps}], got {adjoint.window}")
+
+
 def rollout(step, state: State, *, n_steps: int,
-            observe: Callable[[State], dict] | None = None,
-            checkpoint_every: int | None = None, carry: dict | None = None,
-            grad_window: int | None = None):
+            observe: Callable[[State], dict] | None = None, carry: dict | None = None,
+            adjoint: Reverse | Forward = Reverse()):
     """Apply the chain ``step`` ``n_steps`` times in one ``lax.scan``; pure and
     differentiable.  The stages' carries start from ``carry`` (default
-    ``step.init(state)``).
-
-    ``observe(state) -> dict`` of arrays is recorded after every step (history leaves
-    get a leading axis of ``n_steps``).  ``checkpoint_every``: rematerialise chunks of
-    that many steps in the backward pass (``n_steps`` must be a multiple of it).
-    Each step is rematerialised in the backward pass except what
-    :func:`_saved_in_step` keeps.  ``grad_window = W``: the particles' kinematic state and the carries
-    are constants of the differentiation (:func:`_restart`) entering every W-th step,
-    counted back from the end, so each observation and the final state are
-    differentiated through at most the last W steps before them; the values are
-    unchanged.  Returns ``(final_state, history)``."""
-    _check_steps(n_steps, checkpoint_every, grad_window)
+    ``step.init(state)``); ``observe(state) -> dict`` is recorded after every step
+    (history leaves get a leading axis of ``n_steps``).  ``adjoint``: how the run is
+    differentiated (:class:`Reverse`, :class:`Forward`); a window's restart makes the
+    kinematic state and the carries constants of the differentiation (:func:`_restart`),
+    values unchanged.  Returns ``(final_state, history)``."""
+    _check_adjoint(adjoint, n_steps)
     obs = observe or (lambda s: {})
     step = as_chain(step)
+    window = adjoint.window
+    every = getattr(adjoint, "checkpoint_every", None)
 
-    @functools.partial(jax.checkpoint, policy=_saved_in_step)
     def body(sc, i):
-        if grad_window is not None:
-            sc = _restart(sc, (n_steps - i) % grad_window == 0)
+        if window is not None:
+            sc = _restart(sc, (n_steps - i) % window == 0)
         s, c = step.apply(*sc)
         return (s, c), obs(s)
 
+    if isinstance(adjoint, Reverse):
+        body = jax.checkpoint(body, policy=_saved_in_step)
     sc0 = (state, step.init(state) if carry is None else carry)
     steps = jnp.arange(n_steps)
-    if checkpoint_every is None:
+    if every is None:
         (final, _), hist = jax.lax.scan(body, sc0, steps)
         return final, hist
 
@@ -90,17 +123,8 @@ def rollout(step, state: State, *, n_steps: int,
     def chunk(sc, idx):
         return jax.lax.scan(body, sc, idx)
 
-    (final, _), hist = jax.lax.scan(chunk, sc0, steps.reshape(-1, checkpoint_every))
+    (final, _), hist = jax.lax.scan(chunk, sc0, steps.reshape(-1, every))
     return final, jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), hist)
-
-
-def _check_steps(n_steps: int, checkpoint_every, grad_window) -> None:
-    """``checkpoint_every`` must divide ``n_steps``; ``grad_window`` lie in [1, n_steps]."""
-    if checkpoint_every is not None and (checkpoint_every < 1 or n_steps % checkpoint_every):
-        raise ParameterError(f"checkpoint_every: must divide n_steps={n_steps}, "
-                             f"got {checkpoint_every}")
-    if grad_window is not None and not 1 <= grad_window <= n_steps:
-        raise ParameterError(f"grad_window: must be in [1, n_steps={n_steps}], got {grad_window}")
 
 
 def _restart(sc, cut):
@@ -126,8 +150,8 @@ def _saved_in_step(prim, *_, **params) -> bool:
 
 def setup_function(setup, *, wrt: tuple[str, ...], n_steps: int | None = None,
                    observe: Callable[[State], dict] | None = None,
-                   checkpoint_every: int | None = None, capacity_factor: float = 1.5,
-                   grad_window: int | None = None, frozen: tuple[str, ...] = ()):
+                   adjoint: Reverse | Forward = Reverse(), capacity_factor: float = 1.5,
+                   frozen: tuple[str, ...] = ()):
     """A built :class:`~isph_jax.setup.Setup` as a function of its continuous settings
     ``wrt`` (paths among ``setup.differentiable``): ``(fn, theta0)`` with
     ``fn(theta) -> (final_state, history)`` through :func:`rollout`.  The arguments are
@@ -148,7 +172,7 @@ def setup_function(setup, *, wrt: tuple[str, ...], n_steps: int | None = None,
         extra = int((capacity_factor - 1.0) * nbrs.max_occupancy) + 1
         nbrs = setup.neighbors.allocate(setup.state.x, extra_capacity=extra)
 
-    _check_steps(n, checkpoint_every, grad_window)  # now, before anything is traced
+    _check_adjoint(adjoint, n)  # now, before anything is traced
 
     def fn(theta):
         state, step = setup.make(theta)
@@ -156,8 +180,7 @@ def setup_function(setup, *, wrt: tuple[str, ...], n_steps: int | None = None,
             step = freeze_links(step, frozen)
         if nbrs is not None:
             state = state.replace(nbrs=nbrs)
-        return rollout(step, state, n_steps=n, observe=observe,
-                       checkpoint_every=checkpoint_every, grad_window=grad_window)
+        return rollout(step, state, n_steps=n, observe=observe, adjoint=adjoint)
 
     return fn, theta0
 
@@ -258,15 +281,14 @@ def ensemble(fn: Callable, *, devices=None):
     return run
 
 
-def value_and_grad(loss: Callable, *, mode: str = "reverse") -> Callable:
-    """``theta -> (loss(theta), grad)`` by reverse mode (``jax.value_and_grad``: one
-    backward pass, whatever the number of parameters) or forward mode (``jax.jacfwd``:
-    one tangent per scalar parameter, carried alongside the run: no stored
-    intermediates, so no checkpointing; the cheaper choice for a few scalars over a
-    long run).  Both give the same derivative of the same discrete run."""
-    if mode == "reverse":
+def value_and_grad(loss: Callable, *, adjoint: Reverse | Forward = Reverse()) -> Callable:
+    """``theta -> (loss(theta), grad)`` by reverse mode (:class:`Reverse`:
+    ``jax.value_and_grad``) or forward mode (:class:`Forward`: ``jax.jacfwd``); give the
+    ``adjoint`` the run was made with (:func:`isph_jax.scene_function`).  Both give the
+    same derivative of the same discrete run."""
+    if isinstance(adjoint, Reverse):
         return jax.value_and_grad(loss)
-    if mode == "forward":
+    if isinstance(adjoint, Forward):
         def vg(theta):
             def twice(t):
                 value = loss(t)
@@ -274,16 +296,16 @@ def value_and_grad(loss: Callable, *, mode: str = "reverse") -> Callable:
             grads, value = jax.jacfwd(twice, has_aux=True)(theta)
             return value, grads
         return vg
-    raise ParameterError(f"mode: must be 'reverse' or 'forward', got {mode!r}")
+    raise ParameterError(f"adjoint: must be Reverse(...) or Forward(...), got {adjoint!r}")
 
 
-def ensemble_value_and_grad(losses, *, mode: str = "reverse") -> Callable:
+def ensemble_value_and_grad(losses, *, adjoint: Reverse | Forward = Reverse()) -> Callable:
     """The ensemble objective ``J(theta) = mean_k J_k(theta)`` over members ``losses``
     (the same objective from perturbed starts, e.g. ``scene_function("tgv", ...,
     perturb=1e-6, seed=k)``), its gradient and that gradient's sampling error.
 
     Returns ``vg(theta) -> (J, grad, stderr)``: ``grad`` the mean of the members'
-    gradients (:func:`value_and_grad` with ``mode``, each member compiled once) and
+    gradients (:func:`value_and_grad` with ``adjoint``, each member compiled once) and
     ``stderr`` the standard error of that mean, ``std_k(grad_k) / sqrt(K)`` (sample
     std), leaf by leaf.  Where a member's derivative is chaotic the mean is the
     statistic a user wants and ``stderr`` says how well the ensemble pins it;
@@ -293,7 +315,7 @@ def ensemble_value_and_grad(losses, *, mode: str = "reverse") -> Callable:
     if len(losses) < 2:
         raise ParameterError(f"losses: an ensemble needs at least 2 members for its "
                              f"sampling error, got {len(losses)}")
-    members = [compilation.jit(value_and_grad(loss, mode=mode)) for loss in losses]
+    members = [compilation.jit(value_and_grad(loss, adjoint=adjoint)) for loss in losses]
     k = len(members)
 
     def vg(theta):
@@ -307,9 +329,9 @@ def ensemble_value_and_grad(losses, *, mode: str = "reverse") -> Callable:
 
 
 def fit(loss: Callable, theta0, *, optimizer, steps: int, callback=None,
-        mode: str = "reverse"):
+        adjoint: Reverse | Forward = Reverse()):
     """Minimise ``loss(theta)`` with an optax ``optimizer`` for ``steps`` iterations,
-    one jit-compiled :func:`value_and_grad` (``mode``: ``"reverse"`` or ``"forward"``)
+    one jit-compiled :func:`value_and_grad` (``adjoint``: :class:`Reverse` or :class:`Forward`)
     per iteration.
 
     ``callback(k, theta, value)`` is called after each evaluation (e.g. to log).
@@ -317,7 +339,7 @@ def fit(loss: Callable, theta0, *, optimizer, steps: int, callback=None,
     (the loss at each iterate, before its update)."""
     import optax  # optional at import time of the package
 
-    vg = compilation.jit(value_and_grad(loss, mode=mode))
+    vg = compilation.jit(value_and_grad(loss, adjoint=adjoint))
     theta, opt_state = theta0, optimizer.init(theta0)
     hist = {"loss": [], "theta": []}
     for k in range(steps):

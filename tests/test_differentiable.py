@@ -12,6 +12,7 @@ import pytest
 
 from isph_jax.metrics import kinetic_energy
 from isph_jax import build_scene
+import isph_jax as ij
 from isph_jax import scene_function
 from isph_jax.differentiable import (ensemble, neighbor_overflow, rollout,
                                      smoothed_phase_volume)
@@ -51,12 +52,13 @@ def test_grad_ke_wrt_viscosity_matches_finite_differences(tgv_fn):
 def test_checkpointed_gradient_is_the_same(tgv_fn):
     fn, th0 = tgv_fn
     fn_ck, _ = scene_function("tgv", wrt=("phases.0.mu",), nx=20, n_steps=20, cg_tol=1e-12,
-                              checkpoint_every=5)
+                              adjoint=ij.Reverse(checkpoint_every=5))
     g = jax.jit(jax.grad(lambda th: kinetic_energy(fn(th)[0])))(th0)["phases.0.mu"]
     g_ck = jax.jit(jax.grad(lambda th: kinetic_energy(fn_ck(th)[0])))(th0)["phases.0.mu"]
     assert abs(float(g - g_ck)) <= 1e-10 * abs(float(g))  # recomputation, same arithmetic
-    with pytest.raises(ParameterError, match="checkpoint_every"):
-        scene_function("tgv", wrt=("phases.0.mu",), nx=20, n_steps=20, checkpoint_every=7)[0](th0)
+    with pytest.raises(ParameterError, match="Reverse.checkpoint_every: must divide"):
+        scene_function("tgv", wrt=("phases.0.mu",), nx=20, n_steps=20,
+                       adjoint=ij.Reverse(checkpoint_every=7))
 
 
 def test_grad_smoothed_volume_wrt_shift_c_matches_finite_differences():

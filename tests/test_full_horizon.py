@@ -12,7 +12,7 @@ import pytest
 from isph_jax.metrics import kinetic_energy
 from isph_jax.api import build_scene
 from isph_jax import scene_function
-from isph_jax.differentiable import freeze_links, value_and_grad
+from isph_jax.differentiable import Forward, Reverse, freeze_links, value_and_grad
 from isph_jax.params import ParameterError
 from isph_jax.stages import freeze
 
@@ -85,12 +85,12 @@ def test_forward_mode_equals_reverse_mode():
     fn, th = scene_function("tgv", wrt=(NU,), nx=16, n_steps=10, cg_tol=1e-12)
     loss = lambda t: kinetic_energy(fn(t)[0])  # noqa: E731
     v_r, g_r = jax.jit(value_and_grad(loss))(th)
-    v_f, g_f = jax.jit(value_and_grad(loss, mode="forward"))(th)
+    v_f, g_f = jax.jit(value_and_grad(loss, adjoint=Forward()))(th)
     assert float(v_r) == pytest.approx(float(v_f), rel=1e-12)
     # the same derivative by two accumulation orders: round-off of the CG solves (1e-12)
     assert float(g_f[NU]) == pytest.approx(float(g_r[NU]), rel=1e-7)
-    with pytest.raises(ParameterError, match="mode"):
-        value_and_grad(loss, mode="sideways")
+    with pytest.raises(ParameterError, match="adjoint: must be Reverse"):
+        value_and_grad(loss, adjoint="forward")
 
 
 @pytest.mark.slow
@@ -112,8 +112,8 @@ def test_ensemble_gradient_is_the_members_mean_with_its_standard_error():
     from isph_jax.differentiable import ensemble_value_and_grad
     # members J_k = (a - k)^2, k = 0, 1, 2: grads 2(a - k); mean 2(a - 1), sample std 2
     losses = [lambda th, k=k: (th["a"] - k) ** 2 for k in range(3)]
-    for mode in ("reverse", "forward"):
-        j, g, se = ensemble_value_and_grad(losses, mode=mode)({"a": 0.5})
+    for adjoint in (Reverse(), Forward()):
+        j, g, se = ensemble_value_and_grad(losses, adjoint=adjoint)({"a": 0.5})
         np.testing.assert_allclose(j, (0.25 + 0.25 + 2.25) / 3)
         np.testing.assert_allclose(g["a"], 2 * (0.5 - 1))
         np.testing.assert_allclose(se["a"], 2 / np.sqrt(3))
@@ -148,14 +148,14 @@ def test_reverse_pass_recomputes_steps_instead_of_storing_them():
 
 @pytest.mark.slow
 def test_a_gradient_window_restarts_the_sensitivities_and_keeps_the_values():
-    """``grad_window = W``: each observation is differentiated through at most the W
+    """``Reverse(window=W)``: each observation is differentiated through at most the W
     steps before it, the values are the plain run's.  The observation after the first
     window of a 2W-step run has the gradient of a W-step run (same start, same steps);
     the final state's is that of its last W steps alone, so it differs from the whole
     run's."""
     obs = lambda s: {"ke": kinetic_energy(s)}  # noqa: E731
     kw = dict(wrt=(NU,), nx=16, cg_tol=1e-12, observe=obs)
-    fns = {"window": scene_function("tgv", n_steps=10, grad_window=5, **kw),
+    fns = {"window": scene_function("tgv", n_steps=10, adjoint=Reverse(window=5), **kw),
            "whole": scene_function("tgv", n_steps=10, **kw),
            "short": scene_function("tgv", n_steps=5, **kw)}
     ke, dke = {}, {}
@@ -172,8 +172,8 @@ def test_a_gradient_window_restarts_the_sensitivities_and_keeps_the_values():
     fw, th = fns["window"]
     g = jax.jit(jax.grad(lambda t: fw(t)[1]["ke"][9]))(th)[NU]
     assert float(g) == pytest.approx(float(dke["window"][9]), rel=1e-7)
-    with pytest.raises(ParameterError, match="grad_window"):
-        scene_function("tgv", n_steps=10, grad_window=11, **kw)
+    with pytest.raises(ParameterError, match=r"Reverse.window: must be in \[1, n_steps=10\]"):
+        scene_function("tgv", n_steps=10, adjoint=Reverse(window=11), **kw)
 
 
 def test_soft_surrogates_keep_the_value_and_spread_the_derivative():
