@@ -269,7 +269,8 @@ class Case(Options):
     Measures, added to the shared ones (:mod:`isph_jax.metrics`): ``observe(state) ->
     dict`` of per-step scalars, ``summarize(result, setup) -> dict``,
     ``figures(frames, result, setup, out_dir) -> [paths]``, ``until(history, setup) ->
-    bool`` (stop early, checked after every saved chunk).
+    bool`` (stop early, checked after every saved chunk), ``headline`` (the summary
+    measures the command line prints when the run ends).
     Physics of one's own: ``stages``, :class:`Insert` / :class:`Replace` edits applied
     in order to the chain the solver's scheme builds.
     """
@@ -306,12 +307,18 @@ class Case(Options):
     figures: Callable | None = setting(None, "figures of the case")
     until: Callable | None = setting(None, "early stop rule")
     stages: Sequence = setting((), "edits of the scheme's chain: Insert / Replace")
+    headline: tuple = dataclasses.field(default=(), metadata={
+        "opaque": True, "doc": "summary measures the command line prints when a run ends"})
 
     def validate(self):
         dim = self.box.dim
         object.__setattr__(self, "phases", tuple(self.phases))
         object.__setattr__(self, "solids", tuple(self.solids))
         object.__setattr__(self, "stages", tuple(self.stages))
+        object.__setattr__(self, "headline", tuple(self.headline))
+        if not all(isinstance(k, str) for k in self.headline):
+            raise ParameterError(f"Case.headline: must be summary measure names, got "
+                                 f"{self.headline!r}")
         if not all(isinstance(e, (Insert, Replace)) for e in self.stages):
             raise ParameterError(f"Case.stages: must be Insert(...) or Replace(...) edits, "
                                  f"got {self.stages!r}")

@@ -31,7 +31,6 @@ Nothing heavy is imported until a run needs it, so listing and help answer at on
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import os
 import signal
@@ -245,8 +244,11 @@ def _main(argv=None) -> int:
         print(f"isph-jax: run stopped: {err} (the files written before it are whole)",
               file=sys.stderr)
         return 1
-    keys = [k for k in metrics if not isinstance(metrics[k], (dict, list))]
-    print(json.dumps({k: metrics[k] for k in keys}, indent=1))
+    from .metrics import headline
+
+    n = sum(1 for v in metrics.values() if not isinstance(v, (dict, list)))
+    print(f"{metrics.get('scene', 'run')}: {headline(metrics)}; files in {out} "
+          f"(metrics.json: all {n} measures)")
     sys.stdout.flush()
     return 0
 

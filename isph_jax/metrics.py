@@ -15,7 +15,7 @@ from .options import ISPH
 from .stages.phi_correction import phase_volume as _phase_volume
 from .state import State
 
-__all__ = ["summarize", "phase_volume", "kinetic_energy", "accumulated_volume_error", "misclassification",
+__all__ = ["summarize", "headline", "phase_volume", "kinetic_energy", "accumulated_volume_error", "misclassification",
            "observations", "summary", "cg_metrics", "linear_r2", "BLOWUP_FACTOR", "host_sdf"]
 
 BLOWUP_FACTOR = 10.0  # a fluid speed this many times the case's u_ref ends the run
@@ -148,9 +148,21 @@ def summary(res, setup) -> dict:
     return out
 
 
+def headline(metrics: dict) -> str:
+    """One line for the end of a run: size, steps, times and the case's headline
+    measures (``metrics["headline"]``: ``Case.headline``, those present)."""
+    parts = [f"{metrics.get('n_particles', '?')} particles, {metrics.get('steps_total', '?')} "
+             f"steps in {metrics.get('wall_s', 0.0):.1f} s "
+             f"(+ {metrics.get('compile_s', 0.0):.1f} s compiling)"]
+    shown = [f"{k} {metrics[k]:.4g}" if isinstance(metrics[k], float) else f"{k} {metrics[k]}"
+             for k in metrics.get("headline", ()) if k in metrics]
+    return "; ".join(parts + ([", ".join(shown)] if shown else []))
+
+
 def summarize(res, setup) -> dict:
     """:func:`summary` with the case's own measures (``Case.summarize``) on top."""
     out = summary(res, setup)
     if setup.case.summarize is not None:
         out.update(setup.case.summarize(res, setup))
+    out["headline"] = list(setup.case.headline)
     return out

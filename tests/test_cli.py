@@ -46,6 +46,11 @@ def test_small_run_writes_outputs(tmp_path, capsys):
         assert k in m
     assert m["n_particles"] == 400 and m["steps_total"] == 40
     assert (tmp_path / "trajectory.h5").exists() and (tmp_path / "snapshots.png").exists()
+    # the end of a run is one line: sizes, times, the scene's headline measures, the folder
+    (line,) = capsys.readouterr().out.strip().splitlines()
+    assert line.startswith("tg-transport: 400 particles, 40 steps in ")
+    assert f"misclassified {m['misclassified']}, volume_error_max" in line
+    assert str(tmp_path) in line and m["headline"] == ["misclassified", "volume_error_max"]
 
 
 USER_CASE = '''

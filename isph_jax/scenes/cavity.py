@@ -126,7 +126,8 @@ def case(*, nx=50, re=100.0, t_end=30.0, steady_tol=1e-3,
     return Case(name="cavity", box=lid_cavity(), dx=1.0 / nx, phases=[Phase(rho=1.0, mu=1.0 / re)],
                 solver=solver, numerics=numerics, t_end=t_end, u_ref=1.0, save_every=save_every,
                 until=lambda h, setup: ke_change(h["ke"], setup.dt) < steady_tol,
-                summarize=summarize, figures=figures)
+                summarize=summarize, figures=figures,
+                headline=("ghia_u_rms", "ghia_v_rms"))
 
 
 SCENE = Scene(name="cavity", doc="lid-driven cavity against Ghia et al. 1982 (walls, moving lid)",

@@ -68,7 +68,8 @@ def case(*, nx=40, density_ratio=1.0, sigma=1.0, nu=0.1, t_end=1.0,
                               region=sdf.circle(CENTER, RADIUS, period=(1.0, 1.0)))],
                 surface_tension=sigma, solver=solver, numerics=numerics, t_end=t_end,
                 u_ref=math.sqrt(sigma / (min(1.0, density_ratio) * RADIUS)),
-                save_every=save_every, frames=4, summarize=summarize)
+                save_every=save_every, frames=4, summarize=summarize,
+                headline=("laplace_jump_error", "umax_max"))
 
 
 SCENE = Scene(name="static-droplet",

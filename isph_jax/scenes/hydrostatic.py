@@ -71,7 +71,8 @@ def case(*, nx=40, density_ratio=10.0, nu=0.01, t_end=1.0,
                         Phase(rho=rho_h, mu=nu * rho_h,
                               region=sdf.half_plane((0.0, 0.5), (0.0, 1.0)))],
                 body_force=(0.0, -1.0), solver=solver, numerics=numerics, t_end=t_end,
-                save_every=save_every, frames=4, observe=observe, summarize=summarize)
+                save_every=save_every, frames=4, observe=observe, summarize=summarize,
+                headline=("pressure_l2_error", "umax_max"))
 
 
 SCENE = Scene(name="hydrostatic-column",

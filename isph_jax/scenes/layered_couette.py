@@ -103,7 +103,8 @@ def case(*, nx=40, viscosity_ratio=200.0, re=10.0, t_end=20.0,
                         walls={"top": NoSlip(velocity=(1.0, 0.0)), "bottom": NoSlip()}),
                 phases=[Phase(mu=mu0), Phase(mu=mu1, region=sdf.half_plane((0.0, 0.5), (0.0, -1.0)))],
                 solver=solver, numerics=numerics, t_end=t_end, u_ref=1.0, save_every=save_every,
-                frames=4, observe=observe, summarize=summarize, figures=figures)
+                frames=4, observe=observe, summarize=summarize, figures=figures,
+                headline=("profile_l2_error", "interface_offset_dx"))
 
 
 SCENE = Scene(name="layered-couette", doc="two-layer Couette flow with an exact steady profile",

@@ -147,7 +147,8 @@ def case(*, nx=50, amplitude=0.15, density_ratio=1.8, re=420.0, t_end=5.0, solve
                 displacement=mode if small else None,
                 body_force=(0.0, -1.0), solver=solver, numerics=numerics, t_end=t_end,
                 u_ref=1.0, save_every=save_every, frames=max(1, int(round(t_end))),
-                observe=observe, summarize=summarize, figures=figures)
+                observe=observe, summarize=summarize, figures=figures,
+                headline=("growth_rate_error", "volume_error_max", "interface_outliers"))
 
 
 SCENE = Scene(name="rayleigh-taylor",

@@ -101,6 +101,7 @@ def reversal_case(*, name: str, velocity, region, box: Box, nx: int, steps: int,
                                   shifting=shifting, interface=interface),
                 numerics=numerics.replace(dt=dt),
                 t_end=n * dt, save_every=save_every, summarize=summarize,
+                headline=("misclassified", "volume_error_max"),
                 figures=lambda fr, res, setup, out: reversal_figures(
                     fr, res, setup, out, region=region, label=label, zoom=zoom))
 

@@ -88,7 +88,8 @@ def case(*, nx=40, t_end=3.0,
                 body_force=(0.0, -0.98), surface_tension=24.5, solver=solver,
                 numerics=numerics, t_end=t_end, u_ref=0.5, save_every=save_every,
                 frames=max(1, int(round(t_end))), observe=observe, summarize=summarize,
-                figures=figures)
+                figures=figures, headline=("rise_velocity_max", "centroid_y_t3",
+                                           "circularity_min"))
 
 
 SCENE = Scene(name="rising-bubble", doc="Hysing et al. (2009) rising bubble, test case 1",

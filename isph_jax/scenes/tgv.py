@@ -116,7 +116,8 @@ def case(*, nx=50, re=100.0, t_end=1.0, perturb=1e-6, seed=0,
                 pressure=lambda x: exact_pressure(x, 0.0, nu), jitter=perturb, seed=seed,
                 solver=solver, numerics=numerics, t_end=t_end, u_ref=1.0,
                 save_every=save_every, observe=l1, figures=figures,
-                summarize=lambda res, setup: {"re": re, **errors(res, setup, nu)})
+                summarize=lambda res, setup: {"re": re, **errors(res, setup, nu)},
+                headline=("vel_l1_error", "ke_rel_error"))
 
 
 SCENE = Scene(name="tgv", doc="decaying Taylor-Green vortex, periodic (ISPH validation)",

@@ -85,7 +85,8 @@ def case(*, nx=50, re=200.0, viscosity_ratio=200.0, density_ratio=1.0, t_end=8.0
                 phases=[Phase(rho=1.0, mu=mu2), Phase(rho=density_ratio,
                                                       mu=mu2 * viscosity_ratio, region=upper)],
                 solver=solver, numerics=numerics, t_end=t_end, u_ref=1.0,
-                save_every=save_every, frames=4, summarize=summarize, figures=figures)
+                save_every=save_every, frames=4, summarize=summarize, figures=figures,
+                headline=("volume_error_max", "interface_outliers"))
 
 
 SCENE = Scene(name="two-phase-cavity",
