@@ -9,6 +9,9 @@ import numpy as np
 from .lazy import LazyModule
 
 _figure = LazyModule("matplotlib.figure")
+_patches = LazyModule("matplotlib.patches")
+_lines = LazyModule("matplotlib.lines")
+_colors = LazyModule("matplotlib.colors")
 
 
 def _subplots(*grid, figsize):
@@ -23,6 +26,7 @@ __all__ = ["figures", "snapshots", "interface_zoom", "volume_history", "error_hi
            "speed_map", "centrelines", "final_frame"]
 
 PHASE_COLORS = ("#c6d7ea", "#1f3b73")  # phase 2 light, phase 1 dark (as in the paper)
+MAX_PANELS = 6  # snapshots draws at most this many frames
 
 
 def _curve_segments(curve, periodic):
@@ -52,13 +56,18 @@ def snapshots(frames, *, curves, titles, fluid, path, suptitle="", periodic=True
     """Panels of particles coloured by phase with the exact interface (red) over them.
 
     frames: list of dicts with ``x`` (N, 2) and ``phi`` (N,); curves: per frame, one
-    closed polyline (M, 2) or a list of them; extent: the box ``(lo, hi)`` shown."""
+    closed polyline (M, 2) or a list of them; extent: the box ``(lo, hi)`` shown.  At
+    most :data:`MAX_PANELS` panels: more frames are thinned evenly, first and last
+    kept.  A legend names the phases (and the exact interface where one is drawn)."""
+    curves = [None] * len(frames) if curves is None else list(curves)
+    if len(frames) > MAX_PANELS:
+        keep = np.unique(np.round(np.linspace(0, len(frames) - 1, MAX_PANELS)).astype(int))
+        frames, curves, titles = ([seq[i] for i in keep] for seq in (frames, curves, titles))
     n = len(frames)
     (x0, y0), (x1, y1) = extent
     aspect = (y1 - y0) / (x1 - x0)
     fig, axes = _subplots(1, n, figsize=(3.3 * n, 0.3 + 3.3 * aspect))
-    size = max(0.3, 2.0e4 / max(int(np.sum(fluid)), 1) * 0.25)
-    curves = [None] * n if curves is None else curves
+    size = _dot_size(int(np.sum(fluid)))
     for ax, fr, cu, ti in zip(np.atleast_1d(axes), frames, curves, titles):
         _phase_scatter(ax, fr, fluid, size)
         for seg in ([] if cu is None else _curve_segments(cu, periodic)):
@@ -69,20 +78,29 @@ def snapshots(frames, *, curves, titles, fluid, path, suptitle="", periodic=True
         ax.set_title(ti, fontsize=9)
         ax.set_xticks(np.linspace(x0, x1, 3))
         ax.set_yticks(np.linspace(y0, y1, 3 if aspect <= 1.5 else 5))
+    handles = [_patches.Patch(color=PHASE_COLORS[1], label="phase 1 (Φ < 0)"),
+               _patches.Patch(color=PHASE_COLORS[0], label="phase 2")]
+    if any(cu is not None for cu in curves):
+        handles.append(_lines.Line2D([], [], color="r", lw=0.8, label="exact interface"))
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8,
+               frameon=False, bbox_to_anchor=(0.5, -0.02))
     fig.suptitle(suptitle, fontsize=9)
-    fig.savefig(path, dpi=150)
+    fig.savefig(path, dpi=150, bbox_inches="tight")
     return path
+
+
+def _dot_size(n_fluid: int) -> float:
+    """Marker area (points^2) that keeps a lattice of ``n_fluid`` particles about
+    touching in a 3.3-inch panel."""
+    return max(0.3, 2.0e4 / max(n_fluid, 1) * 0.25)
 
 
 def phase_figures(title: str, extent=((0.0, 0.0), (1.0, 1.0))):
     """A case's ``figures`` hook that draws its saved frames as :func:`snapshots`
-    (``snapshots.png``, titled with each frame's time) in a walled box of ``extent``;
-    at most six of them, evenly spaced from the first to the last."""
+    (``snapshots.png``, titled with each frame's time) in a walled box of ``extent``."""
 
     def figures(frames, res, setup, out):
         ks = sorted(frames)
-        if len(ks) > 6:
-            ks = [ks[int(round(i))] for i in np.linspace(0, len(ks) - 1, 6)]
         return [snapshots([frames[k] for k in ks], curves=None,
                           titles=[f"t = {k * setup.dt:.2f}" for k in ks], fluid=setup.fluid,
                           path=f"{out}/snapshots.png", suptitle=title, periodic=False,
@@ -155,8 +173,9 @@ def speed_map(frame, *, path, title="", fluid=None):
     x, v = np.asarray(frame["x"]), np.asarray(frame["v"])
     fluid = np.ones(len(x), bool) if fluid is None else fluid
     fig, ax = _subplots(figsize=(4.6, 4))
-    sc = ax.scatter(x[fluid, 0], x[fluid, 1], c=np.linalg.norm(v[fluid], axis=1), s=2,
-                    cmap="viridis", linewidths=0, rasterized=True)
+    sc = ax.scatter(x[fluid, 0], x[fluid, 1], c=np.linalg.norm(v[fluid], axis=1),
+                    s=_dot_size(int(np.sum(fluid))), cmap="viridis", linewidths=0,
+                    rasterized=True)
     fig.colorbar(sc, ax=ax, label="|v|")
     ax.set_aspect("equal")
     ax.set_title(title, fontsize=9)
@@ -268,14 +287,33 @@ def animate(run_dir, *, field: str = "phase", path=None, fps: int = 10, size: fl
             return kind.astype(float)
         return tr[field][k].astype(float)
 
-    allv = np.concatenate([values(k) for k in range(len(x))])
-    lo, hi = np.nanmin(allv), np.nanmax(allv)
+    # walls are boundary data: grey, except when the field is the kind itself
+    show = np.ones(len(kind), bool) if field == "kind" else kind == 0
     fig, ax = _subplots(figsize=(size * 1.15, size))
-    n_fluid = int(np.sum(kind == 0))
-    dot = max(0.3, 2.0e4 / max(n_fluid, 1) * 0.25)
-    sc = ax.scatter(x[0][:, 0], x[0][:, 1], c=values(0), s=dot, cmap="viridis", vmin=lo,
-                    vmax=hi if hi > lo else lo + 1, linewidths=0)
-    fig.colorbar(sc, ax=ax, label=field)
+    dot = _dot_size(int(np.sum(kind == 0)))
+    walls = None
+    if not show.all():
+        walls = ax.scatter(x[0][~show, 0], x[0][~show, 1], c="0.6", s=dot, linewidths=0)
+    if field in ("phase", "kind"):  # two values: two colours and a legend
+        cmap = _colors.ListedColormap([PHASE_COLORS[0], PHASE_COLORS[1]] if field == "phase"
+                                      else ["#1f77b4", "0.6"])
+        lo, hi = 0.0, 1.0
+    else:
+        allv = np.concatenate([values(k)[show] for k in range(len(x))])
+        cmap, lo, hi = "viridis", np.nanmin(allv), np.nanmax(allv)
+    sc = ax.scatter(x[0][show, 0], x[0][show, 1], c=values(0)[show], s=dot, cmap=cmap,
+                    vmin=lo, vmax=hi if hi > lo else lo + 1, linewidths=0)
+    if field == "phase":
+        ax.legend(handles=[_patches.Patch(color=PHASE_COLORS[1], label="phase 1 (Φ < 0)"),
+                           _patches.Patch(color=PHASE_COLORS[0], label="phase 2"),
+                           _patches.Patch(color="0.6", label="wall")],
+                  loc="upper right", fontsize=7, framealpha=0.8)
+    elif field == "kind":
+        ax.legend(handles=[_patches.Patch(color="#1f77b4", label="fluid"),
+                           _patches.Patch(color="0.6", label="wall")],
+                  loc="upper right", fontsize=7, framealpha=0.8)
+    else:
+        fig.colorbar(sc, ax=ax, label=field)
     pad = 0.02 * float(np.ptp(x[0][:, 0]))
     ax.set_xlim(x[..., 0].min() - pad, x[..., 0].max() + pad)
     ax.set_ylim(x[..., 1].min() - pad, x[..., 1].max() + pad)
@@ -283,8 +321,10 @@ def animate(run_dir, *, field: str = "phase", path=None, fps: int = 10, size: fl
     title = ax.set_title("")
 
     def update(k):
-        sc.set_offsets(x[k][:, :2])
-        sc.set_array(values(k))
+        sc.set_offsets(x[k][show, :2])
+        sc.set_array(values(k)[show])
+        if walls is not None:
+            walls.set_offsets(x[k][~show, :2])
         title.set_text(f"{tr['attrs'].get('scene', '')}  t = {tr['t'][k]:.4g}")
         return sc, title
 
