@@ -75,8 +75,9 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-import isph_jax.setup as _setup  # noqa: E402
-from isph_jax import SimulationError, build, build_scene, run_scene  # noqa: E402
+from isph_jax import Replace, SimulationError, build, build_scene, run_scene  # noqa: E402
+from isph_jax.api import resolve_case  # noqa: E402
+from isph_jax.setup import coarse_correction  # noqa: E402
 from isph_jax.io import read_trajectory  # noqa: E402
 
 COLUMN_KEYS = ("n_fluid", "steps_total", "dt", "umax_end", "umax_max", "pressure_l2_error",
@@ -86,16 +87,10 @@ RT_KEYS = ("n_fluid", "steps_total", "dt", "volume_error_max", "volume_error_fin
            "interface_outliers", "cg_iters_mean", "cg_iters_max", "wall_s", "ms_per_step")
 
 
-def one_density_gradient():
-    """A context in which cases build with the one-density pressure gradient."""
-    class Ctx:
-        def __enter__(self):
-            self.orig = _setup.flow_chain
-            _setup.flow_chain = lambda *a, **k: self.orig(*a, **{**k, "variable_density": False})
-
-        def __exit__(self, *exc):
-            _setup.flow_chain = self.orig
-    return Ctx()
+def one_density(ctx):
+    """The projection with the one-density pressure gradient ``(1/rho_i) grad p`` instead
+    of the pair density: a chain edit (``Replace("project", one_density)``)."""
+    return ctx.chain["project"].remake(variable_density=False)
 
 
 def _run(scene, **kw):
@@ -116,11 +111,10 @@ def hydrostatic(out_dir, quick):
             for nx in nxs:
                 if form == "one density" and nx == 80:
                     continue
+                case, _ = resolve_case("hydrostatic-column", {"nx": nx, "density_ratio": ratio})
                 if form == "one density":
-                    with one_density_gradient():
-                        m, fail = _run("hydrostatic-column", nx=nx, density_ratio=ratio)
-                else:
-                    m, fail = _run("hydrostatic-column", nx=nx, density_ratio=ratio)
+                    case = case.replace(stages=[Replace("project", one_density)])
+                m, fail = _run(case)
                 row = {"gradient": form, "density_ratio": ratio, "nx": nx,
                        **(fail or {"status": "ok", **{k: m[k] for k in COLUMN_KEYS}})}
                 rows.append(row)
@@ -549,7 +543,7 @@ def cg_sizes(out_dir, quick):
     for nx in ((12, 16) if quick else (40, 80, 160)):
         kw = dict(nx=nx, t_end=0.05 if quick else 0.1)
         setup, _ = build_scene("hydrostatic-column", density_ratio=1000.0, **kw)
-        coarse = _setup.coarse_correction(setup.case, setup.state, domain=setup.domain,
+        coarse = coarse_correction(setup.case, setup.state, domain=setup.domain,
                                           kernel=setup.kernel)
         m, fail = _run("hydrostatic-column", density_ratio=1000.0, **kw)
         row = {"scene": "hydrostatic-column", "density_ratio": 1000.0, **kw,

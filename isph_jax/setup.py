@@ -117,7 +117,9 @@ class StageContext:
     called with: ``make(ctx, **params) -> Stage``.  ``case`` (its traced settings
     included), ``dt``, ``dx``, ``kernel``, ``domain``, ``neighbors`` (the jax-md
     builder), ``boundaries`` (box walls and solids, or None), ``n`` particles,
-    ``n_fluid`` (fluid rows come first)."""
+    ``n_fluid`` (fluid rows come first), ``chain``: the chain as built so far (the
+    scheme's, with the earlier edits), so that an edit can remake one of its stages
+    (``ctx.chain["project"].remake(tol=1e-10)``)."""
 
     case: Case
     dt: float
@@ -128,6 +130,7 @@ class StageContext:
     boundaries: Boundaries | None
     n: int
     n_fluid: int
+    chain: Chain
 
 
 # --- assembly (traceable) -------------------------------------------------------------
@@ -198,10 +201,10 @@ def coarse_correction(case: Case, state: State, *, domain: Domain, kernel: Kerne
 def _chain(case: Case, lay: Layout, *, dt: float, motion, coarse, consts) -> Chain:
     """The scheme's chain for the case, then the case's own edits (``Case.stages``)."""
     step = _scheme(case, lay, dt=dt, motion=motion, coarse=coarse, consts=consts)
-    ctx = StageContext(case=case, dt=dt, dx=case.dx, kernel=lay.kernel, domain=lay.domain,
-                       neighbors=lay.neighbors, boundaries=lay.boundaries, n=len(lay.x),
-                       n_fluid=lay.n_fluid)
     for i, edit in enumerate(case.stages):
+        ctx = StageContext(case=case, dt=dt, dx=case.dx, kernel=lay.kernel, domain=lay.domain,
+                           neighbors=lay.neighbors, boundaries=lay.boundaries, n=len(lay.x),
+                           n_fluid=lay.n_fluid, chain=step)
         try:
             step = edit.apply(step, ctx)
         except (ValueError, TypeError) as err:

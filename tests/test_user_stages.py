@@ -147,3 +147,26 @@ def test_bad_chain_edits_are_refused_before_compilation(case_file):
         ij.build(case.replace(stages=[ij.Replace("shift", lambda ctx: 42)]))
     with pytest.raises(ParameterError, match="Insert.params: must be a mapping"):
         ij.Insert(stage(lambda s: s, name="x"), after="shift", params=[1.0])
+
+
+def test_a_built_in_stage_remade_with_one_option_changed(case_file):
+    """``remake`` rebuilds a stage from its factory's options with some changed; a chain
+    edit reaches the scheme's stages through ``ctx.chain``."""
+    from isph_jax.stages import advance_clock
+
+    case = _load(case_file)
+    state = ij.build(case).state
+    clock = advance_clock(dt=0.1)
+    assert float(clock(state)[0].t) == pytest.approx(0.1)
+    assert float(clock.remake(dt=0.25)(state)[0].t) == pytest.approx(0.25)
+    seen = {}
+
+    def tighter(ctx):
+        seen["names"] = ctx.chain.names
+        return ctx.chain["project"].remake(tol=1e-11)
+
+    setup = ij.build(case.replace(stages=[*case.stages, ij.Replace("project", tighter)]))
+    assert "ramp" in seen["names"]  # the chain as edited so far
+    loose = ij.simulate(ij.build(case), n_steps=4, save_every=4).history["cg_residual"]
+    tight = ij.simulate(setup, n_steps=4, save_every=4).history["cg_residual"]
+    assert np.max(tight[1:]) < 1e-11 < np.min(loose[1:])  # [0]: the start, no solve

@@ -22,7 +22,7 @@ position), and read the displacement from the shift's carry.
 from __future__ import annotations
 
 from .advect import advect_rk4
-from .chain import Chain, Stage, chain, freeze, named_chain, no_carry, stage
+from .chain import Chain, Stage, chain, freeze, named_chain, no_carry, remakeable, stage
 from .clock import advance_clock
 from .interface import assign_materials
 from .neighbors import refresh_neighbors
@@ -31,7 +31,7 @@ from .shifting import correct_phi, shift_xu, sweep_classes, taylor_correct
 from .viscosity import implicit_viscous_predict, viscous_predict
 
 __all__ = [
-    "Stage", "Chain", "chain", "named_chain", "stage", "no_carry", "freeze",
+    "Stage", "Chain", "chain", "named_chain", "stage", "no_carry", "freeze", "remakeable",
     "advect_rk4", "advance_clock", "refresh_neighbors", "shift_xu", "sweep_classes",
     "taylor_correct", "correct_phi", "assign_materials", "begin_step", "pressure_project",
     "update_positions", "viscous_predict", "implicit_viscous_predict",

@@ -23,6 +23,7 @@ differentiable runs, :func:`isph_jax.differentiable.scene_function`'s ``frozen``
 from __future__ import annotations
 
 import dataclasses
+import functools
 import types
 from typing import Any, Callable, Mapping
 
@@ -31,7 +32,8 @@ import jax.numpy as jnp
 
 from ..state import State
 
-__all__ = ["Stage", "Chain", "chain", "named_chain", "stage", "no_carry", "freeze"]
+__all__ = ["Stage", "Chain", "chain", "named_chain", "stage", "no_carry", "freeze",
+           "remakeable"]
 
 
 def no_carry(state: State):
@@ -44,13 +46,15 @@ class Stage:
     """A named link of a time step: ``init``, ``apply`` and optionally ``observe``
     (see the module docstring for their signatures).  ``reads``: the names of the
     links whose carries ``apply`` reads from ``links``; a chain checks, when it is
-    built, that each comes earlier in it."""
+    built, that each comes earlier in it.  ``remake(**changes)``: the stage made again
+    by its factory with some options changed (set by :func:`remakeable`)."""
 
     name: str
     apply: Callable[[State, Any, Mapping[str, Any]], tuple[State, Any]]
     init: Callable[[State], Any] = no_carry
     observe: Callable[[Any], dict] | None = None
     reads: tuple[str, ...] = ()
+    remake: Callable[..., "Stage"] | None = None
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -67,6 +71,20 @@ class Stage:
         to ``init(state)``; returns ``(state, carry)``."""
         carry = self.init(state) if carry is None else carry
         return self.apply(state, carry, types.MappingProxyType(dict(links or {})))
+
+
+def remakeable(factory: Callable[..., Stage]) -> Callable[..., Stage]:
+    """A keyword-only stage factory whose stages remember their options:
+    ``factory(**options).remake(**changes) == factory(**{**options, **changes})``
+    (every built-in stage factory is one; a chain edit uses it to vary one option of a
+    stage the scheme built, e.g. ``ctx.chain["project"].remake(tol=1e-10)``)."""
+
+    @functools.wraps(factory)
+    def make(**options) -> Stage:
+        made = factory(**options)
+        return dataclasses.replace(made, remake=lambda **changes: make(**{**options, **changes}))
+
+    return make
 
 
 def stage(fn: Callable[[State], State], *, name: str | None = None) -> Stage:

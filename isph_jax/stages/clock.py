@@ -7,9 +7,10 @@ rebuilt by the next step's neighbour refresh, so it is never part of the scan ca
 from __future__ import annotations
 
 from ..state import State
-from .chain import Stage
+from .chain import Stage, remakeable
 
 
+@remakeable
 def advance_clock(*, dt: float, name: str = "clock") -> Stage:
     """Advance time by ``dt`` and the step counter by one; clear ``state.pairs``."""
 

@@ -6,9 +6,10 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from ..state import State
-from .chain import Stage
+from .chain import Stage, remakeable
 
 
+@remakeable
 def assign_materials(*, rho: tuple, mu: tuple, name: str = "materials") -> Stage:
     """``rho_i, mu_i = (rho[0], mu[0])`` where ``Phi_i < 0`` (phase 1), else index 1.
     Wall particles keep their phase from their (fixed) Φ as well."""

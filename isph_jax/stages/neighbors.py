@@ -8,12 +8,13 @@ from ..kernels import Kernel
 from ..neighbors import Neighbors
 from ..operators import pair_geometry
 from ..state import State
-from .chain import Stage
+from .chain import Stage, remakeable
 
 
 NEIGHBOR_LIST = "neighbor_list"
 
 
+@remakeable
 def refresh_neighbors(*, neighbors: Neighbors, kernel: Kernel, name: str = "neighbors") -> Stage:
     """Update ``state.nbrs`` for the current positions (rebuilding only past the Verlet
     skin) and cache :class:`~isph_jax.state.Pairs` in ``state.pairs`` for the stages that

@@ -23,7 +23,7 @@ from ..domain import Domain
 from ..kernels import Kernel
 from ..operators import correction_matrix, fluid_pairs, gradient
 from ..state import State
-from .chain import Stage
+from .chain import Stage, remakeable
 
 __all__ = ["phase_volume", "volume_offset", "conserve_volume", "interface_points",
            "redistance"]
@@ -83,6 +83,7 @@ def _volume_offset_jvp(primals, tangents):
     return c, dc
 
 
+@remakeable
 def conserve_volume(*, band: float, name: str = "conserve_volume") -> Stage:
     """After the Φ correction: ``Phi_i += c b_i`` (fluid particles), ``b_i`` the cosine
     taper over ``|Phi_i| < band`` (the kernel support), with ``c``
@@ -129,6 +130,7 @@ def interface_points(s: State, xij, gw, *, reach: float):
     return off, g / jnp.sqrt(jnp.maximum(g2, 1e-24))[:, None], valid
 
 
+@remakeable
 def redistance(*, every: int, kernel: Kernel, domain: Domain, dx: float,
                name: str = "redistance") -> Stage:
     """Every ``every`` steps (the carry counts them), restore Φ to a signed distance on

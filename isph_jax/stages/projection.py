@@ -24,7 +24,7 @@ from ..linalg import CGInfo, solve_spd
 from ..operators import divergence, interpolate, laplacian_coefficients
 from ..preconditioners import CoarseCorrection, jacobi, two_level
 from ..state import State
-from .chain import Stage
+from .chain import Stage, remakeable
 from .viscosity import body_acceleration
 
 GRADIENT_FORMS = ("difference", "symmetric")
@@ -37,6 +37,7 @@ def is_zero(value) -> bool:
     return isinstance(value, (int, float)) and value == 0
 
 
+@remakeable
 def begin_step(*, dt: float, domain: Domain, name: str = "begin_step") -> Stage:
     """Keep ``x^n, v^n`` (the carry, read by :func:`update_positions`) and move fluid to
     ``x* = x^n + dt v^n`` (3.1)."""
@@ -89,6 +90,7 @@ def pressure_operator(s: State, *, h: float) -> PressureOperator:
                             rank_one=rank_one)
 
 
+@remakeable
 def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 500,
                      density_relaxation: float = 0.0, w0: float | None = None,
                      n0: float = 1.0, gradient_form: str = "difference",
@@ -167,6 +169,7 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
     return Stage(name=name, apply=apply, init=init, observe=observe)
 
 
+@remakeable
 def update_positions(*, dt: float, domain: Domain, start: str = "begin_step",
                      name: str = "update_positions") -> Stage:
     """``x^{n+1} = x^n + dt/2 (v^{n+1} + v^n)`` (3.5) for fluid particles, with ``x^n,

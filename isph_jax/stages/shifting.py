@@ -12,7 +12,7 @@ from ..domain import Domain
 from ..operators import correction_matrix, fluid_pairs, gradient
 from ..state import State
 from ..surrogate import clip_with_soft_derivative, max_with_soft_derivative
-from .chain import Stage
+from .chain import Stage, remakeable
 
 
 def _xu_sum(xij, r, mask):
@@ -144,6 +144,7 @@ def near_interface(dxs, state: State, *, band: float | None, form: str, normal=N
     raise ValueError(f"near_interface: one of 'free', 'tangential', 'frozen', got {form!r}")
 
 
+@remakeable
 def shift_particles(*, displacement: Callable, domain: Domain,
                     constrain: Callable | None = None, band: float | None = None,
                     form: str = "tangential", name: str = "shift") -> Stage:
@@ -164,6 +165,7 @@ def shift_particles(*, displacement: Callable, domain: Domain,
     return Stage(name=name, apply=apply, init=init)
 
 
+@remakeable
 def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None = None,
              classes: np.ndarray | None = None, band: float | None = None,
              form: str = "tangential", soft_v_max: float = 0.0, name: str = "shift") -> Stage:
@@ -276,6 +278,7 @@ def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float 
     return Stage(name=name or f"correct_{field}", apply=apply)
 
 
+@remakeable
 def correct_phi(*, limit_radius: float | None, renormalise: bool = True, order: int = 1,
                 soft_limiter: float = 0.0, shift: str = "shift") -> Stage:
     """The paper's interface correction (5.3): ``Phi_i' = Phi_i + dx_i . grad(Phi)_i``

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 
 from ..operators import correction_matrix, divergence, gradient
 from ..state import State
-from .chain import Stage
+from .chain import Stage, remakeable
 
 
 def smoothed_delta(phi, eps):
@@ -39,6 +39,7 @@ def interface_curvature(s: State):
     return g, n, kappa
 
 
+@remakeable
 def surface_tension(*, sigma, dt: float, width: float, rho_mean,
                     name: str = "surface_tension") -> Stage:
     """``v* += dt a`` on fluid particles with the density-scaled CSF acceleration

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 from ..linalg import solve_spd
 from ..operators import ETA2, viscous_morris, viscous_transpose
 from ..state import State
-from .chain import Stage
+from .chain import Stage, remakeable
 
 
 def body_acceleration(gravity, s: State, dtype):
@@ -34,6 +34,7 @@ def _transpose(s: State):
     return viscous_transpose(s.v, s.pairs, volume=s.volume, rho=s.rho, mu=s.mu, fluid=s.fluid)
 
 
+@remakeable
 def viscous_predict(*, dt: float, h: float, gravity=None, harmonic: bool = False,
                     full_stress: bool = False, name: str = "viscous") -> Stage:
     """Explicit ``v* = v^n + dt (visc(v^n) + g)`` (3.2), Morris term on the pairs of
@@ -55,6 +56,7 @@ def viscous_predict(*, dt: float, h: float, gravity=None, harmonic: bool = False
     return Stage(name=name, apply=apply)
 
 
+@remakeable
 def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: bool = False,
                              theta: float = 1.0, tol: float = 1e-8, maxiter: int = 1000,
                              full_stress: bool = False, name: str = "viscous") -> Stage:

@@ -6,9 +6,10 @@ import jax.numpy as jnp
 
 from ..state import State
 from ..walls import BoxWalls, WallMotion
-from .chain import Stage
+from .chain import Stage, remakeable
 
 
+@remakeable
 def confine(*, walls: BoxWalls, margin: float = 0.25, name: str = "confine") -> Stage:
     """A fluid particle that ended a step closer than ``margin * dx`` to a walled face
     (or beyond it) is put back at that distance and loses its outward normal velocity.
@@ -32,6 +33,7 @@ def confine(*, walls: BoxWalls, margin: float = 0.25, name: str = "confine") -> 
     return Stage(name=name, apply=apply)
 
 
+@remakeable
 def wall_velocity(*, motion: WallMotion, dt: float, name: str = "wall_velocity") -> Stage:
     """Wall particles take ``v_w = 2 v_prescribed - v~_w`` with ``v~_w`` the Shepard
     average of the fluid velocities around them (Adami, Hu & Adams 2012), so the
