@@ -20,6 +20,7 @@ shape) raises :class:`~isph_jax.params.ParameterError` here, before any compilat
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 from typing import Callable
 
@@ -50,6 +51,8 @@ from .timestep import time_step
 from .walls import Boundaries, BoxWalls, WallMotion
 
 __all__ = ["Setup", "StageContext", "build", "ensure_dtype", "coarse_correction"]
+
+log = logging.getLogger("isph_jax")
 
 
 def ensure_dtype(dtype: str):
@@ -248,6 +251,10 @@ def _u_ref(case: Case, state: State, motion) -> float:
         # free fall over the box: the speed a body force can give in the box's height
         g = float(np.linalg.norm(np.asarray(case.body_force)))
         u = math.sqrt(g * max(h - l for l, h in zip(case.box.lo, case.box.hi)))
+        if u > 0:
+            log.warning("%s starts at rest: the time step's velocity scale u_ref = %.3g is "
+                        "the body force's free fall over the box, sqrt(g H); set Case.u_ref "
+                        "to the flow's expected speed (or numerics.dt)", case.name, u)
     if not u > 0:
         raise ParameterError("Case.u_ref: the time-step rule needs a velocity scale and the "
                              "case starts at rest with no moving wall or constant body "

@@ -215,3 +215,21 @@ def test_contradictions_and_memory_are_refused_before_allocating(monkeypatch):
                                      capacity=1.5, itemsize=8)
     # benchmarks/scaling.py measured 965 MB of XLA buffers for this case (20-step chunk)
     assert 0.965e9 < need < 3 * 0.965e9 and 50 < slots < 70
+
+
+def test_a_flow_at_rest_warns_that_its_velocity_scale_is_the_free_fall(caplog):
+    """A body-force channel starts at rest: u_ref becomes sqrt(g H), said in a warning."""
+    import logging
+
+    case = ij.Case(box=ij.Box(lo=(0.0, 0.0), hi=(1.0, 1.0), periodic=(True, False)),
+                   dx=1 / 12, phases=[ij.Phase(mu=0.1)], body_force=(4.0, 0.0), t_end=0.1,
+                   name="channel")
+    with caplog.at_level(logging.WARNING, logger="isph_jax"):
+        setup = ij.build(case)
+    assert setup.u_ref == pytest.approx(2.0)  # sqrt(4 x 1)
+    assert any("channel starts at rest" in r.message and "u_ref = 2" in r.message
+               for r in caplog.records)
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="isph_jax"):
+        ij.build(case.replace(u_ref=0.5))
+    assert not caplog.records
