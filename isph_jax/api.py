@@ -9,6 +9,7 @@ import dataclasses
 import json
 import logging
 import os
+import sys
 
 import numpy as np
 
@@ -165,6 +166,12 @@ class _Resume:
     run_id: str
 
 
+def interactive() -> bool:
+    """True in a Jupyter kernel or an interactive Python session (where a progress bar
+    is wanted by default), False in scripts, tests and the command line's subprocesses."""
+    return hasattr(sys, "ps1") or bool(sys.flags.interactive) or "ipykernel" in sys.modules
+
+
 def _run(setup: Setup, config: dict, *, out, progress, figures, checkpoint_every,
          start: _Resume | None = None):
     """The one run loop of ``run_scene`` and ``resume`` (``out`` prepared and locked by
@@ -174,6 +181,7 @@ def _run(setup: Setup, config: dict, *, out, progress, figures, checkpoint_every
     frames = {} if start is None else dict(start.frames)
     writer = None
     prior = {} if start is None else start.progress
+    progress = interactive() if progress is None else bool(progress)
     flat = _flat_attrs(config)
     run_id = run_identity(flat, setup.state.n) if start is None else start.run_id
     if out is not None:
@@ -277,7 +285,7 @@ def _try(action):
         pass
 
 
-def run_scene(target, *, out=None, progress: bool = False, figures: bool = True,
+def run_scene(target, *, out=None, progress: bool | None = None, figures: bool = True,
               checkpoint_every: int | None = None, overwrite: bool = False,
               force: bool = False, **params):
     """Run a scene (by name, with its parameters as keywords), a Case (with setting
@@ -288,7 +296,8 @@ def run_scene(target, *, out=None, progress: bool = False, figures: bool = True,
     ``isph-jax run --config out/config.toml`` runs it again) and the figures; a folder
     that holds another run is refused unless ``overwrite`` (which removes that run's
     files), and ``out`` is locked while the run writes (:mod:`isph_jax.runfolder`).
-    ``progress``: a tqdm bar; ``figures``: draw them.  ``checkpoint_every = k`` (a
+    ``progress``: a tqdm bar (default: in Jupyter and the interactive interpreter only,
+    :func:`interactive`); ``figures``: draw them.  ``checkpoint_every = k`` (a
     multiple of the frame interval) writes ``out/checkpoint.h5`` every k steps, from
     which :func:`resume` continues.  With ``out``, SIGINT / SIGTERM stop the run after
     the chunk under way with a checkpoint (:class:`~isph_jax.errors.RunInterrupted`).
@@ -329,7 +338,7 @@ def _read_metrics(out) -> dict | None:
         return None
 
 
-def resume(out, *, progress: bool = False, figures: bool = True,
+def resume(out, *, progress: bool | None = None, figures: bool = True,
            checkpoint_every: int | None = None, trust: bool = False):
     """Continue the run in folder ``out`` from its ``checkpoint.h5`` to the end,
     appending to its trajectory (frames written after the checkpoint are written

@@ -147,3 +147,15 @@ def test_a_run_of_a_python_case_object_says_how_to_replay_it(tmp_path, capsys):
     a = json.loads((tmp_path / "a" / "metrics.json").read_text())
     c = json.loads((tmp_path / "c" / "metrics.json").read_text())
     assert a["n_phase1"] == c["n_phase1"] and a["steps_total"] == c["steps_total"]
+
+
+def test_progress_bars_default_on_only_where_someone_watches(monkeypatch):
+    """run_scene / resume draw a progress bar by default in Jupyter and the interactive
+    interpreter, not in scripts or tests."""
+    import sys
+
+    from isph_jax.api import interactive
+
+    assert not interactive()  # pytest: a script
+    monkeypatch.setattr(sys, "ps1", ">>> ", raising=False)
+    assert interactive()
