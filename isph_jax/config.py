@@ -128,6 +128,7 @@ TWO_PHASE_FLAGS = [
     dataclasses.replace(_PHI, path="solver.interface"),
     *_prefixed(_PHI_MORE, "solver."),
     Flag("viscosity_mean", "solver.viscosity_mean", "mu_ij across the interface"),
+    Flag("viscous_stress", "solver.viscous_stress"),
     Flag("csf_width", "solver.csf_width"),
 ]
 TRANSPORT_FLAGS = [*_SHIFT, _PHI, *_PHI_MORE, Flag("renormalise", "interface.renormalise"),

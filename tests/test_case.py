@@ -233,3 +233,12 @@ def test_a_flow_at_rest_warns_that_its_velocity_scale_is_the_free_fall(caplog):
     with caplog.at_level(logging.WARNING, logger="isph_jax"):
         ij.build(case.replace(u_ref=0.5))
     assert not caplog.records
+
+
+def test_two_phase_scenes_take_viscous_stress_as_a_flag():
+    from isph_jax.targets import resolve_case
+
+    case, config = resolve_case("two-phase-cavity", {"viscous_stress": "full", "nx": 12})
+    assert case.solver.viscous_stress == "full" and config["viscous_stress"] == "full"
+    with pytest.raises(ParameterError, match="viscous_stress: must be one of morris|full"):
+        resolve_case("rising-bubble", {"viscous_stress": "bogus"})
