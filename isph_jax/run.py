@@ -19,6 +19,7 @@ scalars``) and the stages' (``Chain.observe``: CG iterations, neighbour rebuilds
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import signal
 import threading
 import time
@@ -28,7 +29,10 @@ from typing import Callable
 import jax
 import jax.numpy as jnp
 import numpy as np
-from tqdm.auto import tqdm
+if importlib.util.find_spec("ipywidgets") is not None:  # a notebook's widget bar
+    from tqdm.auto import tqdm
+else:  # text bars (tqdm.auto would warn in Jupyter without ipywidgets)
+    from tqdm.std import tqdm
 
 from . import compilation
 from .neighbors import Clumped, Neighbors

@@ -26,3 +26,15 @@ def test_notebook_executes(path, monkeypatch, tmp_path):
     assert not [o for o in outputs if o.output_type == "error"]
     assert any(o.output_type == "display_data" and "image/png" in o.get("data", {})
                for o in outputs), "no figure was drawn"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=os.path.basename)
+def test_committed_notebooks_carry_their_outputs(path):
+    """The notebooks are committed executed (at ISPH_JAX_QUICK=1 sizes), so a reader on
+    a repository page sees the figures; no cell ended in an error."""
+    nb = nbformat.read(path, as_version=4)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    outputs = [o for c in code for o in c.get("outputs", [])]
+    assert all(c.get("execution_count") for c in code), "a code cell was not executed"
+    assert not [o for o in outputs if o.output_type == "error"]
+    assert any("image/png" in o.get("data", {}) for o in outputs)
