@@ -77,23 +77,10 @@ OWN = [
 def case(*, nx=50, re=100.0, t_end=1.0, perturb=1e-6, seed=0,
          solver=ISPH(velocity_correction=True),
          numerics=Numerics(neighbor_capacity=1.5, courant=0.125), save_every=50) -> Case:
-    """The vortex at ``U = 1``.
-
-    Its defaults differ from the library's in four ways, each measured (README,
-    "The tgv defaults"):
-
-    - the start is the lattice displaced by ``perturb`` = 1e-6 dx (seeded): from the
-      exact lattice the simultaneous Xu shift keeps the lattice's symmetry to round-off
-      and the vortex breaks up late (L1 2.6 % at nx = 50, t = 1);
-    - ``velocity_correction``: v and p are Taylor-corrected after each shift (4.3); it
-      narrows the range of stable steps (README, "The tgv defaults");
-    - ``courant`` = 0.125: the advective bound is 0.125 h / U, half the library's (the
-      viscous bound 0.125 h^2 / nu is unchanged, and sets the step from nx = 100 at
-      Re = 100); with both, L1 is about 1 % at nx = 50 against 2.1 % at 0.25 h / U;
-    - the neighbour list has 1.5x head room, not 1.25x: with 1.25 it overflowed within
-      the first 50 steps at nx = 50 (46 neighbours within cutoff + skin against 45
-      slots) and the chunk re-ran on a grown list.
-
+    """The vortex at ``U = 1`` (Re = ``re``), against the exact decay.  Its defaults
+    differ from the library's: a lattice displaced by ``perturb`` = 1e-6 dx, the (4.3)
+    corrections (``velocity_correction``), ``courant`` = 0.125 and 1.5x neighbour head
+    room; each is measured in ``benchmarks/RESULTS.md``, "The tgv defaults".
     ``tgv(perturb=0.0, velocity_correction=False, courant=0.25)`` is the plain ISPH of
     the paper's §3-4 from the exact lattice."""
     nu = 1.0 / re

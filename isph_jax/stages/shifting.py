@@ -184,13 +184,8 @@ def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None 
     ``classes`` (N,) int (:func:`sweep_classes`), or None: all particles move at once
     (a Jacobi sweep).  With classes ``0 … k-1`` the shift sweeps them in turn, each
     class's displacement evaluated on the positions the classes before it left (a
-    ``k``-colour Gauss–Seidel sweep over the same neighbour pairs, ``V_max`` of the
-    step).  Why: a simultaneous shift keeps any symmetry of the configuration, and on a
-    lattice start the Taylor–Green vortex at nx = 50 then breaks up late and hard
-    (L1 9.6 % at t = 0.2); PySPH's shift, which updates positions in place particle by
-    particle, does not (2.1 %), and neither does a sweep in 4 random classes (README,
-    ``benchmarks/solver_study.py --only shift-sweep``).  Cost: the pair displacements of
-    every class after the first are recomputed from the moved positions.
+    ``k``-colour Gauss–Seidel sweep over the same pairs, ``V_max`` of the step), which
+    breaks a lattice's symmetry (``benchmarks/RESULTS.md``, the shift sweep).
     """
     if classes is None:
         return shift_particles(displacement=lambda s: xu_displacement(s, c=c, dt=dt,

@@ -45,26 +45,15 @@ def surface_tension(*, sigma, dt: float, width: float, rho_mean,
     """``v* += dt a`` on fluid particles with the density-scaled CSF acceleration
     ``a_i = -sigma kappa_i delta_eps(Phi_i) grad Phi_i / rho_mean``.
 
-    ``delta_eps(Phi) |grad Phi|`` is the surface delta of the level set ``Phi = 0``: it
-    integrates across the interface to 1 whatever ``|grad Phi|`` is, so the force per
-    volume ``-sigma kappa delta_eps(Phi) grad Phi`` (the issue's ``-sigma kappa
-    delta_eps(Phi) n`` where Φ is a distance) integrates to the Laplace jump ``p_1 - p_2
-    = sigma kappa`` (phase 1 inside a convex interface has the higher pressure) and
-    exerts no net force on a closed interface (``oint kappa n ds = 0``) even after the
-    flow has stretched Φ.  With the unit normal in its place the force across the
-    interface is ``1 / |grad Phi|`` times the right one: too weak where the flow
-    compresses Φ (``|grad Phi| > 1``), too strong where it stretches it.  On the rising
-    bubble (nx = 40, plain Taylor correction) that gave a net upward force of 17 % of the
-    buoyancy at t = 0.5 and 24 % at t = 1 (``grad Phi``: 0.03 % and -5.9 %;
-    ``benchmarks/two_phase_flows.py --only capillary``, benchmarks/RESULTS.md).
-    Dividing by the mean density ``(rho_1 + rho_2) / 2`` instead of ``rho_i`` (Brackbill's density scaling) gives it
-    the same pair density as the projection's pressure gradient across the jump
-    (:func:`~isph_jax.stages.projection.pressure_project`), so a static interface is
-    balanced by the pressure jump alone; with ``rho_i`` the rising bubble's light
-    particles clumped (neighbour overflow at step 102, nx = 40).  ``width``: ``eps`` of
-    the smoothed delta (:func:`smoothed_delta`; ``ISPH.csf_width`` = 3 dx by default: at
-    1.5 dx a drop at rest, nx = 20, reached spurious speeds of 0.13 in ten steps against
-    0.02 at 3 dx).  Runs after the viscous predictor, on the pairs of ``x*``."""
+    ``delta_eps(Phi) |grad Phi|`` is the surface delta of the level set ``Phi = 0``
+    (it integrates to 1 across the interface whatever ``|grad Phi|`` is), so the force
+    integrates to the Laplace jump ``p_1 - p_2 = sigma kappa`` and exerts no net force
+    on a closed interface even where the flow has stretched Φ.  The mean density
+    (Brackbill's scaling) matches the projection's pair density across the jump, so a
+    static interface is balanced by the pressure jump alone.  ``width``: ``eps`` of the
+    smoothed delta (:func:`smoothed_delta`; ``ISPH.csf_width`` = 3 dx by default).
+    Runs after the viscous predictor, on the pairs of ``x*``.  Why these choices, with
+    measurements: ``benchmarks/RESULTS.md``, "Surface tension's choices"."""
 
     def apply(s: State, carry, links):
         g, _, kappa = interface_curvature(s)
