@@ -11,6 +11,7 @@
     isph-jax animate DIR [--field phase] [--out movie.gif]   a GIF or MP4 of a run
     isph-jax scenes                                          scenes and parameters
     isph-jax run SCENE --help                                one scene's parameters
+    isph-jax measures [SCENE]                                what metrics.json holds
 
 ``--set`` overrides the file (each name once).  A scene takes its flat parameters
 (``nx=50``, ``shift_c=0.02``); a case its setting paths (``solver.shifting.c=0.02``,
@@ -45,6 +46,16 @@ def _scene_lines(s) -> list[str]:
     for p in s.params:
         lines.append(f"  {p.name:<19} default {str(p.default):<9} {p.allowed():<28} {p.doc}")
     return lines
+
+
+def _measures_text(scene=None) -> str:
+    """The summary measures of metrics.json: every run's, then a scene's own."""
+    from .measures import SHARED
+
+    lines = ["every run:"] + [f"  {k:<26} {v}" for k, v in SHARED.items()]
+    if scene is not None:
+        lines += [f"{scene.name}:"] + [f"  {k:<26} {v}" for k, v in scene.measures.items()]
+    return "\n".join(lines)
 
 
 def _scenes_text() -> str:
@@ -124,6 +135,8 @@ def _parser():
     an.add_argument("--out", default=None, help="file (.gif or .mp4; default DIR/FIELD.gif)")
     an.add_argument("--fps", type=int, default=10)
     sub.add_parser("scenes", help="list scenes with their parameters")
+    ms = sub.add_parser("measures", help="what each summary measure of metrics.json means")
+    ms.add_argument("scene", nargs="?", help="a scene: its own measures too")
     return ap, r
 
 
@@ -173,6 +186,17 @@ def _main(argv=None) -> int:
         return 0
     from .params import ParameterError
 
+    if args.cmd == "measures":
+        from .scenes import get_scene
+
+        try:
+            scene = None if args.scene is None else get_scene(args.scene)
+        except ParameterError as err:
+            print(f"isph-jax: error: {err}", file=sys.stderr)
+            return 2
+        print(_measures_text(scene))
+        sys.stdout.flush()
+        return 0
     if args.cmd == "run" and args.help:
         if args.target is None:
             run_parser.print_help()
@@ -181,6 +205,7 @@ def _main(argv=None) -> int:
 
         if args.target in SCENES:
             print("\n".join(_scene_lines(SCENES[args.target])))
+            print(f"(its summary measures: isph-jax measures {args.target})")
             return 0
         run_parser.print_help()
         return 0

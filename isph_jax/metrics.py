@@ -21,6 +21,7 @@ __all__ = ["summarize", "headline", "phase_volume", "kinetic_energy", "accumulat
 BLOWUP_FACTOR = 10.0  # a fluid speed this many times the case's u_ref ends the run
 
 
+
 def phase_volume(state: State) -> jnp.ndarray:
     """Volume (area in 2D) of phase 1 of a state (the paper's §5 ``V``:
     :func:`isph_jax.stages.phi_correction.phase_volume`)."""

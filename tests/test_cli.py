@@ -159,3 +159,25 @@ def test_progress_bars_default_on_only_where_someone_watches(monkeypatch):
     assert not interactive()  # pytest: a script
     monkeypatch.setattr(sys, "ps1", ">>> ", raising=False)
     assert interactive()
+
+
+def test_every_summary_measure_is_documented(capsys):
+    """metrics.json's keys are explained (isph-jax measures SCENE): the shared ones and
+    each scene's own; every scene's headline names documented measures."""
+    import isph_jax as ij
+    from isph_jax.measures import SHARED
+    from isph_jax.scenes import SCENES
+
+    for name, kw in (("tg-transport", dict(nx=16, steps=4, dt=0.01)),
+                     ("tgv", dict(nx=12, t_end=0.05)),
+                     ("hydrostatic-column", dict(nx=12, t_end=0.05))):
+        _, m = ij.run_scene(name, figures=False, **kw)
+        undocumented = set(m) - set(SHARED) - set(SCENES[name].measures)
+        assert not undocumented, (name, undocumented)
+    for name, scene in SCENES.items():
+        case = scene.make_case(scene.resolve({}))
+        assert set(case.headline) <= set(SHARED) | set(scene.measures), name
+    assert cli.main(["measures", "zalesak"]) == 0
+    text = capsys.readouterr().out
+    assert "position_error_max_dx" in text and "error_area" in text and "cg_iters_mean" in text
+    assert cli.main(["measures", "nope"]) == 2

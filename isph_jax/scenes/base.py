@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from typing import Callable, Sequence
+from typing import Callable, Mapping, Sequence
 
 from ..config import inactive_flags, scene_options, scene_params
 from ..params import Param, resolve
@@ -19,13 +19,15 @@ __all__ = ["Scene"]
 class Scene:
     """A named scene.  ``case(**kwargs) -> Case``: keyword-only, its parameters' and its
     options' defaults in its signature; ``own``: the parameters it takes itself;
-    ``flags``: the option settings it exposes by flat name."""
+    ``flags``: the option settings it exposes by flat name; ``measures``: what each of
+    its own summary measures means (the shared ones: :data:`isph_jax.measures.SHARED`)."""
 
     name: str
     doc: str
     case: Callable
     own: Sequence[Param]
     flags: Sequence = ()
+    measures: Mapping[str, str] = dataclasses.field(default_factory=dict)
 
     @property
     def params(self) -> list[Param]:

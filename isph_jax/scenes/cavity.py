@@ -131,4 +131,14 @@ def case(*, nx=50, re=100.0, t_end=30.0, steady_tol=1e-3,
 
 
 SCENE = Scene(name="cavity", doc="lid-driven cavity against Ghia et al. 1982 (walls, moving lid)",
-              case=case, own=OWN, flags=FLOW_FLAGS)
+              case=case, own=OWN, flags=FLOW_FLAGS,
+              measures={
+                  "re": "the lid's Reynolds number",
+                  "steady_ke_change": "relative change of the kinetic energy over the last time "
+                                      "unit (near 0: steady)",
+                  "fluid_outside_box": "fluid particles outside the box (0)",
+                  "ghia_u_rms": "RMS difference of u on the vertical centreline from Ghia, Ghia "
+                                "& Shin (1982), in lid speeds",
+                  "ghia_v_rms": "the same for v on the horizontal centreline",
+                  "ghia_u_max": "largest difference of u from Ghia's points",
+                  "ghia_v_max": "largest difference of v from Ghia's points"})

@@ -74,4 +74,12 @@ def case(*, nx=40, density_ratio=1.0, sigma=1.0, nu=0.1, t_end=1.0,
 
 SCENE = Scene(name="static-droplet",
               doc="a drop at rest held by surface tension: the Laplace jump",
-              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS)
+              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS,
+              measures={
+                  "laplace_jump": "mean pressure more than 3 dx inside the drop minus that "
+                                  "more than 3 dx outside, at the end",
+                  "laplace_jump_exact": "sigma / R",
+                  "laplace_jump_error": "laplace_jump over laplace_jump_exact, minus 1",
+                  "umax_end": "largest spurious speed at the end (exact: 0)",
+                  "umax_max": "largest spurious speed over the run",
+                  "capillary_velocity": "sqrt(sigma / (rho R)), the scale of the spurious speeds"})

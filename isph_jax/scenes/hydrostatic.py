@@ -71,10 +71,19 @@ def case(*, nx=40, density_ratio=10.0, nu=0.01, t_end=1.0,
                         Phase(rho=rho_h, mu=nu * rho_h,
                               region=sdf.half_plane((0.0, 0.5), (0.0, 1.0)))],
                 body_force=(0.0, -1.0), solver=solver, numerics=numerics, t_end=t_end,
+                u_ref=1.0,  # at rest: the free fall over the box, sqrt(g H) = 1
                 save_every=save_every, frames=4, observe=observe, summarize=summarize,
                 headline=("pressure_l2_error", "umax_max"))
 
 
 SCENE = Scene(name="hydrostatic-column",
               doc="two fluids at rest under gravity, heavy below: the density jump's test",
-              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS)
+              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS,
+              measures={
+                  "density_ratio": "heavy over light density",
+                  "umax_end": "largest fluid speed at the end (exact: 0)",
+                  "umax_max": "largest fluid speed over the run",
+                  "pressure_l2_error": "RMS of p - p_hydrostatic over half the bottom pressure",
+                  "changed_phase": "fluid particles whose phase changed",
+                  "interface_offset_dx": "height of Φ's zero level minus 0.5 at the end, in dx",
+                  "interface_offset_max_dx": "its largest magnitude over the run, in dx"})

@@ -108,4 +108,15 @@ def case(*, nx=40, viscosity_ratio=200.0, re=10.0, t_end=20.0,
 
 
 SCENE = Scene(name="layered-couette", doc="two-layer Couette flow with an exact steady profile",
-              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS)
+              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS,
+              measures={
+                  "profile_l2_error": "RMS of u - u_exact (the piecewise-linear profile), in lid "
+                                      "speeds",
+                  "profile_max_error": "largest |u - u_exact|",
+                  "viscosity_ratio": "upper over lower viscosity",
+                  "changed_phase": "fluid particles whose phase changed during the run",
+                  "misplaced": "fluid particles on the wrong side of y = 0.5 at the end",
+                  "interface_offset": "mean height of Φ's zero level minus 0.5 at the end",
+                  "interface_offset_dx": "the same in dx",
+                  "interface_offset_max_dx": "its largest magnitude over the run, in dx",
+                  "mean_height_drift": "mean vertical displacement of the fluid particles"})

@@ -153,4 +153,17 @@ def case(*, nx=50, amplitude=0.15, density_ratio=1.8, re=420.0, t_end=5.0, solve
 
 SCENE = Scene(name="rayleigh-taylor",
               doc="Rayleigh-Taylor instability, density 1.8 over 1 (PySPH's example)",
-              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS)
+              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS,
+              measures={
+                  "atwood": "(rho_heavy - rho_light) / (rho_heavy + rho_light)",
+                  "nu": "kinematic viscosity",
+                  "interface_outliers": "fraction of fluid particles whose phase differs from the "
+                                        "majority of their fluid neighbours (0: sharp)",
+                  "heavy_front_tK": "lowest height of the heavy fluid at t = K (K = 1, 2, ...)",
+                  "light_front_tK": "highest height of the light fluid at t = K",
+                  "growth_rate": "fitted exponential growth rate of the interface amplitude "
+                                 "(amplitude < 0.05: the linear test)",
+                  "growth_rate_linear_theory": "the viscous linear theory's rate",
+                  "growth_rate_error": "growth_rate over the theory's, minus 1",
+                  "growth_fit_b0": "the fit's initial amplitude",
+                  "growth_fit_until_t": "the end of the fitted (linear) range"})

@@ -17,7 +17,7 @@ from ..case import Box, Case, Phase
 from ..options import Numerics, Prescribed
 from ..params import Param
 
-__all__ = ["reversal_case", "reversal_params", "reversal_summary", "error_area"]
+__all__ = ["reversal_case", "reversal_params", "reversal_summary", "error_area", "MEASURES"]
 
 
 def reversal_params(*, steps: int, dt: float, nx: int = 100) -> list[Param]:
@@ -27,6 +27,15 @@ def reversal_params(*, steps: int, dt: float, nx: int = 100) -> list[Param]:
         Param("steps", int, steps, "steps before the reversal (as many after)", 1, 10**6),
         Param("dt", float, dt, "time step", 0.0, 1.0, low_open=True),
     ]
+
+
+MEASURES = {
+    "exact_count_change": "particles inside the exact region at the end minus the phase-1 "
+                          "particles at the start (the shift moves particles across it)",
+    "position_error_max_dx": "largest distance of a particle from its start, in dx (the "
+                             "exact answer after the reversal is the start)",
+    "t_reverse": "the time the field reverses",
+}
 
 
 def reversal_summary(res, setup, region) -> dict:

@@ -93,4 +93,15 @@ def case(*, nx=40, t_end=3.0,
 
 
 SCENE = Scene(name="rising-bubble", doc="Hysing et al. (2009) rising bubble, test case 1",
-              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS)
+              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS,
+              measures={
+                  "rise_velocity_max": "largest mean vertical velocity of the bubble",
+                  "rise_velocity_max_t": "its time",
+                  "circularity_min": "smallest circularity (perimeter of the equal-area circle "
+                                     "over the bubble's)",
+                  "circularity_min_t": "its time",
+                  "centroid_y_end": "the bubble's centroid height at the end",
+                  "centroid_y_t3": "its centroid height at t = 3 (runs reaching it)",
+                  "rise_velocity_max_error": "against Hysing et al. (2009), relative",
+                  "circularity_min_error": "against Hysing et al. (2009), relative",
+                  "centroid_y_t3_error": "against Hysing et al. (2009), relative"})

@@ -11,7 +11,7 @@ from ..config import TRANSPORT_FLAGS
 from ..options import Numerics, TaylorPhi, Xu
 from ..params import Param
 from .base import Scene
-from .reversal import reversal_case, reversal_params
+from .reversal import MEASURES, reversal_case, reversal_params
 
 
 def single_vortex_field(x, t):
@@ -38,4 +38,5 @@ def case(*, nx=100, steps=1000, dt=0.001, radius=0.15, shifting=Xu(), interface=
 
 
 SCENE = Scene(name="single-vortex", doc="single vortex with reversal (paper Fig. 5-6), walls",
-              case=case, own=OWN, flags=TRANSPORT_FLAGS)
+              case=case, own=OWN, flags=TRANSPORT_FLAGS,
+              measures=MEASURES)

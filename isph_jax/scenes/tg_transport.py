@@ -12,7 +12,7 @@ from ..config import TRANSPORT_FLAGS
 from ..options import Numerics, TaylorPhi, Xu
 from ..params import Param
 from .base import Scene
-from .reversal import reversal_case, reversal_params
+from .reversal import MEASURES, reversal_case, reversal_params
 
 
 def taylor_green_field(x, t):
@@ -37,4 +37,5 @@ def case(*, nx=100, steps=400, dt=0.00125, radius=0.4, shifting=Xu(), interface=
 
 SCENE = Scene(name="tg-transport",
               doc="Taylor-Green transport with reversal (paper Fig. 2-4, 7), periodic",
-              case=case, own=OWN, flags=TRANSPORT_FLAGS)
+              case=case, own=OWN, flags=TRANSPORT_FLAGS,
+              measures=MEASURES)

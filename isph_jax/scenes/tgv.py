@@ -108,4 +108,10 @@ def case(*, nx=50, re=100.0, t_end=1.0, perturb=1e-6, seed=0,
 
 
 SCENE = Scene(name="tgv", doc="decaying Taylor-Green vortex, periodic (ISPH validation)",
-              case=case, own=OWN, flags=FLOW_FLAGS)
+              case=case, own=OWN, flags=FLOW_FLAGS,
+              measures={
+                  "re": "the Reynolds number U L / nu",
+                  "ke_rel_error": "kinetic energy at the end against the exact decay, relative",
+                  "umax_rel_error": "largest speed at the end against the exact decay, relative",
+                  "umax_rms_error": "RMS over time of the largest speed's relative error",
+                  "vel_l1_error": "mean | |v| - |v_exact| | over mean |v_exact| at the end"})

@@ -91,4 +91,8 @@ def case(*, nx=50, re=200.0, viscosity_ratio=200.0, density_ratio=1.0, t_end=8.0
 
 SCENE = Scene(name="two-phase-cavity",
               doc="the paper's two-phase lid-driven cavity (Fig. 8), viscosity ratio 200",
-              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS)
+              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS,
+              measures={
+                  "re_lower": "the lower fluid's Reynolds number", "re_upper": "the upper's",
+                  "interface_outliers": "fraction of fluid particles whose phase differs from the "
+                                        "majority of their fluid neighbours (0: sharp)"})

@@ -24,7 +24,7 @@ from ..config import TRANSPORT_FLAGS
 from ..options import Numerics, TaylorPhi, Xu
 from ..params import Param
 from .base import Scene
-from .reversal import error_area, reversal_case, reversal_params
+from .reversal import MEASURES, error_area, reversal_case, reversal_params
 
 OMEGA = 2.0 * math.pi
 R_TAPER = (0.45, 0.5)  # the rotation goes to rest between these distances from the centre
@@ -69,4 +69,9 @@ def case(*, nx=100, steps=2500, dt=0.0004, reverse=False, shifting=Xu(), interfa
 
 
 SCENE = Scene(name="zalesak", doc="Zalesak's slotted disc in solid-body rotation (corners)",
-              case=case, own=OWN, flags=TRANSPORT_FLAGS)
+              case=case, own=OWN, flags=TRANSPORT_FLAGS,
+              measures={
+                  **MEASURES,
+                  "error_area": "area where the particles' phase (nearest particle, on a grid "
+                                "4x finer) and the exact slotted disc disagree",
+                  "error_area_relative": "error_area over the exact disc's area"})
