@@ -11,7 +11,7 @@ The bare package resolves any other attribute by importing that submodule on fir
 (``jax_md.energy`` still works in the same process), and if ``jax_md`` is already
 imported it is used as it is.  Should a jax-md release need its ``__init__`` for these
 two modules, the bare import fails and :func:`load` imports the whole package instead
-(slower, same result); ``tests/test_startup.py`` checks which path ran.
+(slower, same result); ``tests/app/test_startup.py`` checks which path ran.
 """
 from __future__ import annotations
 

@@ -95,6 +95,7 @@ def test_a_user_stage_run_stops_and_resumes_bit_for_bit(case_file, tmp_path, mon
         np.testing.assert_array_equal(ta[k], tb[k], err_msg=k)
 
 
+@pytest.mark.slow  # 22 s; the README example differentiates through a user stage in the fast tier
 def test_gradient_through_a_user_stage_matches_finite_differences(case_file):
     case = _load(case_file)
     fn, th = ij.scene_function(case, wrt=("stages.0.params.g", "phases.0.mu"), n_steps=6)

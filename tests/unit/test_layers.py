@@ -6,7 +6,7 @@ import pathlib
 
 import pytest
 
-PKG = pathlib.Path(__file__).resolve().parents[1] / "isph_jax"
+PKG = pathlib.Path(__file__).resolve().parents[2] / "isph_jax"
 
 # the layers of ARCHITECTURE.md, lowest first; a name ending in "." covers a subpackage
 LAYERS = (

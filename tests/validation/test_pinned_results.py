@@ -33,7 +33,7 @@ import pytest
 
 from isph_jax import run_scene, scene_function, smoothed_phase_volume
 
-REF = json.load(open(os.path.join(os.path.dirname(__file__), "data",
+REF = json.load(open(os.path.join(os.path.dirname(__file__), "..", "data",
                                   "pre_case_api_reference.json")))
 # tgv's defaults changed after the reference was written (a 1e-6 dx displaced start,
 # the (4.3) corrections, the advective bound 0.125 h / U); its rows name the defaults

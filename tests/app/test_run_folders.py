@@ -22,7 +22,7 @@ from isph_jax import cli
 from isph_jax.io import TrajectoryError, TrajectoryWriter, frame_steps, read_trajectory
 from isph_jax.runfolder import LOCK, RunFolderError, RunLock, run_identity
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..",
                                 "benchmarks"))
 from common import sigterm_after_frame  # noqa: E402  (shared with fault_injection.py)
 

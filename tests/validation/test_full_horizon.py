@@ -17,7 +17,7 @@ from isph_jax.params import ParameterError
 from isph_jax.stages import freeze
 
 jax.config.update("jax_enable_x64", True)
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "benchmarks"))
 
 NU = "phases.0.mu"
 C = "solver.shifting.c"
