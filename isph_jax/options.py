@@ -28,7 +28,8 @@ from typing import Any, Callable
 from .params import Param, ParameterError
 
 __all__ = ["setting", "Options", "Xu", "Fickian", "TaylorPhi", "Jacobi", "TwoLevel", "CG", "Explicit",
-           "Implicit", "ISPH", "Prescribed", "Numerics", "is_traced", "KERNELS", "DTYPES"]
+           "Implicit", "ISPH", "Prescribed", "Numerics", "is_traced", "KERNELS", "DTYPES",
+           "options_table"]
 
 KERNELS = ("quintic", "wendland_c2")
 DTYPES = ("float32", "float64")
@@ -107,9 +108,8 @@ def options(cls):
 
 def _near_interface():
     """The shifting laws' ``near_interface`` setting."""
-    return setting("free", "the shift within the kernel support of Phi = 0: 'free', "
-                   "'tangential' (its component along grad Phi removed), or 'frozen' (none, "
-                   "also next to a particle across Phi = 0)",
+    return setting("free", "the shift near Phi = 0: 'free', 'tangential' (no component "
+                   "along grad Phi) or 'frozen' (none)",
                    choices=("free", "tangential", "frozen"), kind=str, static=True)
 
 
@@ -128,8 +128,8 @@ class Xu(Options):
 
     c: float = setting(0.04, "the constant C of (4.1)", low=0.0, high=1.0, low_open=True,
                        kind=float)
-    classes: int = setting(1, "random particle classes the shift sweeps in turn", low=1,
-                           high=64, kind=int, static=True)
+    classes: int = setting(1, "random particle classes the shift sweeps in turn (1: all at "
+                           "once)", low=1, high=64, kind=int, static=True)
     near_interface: str = _near_interface()
     soft_v_max: float = setting(0.0, "relative width of the soft maximum whose derivative "
                                 "V_max takes (0: the exact maximum's; values unchanged)",
@@ -165,16 +165,15 @@ class TaylorPhi(Options):
     every k steps from the zero crossings near the interface.  ``soft_limiter > 0``
     changes only derivatives (:mod:`isph_jax.surrogate`)."""
 
-    limit_radius: float | None = setting(1.5, "limiter radius in units of dx (None: off)",
+    limit_radius: float | None = setting(1.5, "limiter radius, in dx (None: off)",
                                          low=0.0, high=3.0, low_open=True, kind=float,
                                          static=True)
     renormalise: bool = setting(True, "kernel-gradient correction in grad(Phi)", kind=bool,
                                 static=True)
     order: int = setting(1, "Taylor order: 1 (5.3), or 2 (with the SPH Hessian of Phi)",
                          low=1, high=2, kind=int, static=True)
-    conservative: bool = setting(False, "offset Phi near the interface after (5.3) so the "
-                                 "phase-1 volume stays at its start value", kind=bool,
-                                 static=True)
+    conservative: bool = setting(False, "offset Phi after (5.3) to keep the phase-1 volume",
+                                 kind=bool, static=True)
     redistance_every: int = setting(0, "restore Phi to a signed distance every k steps "
                                     "(0: never)", low=0, high=10**6, kind=int, static=True)
     soft_limiter: float = setting(0.0, "relative width of the soft clip whose derivative "
@@ -220,9 +219,9 @@ class Implicit(Options):
 
     theta: float = setting(1.0, "implicitness (1: backward Euler, 0.5: Crank-Nicolson)",
                            low=0.0, high=1.0, low_open=True, kind=float, static=True)
-    tol: float = setting(1e-8, "relative residual tolerance of the viscous CG", low=0.0,
+    tol: float = setting(1e-8, "relative tolerance of the viscous CG", low=0.0,
                          high=0.1, low_open=True, kind=float, static=True)
-    maxiter: int = setting(1000, "iteration cap of the viscous CG", low=1, high=100000,
+    maxiter: int = setting(1000, "its iteration cap", low=1, high=100000,
                            kind=int, static=True)
 
 
@@ -250,18 +249,20 @@ class ISPH(Options):
                              types=(TaylorPhi, type(None)))
     viscous: Any = setting(default_factory=Explicit, doc="Explicit() or Implicit()",
                            types=(Explicit, Implicit))
-    viscosity_mean: str = setting("arithmetic", "mu_ij across pairs",
+    viscosity_mean: str = setting("arithmetic",
+                                  "mu_ij across pairs: 'arithmetic' or 'harmonic'",
                                   choices=("arithmetic", "harmonic"), kind=str, static=True)
-    viscous_stress: str = setting("morris", "the viscous term: 'morris' (2.7), div(mu grad u) "
-                                  "/ rho; 'full' adds div(mu grad u^T) / rho (two phases)",
+    viscous_stress: str = setting("morris", "'morris' (2.7) or 'full' (adds div(mu grad u^T) "
+                                  "/ rho; two phases)",
                                   choices=("morris", "full"), kind=str, static=True)
-    pressure_gradient: str = setting("difference", "the pressure gradient of (3.4)",
+    pressure_gradient: str = setting("difference", "the pressure gradient of (3.4): "
+                                     "'difference' (2.6) or 'symmetric'",
                                      choices=("difference", "symmetric"), kind=str, static=True)
     density_relaxation: float = setting(0.0, "alpha of the density-invariance PPE source",
                                         low=0.0, high=1.0, kind=float)
     velocity_correction: bool = setting(False, "Taylor-correct v and p after shifting (4.3)",
                                         kind=bool, static=True)
-    cg: Any = setting(default_factory=CG, doc="CG(...)", types=(CG,))
+    cg: Any = setting(default_factory=CG, doc="the pressure solve, CG(...)", types=(CG,))
     csf_width: float = setting(3.0, "half-width eps of the surface-tension delta, in dx",
                                low=0.5, high=5.0, kind=float, static=True)
 
@@ -273,7 +274,7 @@ class Prescribed(Options):
     ``reverse_at`` the field is reversed for every step that starts at or after that
     time.  Shifting and the Φ correction apply after every step as in the flow solver."""
 
-    velocity: Callable = setting(None, "the field u(x, t): (N, d), () -> (N, d)")
+    velocity: Callable = setting(None, "the field u(x, t) -> (N, d)")
     reverse_at: float | None = setting(None, "time at which the field reverses", low=0.0,
                                        kind=float, static=True)
     shifting: Any = setting(default_factory=Xu, doc="Xu(), Fickian() or None",
@@ -300,18 +301,43 @@ class Numerics(Options):
     arithmetic mean; the capillary limit only with surface tension; no sound speed:
     this is ISPH), shortened so that a whole number of steps lands on ``t_end``."""
 
-    kernel: str = setting("quintic", "smoothing kernel", choices=KERNELS, kind=str, static=True)
+    kernel: str = setting("quintic", "smoothing kernel: 'quintic' (support 3h) or 'wendland_c2'",
+                          choices=KERNELS, kind=str, static=True)
     h_factor: float = setting(1.0, "smoothing length h in units of dx", low=0.5, high=3.0,
                               kind=float, static=True)
     skin: float = setting(0.5, "Verlet skin in units of dx", low=0.0, high=3.0, kind=float,
                           static=True)
     neighbor_capacity: float = setting(1.25, "head room of the neighbour list's capacity",
                                        low=1.0, high=10.0, kind=float, static=True)
-    dtype: str = setting("float64", "floating-point precision", choices=DTYPES, kind=str,
-                         static=True)
+    dtype: str = setting("float64", "floating-point precision: 'float32' or 'float64'",
+                         choices=DTYPES, kind=str, static=True)
     dt: float | None = setting(None, "fixed time step (None: the stable one)", low=0.0,
                                high=1.0, low_open=True, kind=float, static=True)
-    courant: float = setting(0.25, "advective Courant number C of dt <= C h / u_ref", low=0.0,
+    courant: float = setting(0.25, "advective C of dt <= C h / u_ref", low=0.0,
                              high=1.0, low_open=True, kind=float, static=True)
     cfl: float = setting(1.0, "fraction of the stable time step", low=0.0, high=4.0,
                          low_open=True, kind=float, static=True)
+
+
+TABLE = (ISPH, Prescribed, Xu, Fickian, TaylorPhi, CG, TwoLevel, Implicit, Numerics)
+
+
+def _default_text(f: dataclasses.Field) -> str:
+    if f.default_factory is not dataclasses.MISSING:
+        value = f.default_factory()
+    else:
+        value = f.default
+    if isinstance(value, Options):
+        return f"`{type(value).__name__}()`"
+    return f"`{value!r}`" if isinstance(value, str) else f"{value!r}"
+
+
+def options_table(classes=TABLE) -> str:
+    """The README's options table, generated from the ``setting()`` metadata: one row
+    per option class, each setting with its default and its doc."""
+    rows = ["| option | settings (defaults) |", "|---|---|"]
+    for cls in classes:
+        cells = [f"`{f.name}` ({_default_text(f)}): {f.metadata.get('doc', '')}"
+                 for f in dataclasses.fields(cls) if not f.name.startswith("soft_")]
+        rows.append(f"| `{cls.__name__}` | " + "; ".join(cells).replace("|", "\\|") + " |")
+    return "\n".join(rows) + "\n"

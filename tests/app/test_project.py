@@ -49,3 +49,14 @@ def test_the_readme_user_stage_runs_and_differentiates():
     fn, theta0 = env["fn"], env["theta0"]
     dv = jax.grad(lambda th: jnp.mean(fn(th)[0].v[:, 0]))(theta0)["stages.0.params.g"]
     assert float(dv) > 0
+
+
+def test_the_readme_options_table_is_generated_from_the_settings():
+    """The README's options table is isph_jax.options.options_table(), made from every
+    option's setting() metadata: a changed default or doc must be regenerated."""
+    from isph_jax.options import options_table
+
+    readme = (ROOT / "README.md").read_text()
+    assert options_table() in readme, ("regenerate the README's options table: "
+                                       "python -c 'from isph_jax.options import "
+                                       "options_table; print(options_table())'")
