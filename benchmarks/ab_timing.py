@@ -35,7 +35,8 @@ from isph_jax import build_scene, simulate
 setup, _ = build_scene(sys.argv[1], **json.loads(sys.argv[2]))
 walls = []
 for _ in range(int(sys.argv[3])):
-    r = simulate(setup.state, setup.step, n_steps=setup.n_steps, neighbors=setup.neighbors,
+    chain = setup.chain if hasattr(setup, "chain") else setup.step  # its name before 2026-12-20
+    r = simulate(setup.state, chain, n_steps=setup.n_steps, neighbors=setup.neighbors,
                  observe=setup.observe, save_every=setup.n_steps)
     walls.append(r.wall_s)
 print(json.dumps({"wall_s": min(walls), "runs": walls, "compile_s": r.compile_s,

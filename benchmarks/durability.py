@@ -52,7 +52,7 @@ def main(argv=None):
     setup, _ = build_scene("tgv", **prm)
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "checkpoint.h5")
-        carry = setup.step.init(setup.state)
+        carry = setup.chain.init(setup.state)
         t0 = time.perf_counter()
         write_checkpoint(path, state=setup.state, carry=carry, config={}, progress={})
         t_write = time.perf_counter() - t0

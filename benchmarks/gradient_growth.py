@@ -108,7 +108,7 @@ def tangent_growth(scene, *, nx, n_steps, frozen=(), part=None, smooth=(), seed=
     """log growth per step of a random (x, v) tangent; renormalised every step;
     ``smooth``: the derivative surrogates of ``scene_function(smooth=...)``."""
     setup, state = _prepared(scene, nx, smooth=smooth, **kw)
-    step = freeze_links(setup.step, frozen) if frozen else setup.step
+    step = freeze_links(setup.chain, frozen) if frozen else setup.chain
     sc0 = (state, step.init(state))
     leaves, tdef = jax.tree_util.tree_flatten(sc0)
     isf = [_is_float(a) for a in leaves]

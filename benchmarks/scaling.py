@@ -79,7 +79,7 @@ def _profile(fn, state, total_iters, rebuilds):
 def timed_chunk(setup, state, carry, steps: int) -> dict:
     """A compiled chunk of ``steps`` steps from ``(state, carry)`` (the list grown if
     the chunk overflows it) and its best time of two runs."""
-    fn = _chunk(setup.step, steps)
+    fn = _chunk(setup.chain, steps)
     for _ in range(4):  # grow the list if this chunk overflows it
         t0 = time.perf_counter()
         compiled = fn.lower((state, carry)).compile()

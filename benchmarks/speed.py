@@ -26,7 +26,7 @@ from isph_jax.stages import chain  # noqa: E402
 
 def split(nx, dtype, steps):
     setup, _ = build_scene("tg-transport", nx=nx, steps=steps, dtype=dtype)
-    link = setup.step.__getitem__
+    link = setup.chain.__getitem__
     advect, refresh, shift, correct, clock = (link(n) for n in ("advect", "neighbors", "shift",
                                                                 "correct_phi", "clock"))
     prefixes = {

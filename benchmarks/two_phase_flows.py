@@ -301,7 +301,7 @@ def _net_csf_force(nx, t_end):
     s = ij.simulate(setup).state
     nb = setup.neighbors.allocate(s.x)
     s = s.replace(pairs=pair_geometry(s.x, nb.idx, domain=setup.domain, kernel=setup.kernel))
-    out, _ = setup.step["surface_tension"].apply(s, None, None)
+    out, _ = setup.chain["surface_tension"].apply(s, None, None)
     a = (out.v - s.v) / setup.dt  # the stage's own acceleration, along grad Phi
     g, _, _ = interface_curvature(s)
     gn = jnp.linalg.norm(g, axis=1)

@@ -220,7 +220,7 @@ def _run(setup: Setup, config: dict, *, out, progress, figures, checkpoint_every
             res = simulate(setup, **kw)
         else:
             state = start.state
-            res = simulate(state, setup.step, n_steps=setup.n_steps - int(state.step),
+            res = simulate(state, setup.chain, n_steps=setup.n_steps - int(state.step),
                            neighbors=setup.neighbors, observe=setup.observe,
                            save_every=setup.save_every, until=setup.until, carry=start.carry,
                            history=start.history, **kw)

@@ -177,7 +177,7 @@ def restore(ckpt: dict, setup) -> tuple[State, dict]:
                                                                   s0.x.dtype),
                                    max_occupancy=nb["max_occupancy"], cell_list_capacity=cl)
     state = s0.replace(nbrs=nbrs, **fields)
-    template = setup.step.init(state)
+    template = setup.chain.init(state)
     leaves, treedef = jax.tree_util.tree_flatten_with_path(template)
     saved = ckpt["carry"]
     if len(saved) != len(leaves) or any(

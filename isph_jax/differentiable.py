@@ -158,7 +158,7 @@ def setup_function(setup, *, wrt: tuple[str, ...], n_steps: int | None = None,
     :func:`isph_jax.scene_function`'s, which resolves a scene or a case, applies
     ``smooth`` and builds it, then calls this; every one is checked before anything is
     traced."""
-    frozen = _names("frozen", frozen, setup.step.names, "the chain's links ")
+    frozen = _names("frozen", frozen, setup.chain.names, "the chain's links ")
     wrt = _names("wrt", wrt, sorted(setup.differentiable), "", f" for {setup.case.name!r}")
     theta0 = {w: (jnp.asarray(v) if isinstance(v, tuple) else v)
               for w, v in setup.differentiable.items() if w in wrt}

@@ -265,7 +265,7 @@ def simulate(
     """
     if isinstance(state, Setup):
         setup = state
-        state, step = setup.state, setup.step if step is None else step
+        state, step = setup.state, setup.chain if step is None else step
         n_steps = setup.n_steps if n_steps is None else n_steps
         neighbors = setup.neighbors if neighbors is None else neighbors
         observe = setup.observe if observe is None else observe

@@ -66,13 +66,14 @@ def ensure_dtype(dtype: str):
 class Setup:
     """A built case, ready for :func:`isph_jax.simulate`.
 
-    state: the initial State; step: the :class:`~isph_jax.stages.Chain`; n_steps, dt,
+    state: the initial State; chain: the :class:`~isph_jax.stages.Chain` of one step;
+    n_steps, dt,
     dx; kernel, domain, neighbors (the jax-md builder), boundaries (box walls and
     solids); n_fluid: fluid particles come first in every array; u_ref: the velocity
     scale of the time-step rule and the blow-up guard; save_every;
     observe(state) -> dict: the shared and the case's per-step scalars;
     config: the resolved configuration (written to outputs); dt_stable: the stable step
-    of the time-step rule (:func:`stable_dt`, with the capillary limit) at cfl = 1;
+    of the time-step rule (:func:`isph_jax.timestep.stable_limit`) at cfl = 1;
     differentiable: the traceable settings by path with their values;
     make(theta) -> (state, chain): both again for settings ``theta`` (path -> traced
     value), everything else as built.
@@ -80,7 +81,7 @@ class Setup:
 
     case: Case
     state: State
-    step: Chain
+    chain: Chain
     n_steps: int
     dt: float
     dx: float
@@ -300,7 +301,7 @@ def build(case: Case, *, config: dict | None = None) -> Setup:
 
     step = _chain(case, lay, dt=dt, motion=motion, coarse=coarse, consts=consts)
     save_every = case.save_every or max(1, -(-n_steps // case.frames))
-    setup = Setup(case=case, state=state, step=step, n_steps=n_steps, dt=dt, dx=case.dx,
+    setup = Setup(case=case, state=state, chain=step, n_steps=n_steps, dt=dt, dx=case.dx,
                   kernel=lay.kernel, domain=lay.domain, neighbors=lay.neighbors,
                   boundaries=lay.boundaries, n_fluid=lay.n_fluid, u_ref=u_ref,
                   save_every=save_every, observe=lambda s: {}, make=make,

@@ -94,24 +94,24 @@ def test_settings_by_path_round_trip_and_what_can_be_traced():
 @pytest.mark.slow
 def test_the_chain_holds_only_what_the_case_needs_and_links_are_found_by_name():
     tgv, _ = ij.build_scene("tgv", nx=16)
-    assert tgv.step.names == ("begin_step", "neighbors", "viscous", "project",
+    assert tgv.chain.names == ("begin_step", "neighbors", "viscous", "project",
                               "update_positions", "shift", "correct_v", "correct_p",
                               "clock")  # no Φ, no walls; tgv's default (4.3) corrections
     plain, _ = ij.build_scene("tgv", nx=16, velocity_correction=False)
-    assert plain.step.names == ("begin_step", "neighbors", "viscous", "project",
+    assert plain.chain.names == ("begin_step", "neighbors", "viscous", "project",
                                 "update_positions", "shift", "clock")
     still, _ = ij.build_scene("tg-transport", nx=16, shifting="none")
-    assert still.step.names == ("advect", "clock") and still.state.nbrs is None
+    assert still.chain.names == ("advect", "clock") and still.state.nbrs is None
     two, _ = ij.build_scene("two-phase-cavity", nx=12)
-    assert {"wall_velocity", "confine", "correct_phi", "materials"} <= set(two.step.names)
+    assert {"wall_velocity", "confine", "correct_phi", "materials"} <= set(two.chain.names)
     # the two neighbour refreshes are one stage with one carry (one rebuild count)
-    assert sum(link.name == "neighbors" for link in two.step.links) == 2
-    assert two.step["project"].observe is not None
+    assert sum(link.name == "neighbors" for link in two.chain.links) == 2
+    assert two.chain["project"].observe is not None
     with pytest.raises(KeyError, match="no stage 'bogus'"):
-        two.step["bogus"]
+        two.chain["bogus"]
     with pytest.raises(ValueError, match="two different stages are named"):
-        ij.chain(two.step["project"], tgv.step["project"])
-    renamed = ij.named_chain(("first", two.step["clock"]), ("second", tgv.step["clock"]))
+        ij.chain(two.chain["project"], tgv.chain["project"])
+    renamed = ij.named_chain(("first", two.chain["clock"]), ("second", tgv.chain["clock"]))
     assert renamed.names == ("first", "second")
 
 
@@ -127,7 +127,7 @@ def test_a_stage_of_your_own_in_a_chain_with_its_carry():
     tally = ij.Stage(name="tally", init=count_init, apply=count_apply,
                      observe=lambda c: {"tally": c})
     damp = ij.stage(lambda s: s.replace(v=0.5 * s.v), name="damp")
-    step = ij.chain(setup.step["advect"], tally, damp, setup.step["clock"])
+    step = ij.chain(setup.chain["advect"], tally, damp, setup.chain["clock"])
     res = ij.simulate(setup.state, step, n_steps=10, save_every=5)
     assert res.history["tally"].shape == (11,) and res.history["tally"][0] == 0.0
     np.testing.assert_allclose(res.carry["tally"], res.history["tally"][-1])
@@ -166,7 +166,7 @@ def test_solid_obstacle_ramped_wall_and_body_force_run():
     cyl = np.linalg.norm(np.asarray(setup.state.x) - [0.5, 0.5], axis=1) < 0.15
     assert not np.any(cyl & setup.fluid) and np.any(cyl)  # the cylinder holds wall particles
     top = np.asarray(setup.state.x)[:, 1] > 1.0
-    motion = setup.step["wall_velocity"]  # the ramp is evaluated at t^{n+1}
+    motion = setup.chain["wall_velocity"]  # the ramp is evaluated at t^{n+1}
     s, _ = motion(setup.state.replace(pairs=ij.operators.pair_geometry(
         setup.state.x, setup.state.nbrs.idx, domain=setup.domain, kernel=setup.kernel)))
     assert float(jnp.max(jnp.abs(s.v[top & ~setup.fluid]))) < 2 * setup.dt + 1e-12

@@ -56,7 +56,7 @@ def _load(path):
 def test_the_user_stage_is_in_the_chain_and_its_params_are_settings(case_file):
     case = _load(case_file)
     setup = ij.build(case)
-    names = [link.name for link in setup.step.links]
+    names = [link.name for link in setup.chain.links]
     assert names[names.index("viscous") + 1] == "ramp"
     assert ij.settings(case)["stages.0.params.g"] == 2.0
     # the ramp pushes the mean flow: after t_end = 0.25 (ramp done at 0.1),

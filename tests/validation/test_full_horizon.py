@@ -26,7 +26,7 @@ C = "solver.shifting.c"
 
 def _shift_inputs():
     setup, _ = build_scene("tgv", nx=16, perturb=0.2, seed=3)
-    step = setup.step
+    step = setup.chain
     state, carries = setup.state, step.init(setup.state)
     for link in step.links:  # run up to the shift
         if link.name == "shift":
@@ -44,7 +44,7 @@ def test_freeze_keeps_values_and_gives_the_identity_jacobian():
     np.testing.assert_allclose(out_f.x, out.x, rtol=0, atol=1e-15)
     np.testing.assert_array_equal(dxs_f, dxs)
     tangent = jnp.asarray(np.random.default_rng(0).standard_normal(state.x.shape))
-    refresh = setup.step["neighbors"]  # the shift reads the pair geometry it leaves
+    refresh = setup.chain["neighbors"]  # the shift reads the pair geometry it leaves
 
     def move(f):
         def x_after(x):
@@ -76,8 +76,8 @@ def test_frozen_names_are_checked_before_tracing():
     with pytest.raises(ParameterError, match="frozen: must be among the chain's links"):
         scene_function("tgv", wrt=(NU,), nx=16, n_steps=2, frozen=("shfit",))
     setup, _ = build_scene("tgv", nx=16)
-    ch = freeze_links(setup.step, ("neighbors",))
-    assert ch.names == setup.step.names  # the twice-used refresh stays one link
+    ch = freeze_links(setup.chain, ("neighbors",))
+    assert ch.names == setup.chain.names  # the twice-used refresh stays one link
 
 
 @pytest.mark.slow

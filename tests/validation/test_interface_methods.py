@@ -200,11 +200,11 @@ def test_flags_compose_the_stages():
     setup, _ = build_scene("tg-transport", nx=16, steps=4, shifting="fickian",
                            shift_interface="tangential", phi_conservative=True,
                            redistance_every=2, phi_order=2)
-    names = setup.step.names
+    names = setup.chain.names
     for want in ("shift", "correct_phi", "conserve_volume", "redistance"):
         assert want in names
     plain, _ = build_scene("tg-transport", nx=16, steps=4)
-    assert "conserve_volume" not in plain.step.names
+    assert "conserve_volume" not in plain.chain.names
     # a short run of everything together keeps the volume exactly (the offset) and is
     # finite
     _, m = run_scene("tg-transport", nx=16, steps=8, figures=False, shifting="fickian",

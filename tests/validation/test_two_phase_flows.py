@@ -152,7 +152,7 @@ def test_surface_tension_exerts_no_net_force_when_phi_is_stretched():
     stretch = 1.0 + 0.6 * (s.x[:, 1] - 0.5) / 0.25
     s = s.replace(phi=s.phi * stretch)
     s = s.replace(pairs=pair_geometry(s.x, s.nbrs.idx, domain=setup.domain, kernel=setup.kernel))
-    out, _ = setup.step["surface_tension"].apply(s, None, None)
+    out, _ = setup.chain["surface_tension"].apply(s, None, None)
     a = (np.asarray(out.v) - np.asarray(s.v)) / setup.dt
     m = np.asarray(s.rho * s.volume)[:, None]
     net, total = np.sum(m * a, 0), np.sum(m * np.abs(a), 0)
@@ -167,7 +167,7 @@ def test_free_slip_wall_mirrors_the_normal_component_only():
                    dx=0.1, t_end=0.1, u_ref=1.0, phases=[ij.Phase(mu=0.01)],
                    velocity=lambda x: jnp.stack([jnp.ones(len(x)), jnp.ones(len(x))], 1))
     setup = ij.build(case)
-    wall = setup.step["wall_velocity"]
+    wall = setup.chain["wall_velocity"]
     s = setup.state
     s = s.replace(pairs=pair_geometry(s.x, s.nbrs.idx, domain=setup.domain, kernel=setup.kernel))
     out, _ = wall(s)
