@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .options import ISPH
-from .stages.phi_correction import phase_volume as _phase_volume
+from .stages.interface import phase_volume as _phase_volume
 from .state import State
 
 __all__ = ["summarize", "headline", "phase_volume", "kinetic_energy", "accumulated_volume_error", "misclassification",
@@ -24,7 +24,7 @@ BLOWUP_FACTOR = 10.0  # a fluid speed this many times the case's u_ref ends the 
 
 def phase_volume(state: State) -> jnp.ndarray:
     """Volume (area in 2D) of phase 1 of a state (the paper's §5 ``V``:
-    :func:`isph_jax.stages.phi_correction.phase_volume`)."""
+    :func:`isph_jax.stages.interface.phase_volume`)."""
     return _phase_volume(state.phi, state.volume, state.fluid)
 
 

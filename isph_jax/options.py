@@ -157,7 +157,7 @@ class TaylorPhi(Options):
     ``limit_radius * dx`` (``None``: the bare update;
     :func:`isph_jax.stages.correct_phi`).
 
-    Beyond the paper (:mod:`isph_jax.stages.phi_correction`): ``order = 2`` adds
+    Beyond the paper (:mod:`isph_jax.stages.interface`): ``order = 2`` adds
     ``dx^T H dx / 2`` with the SPH Hessian ``H`` of Φ; ``conservative`` then offsets Φ
     within the kernel support of its zero level by the one constant that restores the
     phase-1 volume (the count of ``Phi < 0`` particles times their volumes) to its start

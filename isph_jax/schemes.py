@@ -19,7 +19,7 @@ from .options import ISPH, Explicit, Fickian, Prescribed, Xu
 from .stages import (advance_clock, advect_rk4, begin_step, chain, correct_phi,
                      implicit_viscous_predict, pressure_project, refresh_neighbors, shift_xu,
                      sweep_classes, taylor_correct, update_positions, viscous_predict)
-from .stages.phi_correction import conserve_volume, redistance
+from .stages.interface import conserve_volume, redistance
 from .stages.shifting import fickian_displacement, shift_particles
 from .stages.chain import Chain, Stage
 from .stages.walls import confine, wall_velocity
@@ -40,7 +40,7 @@ def shifting_stages(shifting: Xu | Fickian | None, *, interface, phi: bool, dt: 
     corrections (4.3) of the ``carried`` fields, then, if ``interface`` is a
     :class:`~isph_jax.options.TaylorPhi`: the Φ correction (5.3) of its order, the
     volume-conserving offset and the re-distancing if it asks for them
-    (:mod:`isph_jax.stages.phi_correction`), then ``materials``.  Without shifting
+    (:mod:`isph_jax.stages.interface`), then ``materials``.  Without shifting
     nothing moves Φ, so none of it is needed."""
     if shifting is None:
         return []

@@ -271,22 +271,3 @@ def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float 
         return state.replace(**{field: jnp.where(fluid, fc, f)}), carry
 
     return Stage(name=name or f"correct_{field}", apply=apply)
-
-
-@remakeable
-def correct_phi(*, limit_radius: float | None, renormalise: bool = True, order: int = 1,
-                soft_limiter: float = 0.0, shift: str = "shift") -> Stage:
-    """The paper's interface correction (5.3): ``Phi_i' = Phi_i + dx_i . grad(Phi)_i``
-    after every shift; the phase is then ``sign(Phi')`` (``Phi < 0``: phase 1).
-
-    ``limit_radius`` (the scenes use 1.5 dx; ``None``: the bare update) bounds the
-    corrected value by the values of the particle and its fluid neighbours closer than
-    that (a local maximum principle, as a slope limiter does).  Without it, (5.3) is a
-    forward-Euler step of a centred advection scheme, which amplifies particle-scale
-    noise in Φ: in the two-phase cavity (nx = 30, t = 8) ``|grad Phi|`` grew to 5e6 and
-    the phases scattered (23 % interface outliers, 16 % volume error; limited: 6 %, 2 %).
-    In the reversal tests, where shifts are few and Φ stays smooth, the limiter changes
-    nothing (tg-transport nx = 100: identical counts).  ``soft_limiter``: as in
-    :func:`taylor_correct`."""
-    return taylor_correct("phi", renormalise=renormalise, limit_radius=limit_radius,
-                          order=order, soft_limiter=soft_limiter, shift=shift)

@@ -10,7 +10,7 @@ PKG = pathlib.Path(__file__).resolve().parents[2] / "isph_jax"
 
 # the layers of ARCHITECTURE.md, lowest first; a name ending in "." covers a subpackage
 LAYERS = (
-    ("base", {"_version", "lazy", "compilation", "jaxmd", "params"}),
+    ("base", {"_version", "lazy", "compilation", "jaxmd", "params", "measures"}),
     ("core", {"state", "kernels", "domain", "neighbors", "operators", "linalg",
               "preconditioners", "surrogate", "sdf", "walls"}),
     ("stages", {"stages", "stages."}),

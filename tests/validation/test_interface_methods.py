@@ -11,7 +11,7 @@ import pytest
 from isph_jax import build_scene, run_scene
 from isph_jax.operators import correction_matrix, fluid_pairs, gradient, pair_geometry
 from isph_jax.stages import taylor_correct
-from isph_jax.stages.phi_correction import conserve_volume, phase_volume, redistance
+from isph_jax.stages.interface import conserve_volume, phase_volume, redistance
 from isph_jax.stages.shifting import (fickian_displacement, frozen, interface_normal,
                                      near_interface, near_the_interface, tangential)
 
