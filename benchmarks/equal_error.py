@@ -61,7 +61,8 @@ def main(argv=None):
     def ours(nx, tag):
         r = timed(ours_cmd + ["--set", f"nx={nx}", "--out", os.path.join(work, f"{tag}{nx}")])
         assert r["rc"] == 0, r["stderr"][-2000:]
-        m = json.loads(r["stdout"])
+        with open(os.path.join(work, f"{tag}{nx}", "metrics.json")) as f:  # the run's summary
+            m = json.load(f)
         return {"whole_s": r["wall_s"], "simulation_s": m["wall_s"], "compile_s": m["compile_s"],
                 "vel_l1_error": m["vel_l1_error"], "steps": m["steps_total"],
                 "peak_mib": r["peak_mib"]}

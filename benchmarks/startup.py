@@ -137,10 +137,13 @@ def main(argv=None):
         cold = timed(run + ["--out", os.path.join(work, f"cold{i}")],
                      env={CACHE_ENV: os.path.join(work, f"cache-cold{i}")})
         warm = timed(run + ["--out", os.path.join(work, f"warm{i}")], env={CACHE_ENV: warm_cache})
-        for key, r in (("isph-jax cold cache", cold), ("isph-jax warm cache", warm)):
+        for key, r, out in (("isph-jax cold cache", cold, f"cold{i}"),
+                            ("isph-jax warm cache", warm, f"warm{i}")):
             assert r["rc"] == 0, r["stderr"][-2000:]
             rows[key].append(r)
-            metrics[key] = json.loads(r["stdout"])
+            with open(os.path.join(work, out, "metrics.json")) as f:  # the run's summary
+                metrics[key] = {k: v for k, v in json.load(f).items()
+                                if not isinstance(v, (dict, list))}
         if have_peer:
             peer = timed([pysph, os.path.join(PEERS, "pysph_tgv.py"), "--scheme", "isph",
                           "--nx", "50", "--tf", "1.0"], cwd=PEERS)
