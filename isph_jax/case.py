@@ -79,7 +79,7 @@ class FreeSlip(Options):
     """A free-slip box wall at rest: no flow through it and no shear stress on it (the
     side walls of Hysing et al.'s rising bubble).  Its particles mirror the normal
     component of the fluid velocity next to them and copy the tangential ones
-    (:func:`~isph_jax.stages.walls.wall_velocity`)."""
+    (:func:`~isph_jax.stages.boundary.wall_velocity`)."""
 
 
 @options

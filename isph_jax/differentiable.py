@@ -44,7 +44,7 @@ from .options import TaylorPhi, Xu
 from .params import ParameterError
 from .run import as_chain
 from .stages.chain import Chain, freeze
-from .stages.neighbors import NEIGHBOR_LIST
+from .stages.refresh import NEIGHBOR_LIST
 from .state import State
 
 __all__ = ["Reverse", "Forward", "rollout", "setup_function", "freeze_links", "smoothed_heaviside", "smoothed_phase_volume",

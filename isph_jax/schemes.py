@@ -22,7 +22,7 @@ from .stages import (advance_clock, advect_rk4, begin_step, chain, correct_phi,
 from .stages.interface import conserve_volume, redistance
 from .stages.shifting import fickian_displacement, shift_particles
 from .stages.chain import Chain, Stage
-from .stages.walls import confine, wall_velocity
+from .stages.boundary import confine, wall_velocity
 from .walls import Boundaries, WallMotion
 
 __all__ = ["flow_chain", "transport_chain", "shifting_stages"]

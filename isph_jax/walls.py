@@ -7,7 +7,7 @@ so pair sums near a wall see a full neighbourhood.  Their velocity is the bounda
 condition the fluid sees (a lid, a belt); the particles themselves stay in place, so a
 moving wall is one that slides in its own surface.  This module also keeps shifting from
 pushing fluid through a wall (:meth:`Boundaries.constrain_shift`); the stages that use
-it are in :mod:`isph_jax.stages.walls`.
+it are in :mod:`isph_jax.stages.boundary`.
 """
 from __future__ import annotations
 

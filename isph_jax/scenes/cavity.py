@@ -2,7 +2,7 @@
 walls elsewhere, validated against Ghia, Ghia & Shin (1982).
 
 The top wall slides at the lid speed (its corner blocks stay at rest); the wall velocity
-seen by the fluid is extrapolated (Adami et al. 2012, :mod:`isph_jax.stages.walls`).
+seen by the fluid is extrapolated (Adami et al. 2012, :mod:`isph_jax.stages.boundary`).
 Steady state: the run stops at ``t_end`` or earlier once the kinetic energy changes by
 less than ``steady_tol`` (relative) over one time unit, checked after every saved chunk.
 

@@ -25,7 +25,7 @@ from .advect import advect_rk4
 from .chain import Chain, Stage, chain, freeze, named_chain, no_carry, remakeable, stage
 from .clock import advance_clock
 from .interface import assign_materials, correct_phi
-from .neighbors import refresh_neighbors
+from .refresh import refresh_neighbors
 from .projection import begin_step, pressure_project, update_positions
 from .shifting import shift_xu, sweep_classes, taylor_correct
 from .viscosity import implicit_viscous_predict, viscous_predict
