@@ -11,7 +11,7 @@ Combinations (28 per scene):
 * Φ: ``none`` (carried, uncorrected), ``taylor`` (5.3), ``conservative`` ((5.3) + the
   volume offset), ``taylor+redist`` and ``conservative+redist`` (re-distancing every
   10 steps), ``taylor2`` (second-order Taylor);
-* and the form ``frozen`` (no shift there) with Φ ``none`` and ``taylor`` only (no
+* and the form ``still`` (no shift there) with Φ ``none`` and ``taylor`` only (no
   shift reaches the band where Φ's sign could change: the offset is 0 and the other
   variants have nothing to follow there).
 
@@ -37,14 +37,14 @@ scene and combination).
 redrawn for the best combinations: misclassified particles against the reversal time
 (``steps x dt``, dt = 0.00125, T = 0.25 ... 2) on ``tg-transport`` at nx = 50 and 100,
 for Xu alone (the colour carried), the paper's Xu + (5.3), Xu + (5.3) + the volume
-offset, the tangential and the frozen Xu shift + (5.3); each with its volume error (a
+offset, the tangential and the still Xu shift + (5.3); each with its volume error (a
 row that lacks a combination gets it run).  The goal
 (issue 17): at every T up to 2 the best one cuts Xu alone's count 5x or more with a
 volume error of at most 1 %.  Writes ``interface_failure.json/.png``.
 
 ``--couette``: ``layered-couette`` (the flat interface at y = 0.5 that must not move)
 at viscosity ratio 10 and 200 (``--ratios``) to t = 20 at each ``--nx``, for every Φ
-variant with the free and with the tangential Xu shift, and for the frozen shift with
+variant with the free and with the tangential Xu shift, and for the still shift with
 (5.3): the zero level's offset from y = 0.5 (final and largest, in dx; goal 0.1 dx), the particles that
 changed phase (goal 0), the velocity profile's L2 error (goal: that of the run without
 correction with the same shift: ``none``).  The tangential shift is the scene's default.
@@ -100,12 +100,12 @@ PHI = {
 }
 LAWS = ("xu", "fickian")
 FORMS = ("free", "tangential")
-# The frozen form (no shift within the kernel support of Phi = 0) with Φ uncorrected and
+# The still form (no shift within the kernel support of Phi = 0) with Φ uncorrected and
 # with (5.3) only: no shift reaches the band where Φ's sign could change, so the volume
 # keeps without the offset (the offset is 0), and a re-distancing or second-order step
 # has no shift to follow there.
 COMBOS = (list(itertools.product(LAWS, FORMS, PHI))
-          + list(itertools.product(LAWS, ("frozen",), ("none", "taylor"))))
+          + list(itertools.product(LAWS, ("still",), ("none", "taylor"))))
 KEYS = ("misclassified", "misclassified_deep", "volume_error_max", "volume_error_final",
         "E_V_final", "interface_outliers", "heavy_front_t3", "light_front_t3",
         "rise_velocity_max", "rise_velocity_max_t", "centroid_y_end", "circularity_min",
@@ -180,8 +180,8 @@ BEST = {"xu": dict(shifting="xu", phi_correction=False),
         "xu+conservative": dict(shifting="xu", phi_correction=True, phi_conservative=True),
         "xu/tangential+taylor": dict(shifting="xu", shift_interface="tangential",
                                      phi_correction=True),
-        "xu/frozen+taylor": dict(shifting="xu", shift_interface="frozen", phi_correction=True),
-        "xu/frozen+conservative": dict(shifting="xu", shift_interface="frozen",
+        "xu/still+taylor": dict(shifting="xu", shift_interface="still", phi_correction=True),
+        "xu/still+conservative": dict(shifting="xu", shift_interface="still",
                                        phi_correction=True, phi_conservative=True)}
 
 
@@ -242,7 +242,7 @@ def failure(out_dir, quick):
 
 COUETTE = {**{f"xu/free {k}": dict(PHI[k], shifting="xu", shift_interface="free") for k in PHI},
            **{f"xu/tangential {k}": dict(PHI[k], shift_interface="tangential") for k in PHI},
-           "xu/frozen taylor": dict(PHI["taylor"], shift_interface="frozen")}
+           "xu/still taylor": dict(PHI["taylor"], shift_interface="still")}
 COUETTE_KEYS = ("interface_offset_dx", "interface_offset_max_dx", "changed_phase",
                 "profile_l2_error", "profile_max_error", "mean_height_drift", "wall_s")
 

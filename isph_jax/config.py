@@ -69,7 +69,7 @@ _SHIFT = [
          "breaks a lattice's symmetry)"),
     Flag("shift_interface", "shifting.near_interface",
          "the shift within the kernel support of Phi = 0: free, tangential (its "
-         "component along grad Phi removed), or frozen (no shift there)"),
+         "component along grad Phi removed), or still (no shift there)"),
 ]
 _PHI = Flag("phi_correction", "interface", "Taylor correction of Phi after each shift (5.3)",
             choices={"true": _keep(TaylorPhi), "false": lambda old: None},

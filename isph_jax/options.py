@@ -109,8 +109,8 @@ def options(cls):
 def _near_interface():
     """The shifting laws' ``near_interface`` setting."""
     return setting("free", "the shift near Phi = 0: 'free', 'tangential' (no component "
-                   "along grad Phi) or 'frozen' (none)",
-                   choices=("free", "tangential", "frozen"), kind=str, static=True)
+                   "along grad Phi) or 'still' (none)",
+                   choices=("free", "tangential", "still"), kind=str, static=True)
 
 
 @options

@@ -33,7 +33,7 @@ def shifting_stages(shifting: Xu | Fickian | None, *, interface, phi: bool, dt: 
                     boundaries: Boundaries | None, n: int, confinement: Stage | None = None,
                     carried=(), materials: Stage | None = None):
     """The links after the particles moved: ``refresh`` (the chain's neighbour stage),
-    the shift (Xu (4.1) or Fickian, constrained at walls, tangential or frozen near
+    the shift (Xu (4.1) or Fickian, constrained at walls, tangential or still near
     ``Phi = 0`` if its ``near_interface`` says so and the case has Φ, ``phi``, corrected
     or not),
     ``confinement``, the Taylor

@@ -98,12 +98,12 @@ def _drop_normal(d, n, near):
 
 def _apply_form(d, near, form: str, normal=None):
     """``d`` (M, d) rows with the interface-aware ``form`` where ``near`` (M,):
-    ``"frozen"``, no shift; ``"tangential"``, its part along ``normal`` (M, d) removed."""
-    return jnp.where(near[:, None], 0.0, d) if form == "frozen" else _drop_normal(d, normal, near)
+    ``"still"``, no shift; ``"tangential"``, its part along ``normal`` (M, d) removed."""
+    return jnp.where(near[:, None], 0.0, d) if form == "still" else _drop_normal(d, normal, near)
 
 
 def near_the_interface(state: State, *, band: float):
-    """(N,) bool: the particles the frozen shift leaves still: ``|Phi_i| < band``, or a
+    """(N,) bool: the particles the still shift leaves in place: ``|Phi_i| < band``, or a
     fluid neighbour within the kernel support (``state.pairs``) on the other side of
     ``Phi = 0``.  The second test is geometric: a Φ carried through a stretching flow
     stops being a distance (``|grad Phi| >> 1`` across a thinning filament), and
@@ -116,11 +116,11 @@ def near_the_interface(state: State, *, band: float):
 
 def _near(state: State, band: float, form: str):
     """(N,) bool: the particles the interface-aware ``form`` acts on:
-    :func:`near_the_interface` for ``"frozen"``, ``|Phi_i| < band`` for ``"tangential"``."""
-    return near_the_interface(state, band=band) if form == "frozen" else jnp.abs(state.phi) < band
+    :func:`near_the_interface` for ``"still"``, ``|Phi_i| < band`` for ``"tangential"``."""
+    return near_the_interface(state, band=band) if form == "still" else jnp.abs(state.phi) < band
 
 
-def frozen(dxs, state: State, *, band: float):
+def still(dxs, state: State, *, band: float):
     """No shift for the particles near the interface (:func:`near_the_interface`):
     they move with the flow alone, so their Φ needs no correction (5.3) and no shift
     can carry them across ``Phi = 0``; in a prescribed flow they follow its exact
@@ -128,20 +128,20 @@ def frozen(dxs, state: State, *, band: float):
     particle has no fluid neighbour across ``Phi = 0``, so the range it is clipped to
     lies on its own side, and the count volume of each phase is kept exactly.  The
     price: nothing regularises the particle distribution there."""
-    return _apply_form(dxs, _near(state, band, "frozen"), "frozen")
+    return _apply_form(dxs, _near(state, band, "still"), "still")
 
 
 def near_interface(dxs, state: State, *, band: float | None, form: str, normal=None):
     """The shift's interface-aware form (``Xu.near_interface``): ``dxs`` unchanged for
-    ``band = None`` or ``form = "free"``, else :func:`tangential` or :func:`frozen`
+    ``band = None`` or ``form = "free"``, else :func:`tangential` or :func:`still`
     within ``band`` of ``Phi = 0``.  (M, d) rows of ``state``'s particles."""
     if band is None or form == "free":
         return dxs
-    if form == "frozen":
-        return frozen(dxs, state, band=band)
+    if form == "still":
+        return still(dxs, state, band=band)
     if form == "tangential":
         return tangential(dxs, state, band=band, normal=normal)
-    raise ValueError(f"near_interface: one of 'free', 'tangential', 'frozen', got {form!r}")
+    raise ValueError(f"near_interface: one of 'free', 'tangential', 'still', got {form!r}")
 
 
 @remakeable
@@ -152,7 +152,7 @@ def shift_particles(*, displacement: Callable, domain: Domain,
     or :func:`fickian_displacement` with their constants bound); the carry is the
     displacement of this step, which the Taylor corrections read.  ``constrain`` as in
     :func:`shift_xu`; ``band``: if set, the shift takes the interface-aware ``form``
-    (``"tangential"`` or ``"frozen"``, :func:`near_interface`) within ``band`` of
+    (``"tangential"`` or ``"still"``, :func:`near_interface`) within ``band`` of
     ``Phi = 0`` (two-phase cases)."""
     init = lambda s: jnp.zeros_like(s.x)  # noqa: E731
 
@@ -176,7 +176,7 @@ def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None 
     it).  ``constrain(x, dxs) -> dxs`` removes the wall-normal component of the shift of
     particles near a wall (:meth:`isph_jax.walls.Boundaries.constrain_shift`), so the
     shift never pushes fluid through a wall.  ``band``: the shift takes the
-    interface-aware ``form`` (:func:`near_interface`: ``"tangential"`` or ``"frozen"``)
+    interface-aware ``form`` (:func:`near_interface`: ``"tangential"`` or ``"still"``)
     within ``band`` of ``Phi = 0`` (None: free).  ``soft_v_max > 0``:
     ``V_max`` takes the derivative of a soft maximum of that relative width (values
     unchanged; :func:`_v_max`).

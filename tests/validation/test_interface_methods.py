@@ -12,7 +12,7 @@ from isph_jax import build_scene, run_scene
 from isph_jax.operators import correction_matrix, fluid_pairs, gradient, pair_geometry
 from isph_jax.stages import taylor_correct
 from isph_jax.stages.interface import conserve_volume, phase_volume, redistance
-from isph_jax.stages.shifting import (fickian_displacement, frozen, interface_normal,
+from isph_jax.stages.shifting import (fickian_displacement, still, interface_normal,
                                      near_interface, near_the_interface, tangential)
 
 DX = 1.0 / 20
@@ -116,22 +116,22 @@ def _across(s):
     return np.any(mask & fluid[j] & (neg[j] != neg[:-1, None]), axis=1)
 
 
-def test_frozen_shift_is_zero_near_the_interface_and_free_elsewhere(droplet):
+def test_still_shift_is_zero_near_the_interface_and_free_elsewhere(droplet):
     _, s = droplet
     rng = np.random.default_rng(1)
     dxs = jnp.asarray(rng.normal(scale=0.05 * DX, size=np.asarray(s.x).shape))
-    out = np.asarray(frozen(dxs, s, band=3 * DX))
+    out = np.asarray(still(dxs, s, band=3 * DX))
     near = (np.abs(np.asarray(s.phi)) < 3 * DX) | _across(s)
     assert near.sum() > 50 and (~near).sum() > 50
     assert np.all(out[near] == 0.0)
     np.testing.assert_array_equal(out[~near], np.asarray(dxs)[~near])
-    np.testing.assert_array_equal(np.asarray(near_interface(dxs, s, band=3 * DX, form="frozen")),
+    np.testing.assert_array_equal(np.asarray(near_interface(dxs, s, band=3 * DX, form="still")),
                                   out)
-    np.testing.assert_array_equal(np.asarray(near_interface(dxs, s, band=None, form="frozen")),
+    np.testing.assert_array_equal(np.asarray(near_interface(dxs, s, band=None, form="still")),
                                   np.asarray(dxs))
 
 
-def test_frozen_band_is_geometric_where_phi_is_no_distance(droplet):
+def test_still_band_is_geometric_where_phi_is_no_distance(droplet):
     # Phi scaled by 20 (|grad Phi| = 20, as across a thinning filament): |Phi| < band then
     # holds only within 0.05 band of the interface, but every particle with a fluid
     # neighbour on the other side is still left unshifted
@@ -145,16 +145,16 @@ def test_frozen_band_is_geometric_where_phi_is_no_distance(droplet):
     assert across.sum() > 2 * by_phi.sum() > 0  # the geometric test adds most of the band
     np.testing.assert_array_equal(_across(st), _across(s))  # a sign test: scale-free
     dxs = jnp.full(np.asarray(s.x).shape, 0.01 * DX)
-    out = np.asarray(frozen(dxs, st, band=band))
+    out = np.asarray(still(dxs, st, band=band))
     assert np.all(out[across] == 0.0) and np.all(out[~near] == 0.01 * DX)
 
 
-def test_frozen_shift_keeps_the_phases_of_a_transport_run():
+def test_still_shift_keeps_the_phases_of_a_transport_run():
     # tg-transport nx = 16, 40 steps: no particle near Phi = 0 is shifted, so none is
     # pushed across it and the count volume cannot change (exactly 0); the free shift
     # with (5.3) changes it by one particle (measured 3.2 %; both misclassify 0 here).
     _, m = run_scene("tg-transport", nx=16, steps=40, dt=0.005, figures=False,
-                     shift_interface="frozen")
+                     shift_interface="still")
     assert m["volume_error_max"] == 0.0
     _, free = run_scene("tg-transport", nx=16, steps=40, dt=0.005, figures=False)
     assert free["volume_error_max"] > 0.0
@@ -218,18 +218,18 @@ def test_tangential_shift_keeps_a_flat_interface_in_place():
     # layered-couette, ratio 200, nx = 16, t = 1 (the benchmark's quick size): with the
     # free shift the correction books every normal shift as permanent and the zero level
     # moves (measured +0.0114 dx, growing linearly: 0.68 dx by t = 20 at nx = 40); the
-    # tangential shift leaves it at -0.0005 dx (0.0003 dx at t = 20), the frozen one at
+    # tangential shift leaves it at -0.0005 dx (0.0003 dx at t = 20), the still one at
     # -0.0005 dx too.  Bounds: the drift is real (> 0.005 dx) and the interface-aware
     # ones at least 5x smaller.
     offsets = {}
-    for form in ("free", "tangential", "frozen"):
+    for form in ("free", "tangential", "still"):
         _, m = run_scene("layered-couette", nx=16, viscosity_ratio=200.0, t_end=1.0,
                          figures=False, shift_interface=form)
         offsets[form] = m["interface_offset_dx"]
         assert m["changed_phase"] == 0
     assert abs(offsets["free"]) > 0.005
     assert abs(offsets["tangential"]) < 0.2 * abs(offsets["free"])
-    assert abs(offsets["frozen"]) < 0.2 * abs(offsets["free"])
+    assert abs(offsets["still"]) < 0.2 * abs(offsets["free"])
 
 
 @pytest.mark.slow
