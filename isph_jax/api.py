@@ -14,25 +14,25 @@ import sys
 import numpy as np
 
 from . import plots
-from .paths import settings
 from .checkpoint import CheckpointError, read_checkpoint, restore, write_checkpoint
 from .config import config_of, dump_toml
 from .differentiable import Forward, Reverse, setup_function, with_smoothing
+from .errors import RunInterrupted, SimulationError
 from .io import TrajectoryWriter, atomic_write, read_trajectory
 from .metrics import summarize
+from .options import ISPH
 from .params import ParameterError
-from .errors import RunInterrupted, SimulationError
+from .paths import settings
 from .run import simulate
 from .runfolder import (OutputError, RunFolderError, RunLock, check_out, check_resumable,
                         prepare, remove_temp_files, run_identity)
-from .options import ISPH
 from .setup import Setup, build
 from .timestep import stable_limit, viscous_nu_max
 from .targets import (case_sha256, check_case_file, file_sha256, resolve_case,
                       resolve_config)
 
-__all__ = ["run_scene", "build_scene", "scene_function", "resolve_case", "resume", "setup_from_config",
-           "check_time_step", "check_case_file", "case_sha256", "file_sha256",
+__all__ = ["run_scene", "build_scene", "scene_function", "resolve_case", "resume",
+           "setup_from_config", "check_time_step", "check_case_file", "case_sha256", "file_sha256",
            "DT_REFUSE_FACTOR"]
 
 log = logging.getLogger("isph_jax")
@@ -81,12 +81,14 @@ def scene_function(target, *, wrt: tuple[str, ...], n_steps: int | None = None,
     ``adjoint``: :class:`~isph_jax.differentiable.Reverse` (``checkpoint_every = k``:
     the backward pass keeps chunk-boundary states only; ``window = W``: sensitivities
     restart every W steps, bounded whole-run gradients) or
-    :class:`~isph_jax.differentiable.Forward`.  ``capacity_factor`` (>= 1): neighbour head room (the list cannot grow
-    under a trace; check with :func:`isph_jax.neighbor_overflow`).  ``frozen``: chain
+    :class:`~isph_jax.differentiable.Forward`.  ``capacity_factor`` (>= 1): neighbour
+    head room (the list cannot grow under a trace; check with
+    :func:`isph_jax.neighbor_overflow`).  ``frozen``: chain
     links whose derivative in the state is cut (:func:`isph_jax.stages.freeze`), e.g.
     ``("shift",)`` or ``("neighbors",)``.  ``smooth``: ``"v_max"`` and/or ``"limiter"``
     replaced in the derivative by smooth stand-ins of relative width ``smooth_width``.
-    Measurements: ``benchmarks/RESULTS.md``, "Gradients over a whole run"."""
+    What each mode means and measures: ``benchmarks/RESULTS.md``, "Gradients over a
+    whole run"."""
     case, config = resolve_case(target, params)
     setup = build(with_smoothing(case, smooth, width=smooth_width), config=config)
     return setup_function(setup, wrt=wrt, n_steps=n_steps, observe=observe, adjoint=adjoint,
@@ -254,7 +256,8 @@ def _run(setup: Setup, config: dict, *, out, progress, figures, checkpoint_every
     metrics = {"status": "ok", **summarize(res, setup), "config": flat}
     if out is not None:
         if figures:
-            metrics["figures"] = [os.path.basename(p) for p in plots.figures(setup, frames, res, out)]
+            paths = plots.figures(setup, frames, res, out)
+            metrics["figures"] = [os.path.basename(p) for p in paths]
         failure = os.path.join(out, "failure.json")
         if os.path.exists(failure):
             os.remove(failure)  # a resumed run that finished

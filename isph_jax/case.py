@@ -182,7 +182,7 @@ class Phase(Options):
 
 
 def _check_edit(edit, what: str):
-    if not callable(edit.stage) and not hasattr(edit.stage, "apply"):
+    if not callable(edit.stage):  # a Stage is callable too
         raise ParameterError(f"{what}.stage: must be a Stage or a function "
                              f"make(ctx, **params) -> Stage, got {edit.stage!r}")
     if not isinstance(edit.params, Mapping) or not all(isinstance(k, str) for k in edit.params):

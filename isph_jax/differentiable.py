@@ -20,7 +20,7 @@ step's other intermediates from its input state, so reverse mode stores one stat
 one pressure and one neighbour list per step, not the step's pair arrays (on ``tgv``
 nx = 50 about 2 MB a step instead of 90 MB), and is faster for it: streaming the
 stored pair arrays in and out cost more than recomputing them (``benchmarks/RESULTS.md``,
-"The cost of a reverse pass").  ``checkpoint_every = k`` also wraps chunks of ``k``
+"the cost of a reverse pass").  ``checkpoint_every = k`` also wraps chunks of ``k``
 steps: the backward pass then keeps only the states at chunk boundaries and recomputes
 one chunk at a time, for one more forward pass (``benchmarks/gradients.py`` measures
 both).
@@ -47,8 +47,9 @@ from .stages.chain import Chain, freeze
 from .stages.refresh import NEIGHBOR_LIST
 from .state import State
 
-__all__ = ["Reverse", "Forward", "rollout", "setup_function", "freeze_links", "smoothed_heaviside", "smoothed_phase_volume",
-           "neighbor_overflow", "ensemble", "ensemble_value_and_grad", "fit", "value_and_grad",
+__all__ = ["Reverse", "Forward", "rollout", "setup_function", "freeze_links",
+           "smoothed_heaviside", "smoothed_phase_volume", "neighbor_overflow", "ensemble",
+           "ensemble_value_and_grad", "fit", "value_and_grad",
            "with_smoothing"]
 
 

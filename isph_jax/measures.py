@@ -25,7 +25,8 @@ SHARED = {
     "visc_cg_iters_mean": "mean CG iterations of the implicit viscous solve per step",
     "visc_cg_iters_max": "most CG iterations of one implicit viscous solve",
     "n_phase1": "phase-1 (Φ < 0) fluid particles at the start",
-    "volume_error_max": "max over steps of |1 - V_n|, V_n the phase-1 volume over its start (§5.1)",
+    "volume_error_max": "max over steps of |1 - V_n|, V_n the phase-1 volume over its "
+                        "start (§5.1)",
     "volume_error_final": "|1 - V_n| at the end",
     "E_V_final": "the accumulated volume error E_V (5.6) at the end",
     "E_V_linear_r2": "R^2 of a straight line through E_V(t) (how linearly it grows, §5.1)",

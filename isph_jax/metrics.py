@@ -15,11 +15,11 @@ from .options import ISPH
 from .stages.interface import phase_volume as _phase_volume
 from .state import State
 
-__all__ = ["summarize", "headline", "phase_volume", "kinetic_energy", "accumulated_volume_error", "misclassification",
-           "observations", "summary", "cg_metrics", "linear_r2", "BLOWUP_FACTOR", "host_sdf"]
+__all__ = ["summarize", "headline", "phase_volume", "kinetic_energy", "accumulated_volume_error",
+           "misclassification", "observations", "summary", "cg_metrics", "linear_r2",
+           "BLOWUP_FACTOR", "host_sdf"]
 
 BLOWUP_FACTOR = 10.0  # a fluid speed this many times the case's u_ref ends the run
-
 
 
 def phase_volume(state: State) -> jnp.ndarray:

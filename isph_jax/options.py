@@ -27,8 +27,8 @@ from typing import Any, Callable
 
 from .params import Param, ParameterError
 
-__all__ = ["setting", "Options", "Xu", "Fickian", "TaylorPhi", "Jacobi", "TwoLevel", "CG", "Explicit",
-           "Implicit", "ISPH", "Prescribed", "Numerics", "is_traced", "KERNELS", "DTYPES",
+__all__ = ["setting", "Options", "Xu", "Fickian", "TaylorPhi", "Jacobi", "TwoLevel", "CG",
+           "Explicit", "Implicit", "ISPH", "Prescribed", "Numerics", "is_traced", "KERNELS", "DTYPES",
            "options_table"]
 
 KERNELS = ("quintic", "wendland_c2")

@@ -35,17 +35,15 @@ else:  # text bars (tqdm.auto would warn in Jupyter without ipywidgets)
     from tqdm.std import tqdm
 
 from . import compilation
+from .errors import CAUSES, BoundError, NeighborListError, NonFiniteError, RunInterrupted
 from .neighbors import Clumped, Neighbors
 from .setup import Setup
 from .stages.chain import Chain, Stage, chain
-from .errors import CAUSES, BoundError, NeighborListError, NonFiniteError, RunInterrupted
 from .state import State
 
 __all__ = ["simulate", "RunResult", "as_chain"]
 
 _CHECKED = ("x", "v", "phi", "p")
-
-
 
 
 @dataclasses.dataclass

@@ -275,7 +275,8 @@ def build(case: Case, *, config: dict | None = None) -> Setup:
     dtype = lay.dtype
     if len(case.phases) == 2:
         fl = lay.kind == FLUID
-        phi_np = region_values(case.phases[1].region, lay.x, "Case.phases[1].region", distance=True)
+        phi_np = region_values(case.phases[1].region, lay.x, "Case.phases[1].region",
+                               distance=True)
         if not (phi_np[fl] < 0).any():
             raise ParameterError(f"Case.phases[1].region: holds no fluid particle at "
                                  f"dx = {case.dx:g}; enlarge it or refine dx")

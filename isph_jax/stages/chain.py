@@ -18,7 +18,7 @@ stage object may appear more than once (the two neighbour refreshes of an ISPH s
 its occurrences share one carry.  :func:`named_chain` renames links; ``chain[name]``
 finds one.  :func:`stage` turns a plain ``State -> State`` function into a stage.
 :func:`freeze` gives a stage whose derivative in the state is the identity (for
-differentiable runs, :func:`isph_jax.differentiable.scene_function`'s ``frozen``).
+differentiable runs, :func:`isph_jax.scene_function`'s ``frozen``).
 """
 from __future__ import annotations
 
@@ -221,7 +221,7 @@ def freeze(link: Stage) -> Stage:
     What this approximates, per stage: freezing the shift (``"shift"``) treats it as a
     non-physical regularisation of the particle distribution whose displacement does
     not respond to the positions; freezing a neighbour refresh keeps the pair geometry's
-    tangent from the step before.  Used by :func:`isph_jax.differentiable.scene_function`
+    tangent from the step before.  Used by :func:`isph_jax.scene_function`
     (``frozen=``) and by ``benchmarks/gradient_growth.py`` to split the growth of
     sensitivities by stage."""
 

@@ -185,7 +185,8 @@ def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None 
     (a Jacobi sweep).  With classes ``0 … k-1`` the shift sweeps them in turn, each
     class's displacement evaluated on the positions the classes before it left (a
     ``k``-colour Gauss–Seidel sweep over the same pairs, ``V_max`` of the step), which
-    breaks a lattice's symmetry (``benchmarks/RESULTS.md``, the shift sweep).
+    breaks a lattice's symmetry (``benchmarks/RESULTS.md``, "The shift sweep in
+    classes").
     """
     if classes is None:
         return shift_particles(displacement=lambda s: xu_displacement(s, c=c, dt=dt,

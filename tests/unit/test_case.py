@@ -224,15 +224,22 @@ def test_a_flow_at_rest_warns_that_its_velocity_scale_is_the_free_fall(caplog):
     case = ij.Case(box=ij.Box(lo=(0.0, 0.0), hi=(1.0, 1.0), periodic=(True, False)),
                    dx=1 / 12, phases=[ij.Phase(mu=0.1)], body_force=(4.0, 0.0), t_end=0.1,
                    name="channel")
-    with caplog.at_level(logging.WARNING, logger="isph_jax"):
-        setup = ij.build(case)
-    assert setup.u_ref == pytest.approx(2.0)  # sqrt(4 x 1)
-    assert any("channel starts at rest" in r.message and "u_ref = 2" in r.message
-               for r in caplog.records)
-    caplog.clear()
-    with caplog.at_level(logging.WARNING, logger="isph_jax"):
-        ij.build(case.replace(u_ref=0.5))
-    assert not caplog.records
+    # the handler on the package's logger itself: a command-line test earlier in the same
+    # process may have stopped it propagating to the root logger (cli._logging)
+    log = logging.getLogger("isph_jax")
+    log.addHandler(caplog.handler)
+    try:
+        with caplog.at_level(logging.WARNING, logger="isph_jax"):
+            setup = ij.build(case)
+        assert setup.u_ref == pytest.approx(2.0)  # sqrt(4 x 1)
+        assert any("channel starts at rest" in r.getMessage() and "u_ref = 2" in r.getMessage()
+                   for r in caplog.records)
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="isph_jax"):
+            ij.build(case.replace(u_ref=0.5))
+        assert not caplog.records
+    finally:
+        log.removeHandler(caplog.handler)
 
 
 def test_two_phase_scenes_take_viscous_stress_as_a_flag():
