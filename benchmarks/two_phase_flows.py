@@ -295,7 +295,7 @@ def _net_csf_force(nx, t_end):
     from isph_jax.stages.surface_tension import interface_curvature
 
     # the plain Taylor correction (no re-distancing): Φ as the flow stretches it
-    case = rising_bubble.case(nx=nx, t_end=t_end, solver=ij.ISPH(
+    case = rising_bubble.SCENE(nx=nx, t_end=t_end, solver=ij.ISPH(
         density_relaxation=0.05, viscosity_mean="harmonic", interface=ij.TaylorPhi()))
     setup = build(case)
     s = ij.simulate(setup).state
@@ -470,7 +470,7 @@ def _hysing2(nx, t_end):
 
     from isph_jax.scenes import rising_bubble
 
-    c = rising_bubble.case(nx=nx, t_end=t_end)
+    c = rising_bubble.SCENE(nx=nx, t_end=t_end)
     return dataclasses.replace(c, phases=[dataclasses.replace(c.phases[0], rho=1000.0, mu=10.0),
                                           dataclasses.replace(c.phases[1], rho=1.0, mu=0.1)],
                                surface_tension=1.96,

@@ -112,7 +112,7 @@ class Box(Options):
     lo: tuple = setting(doc="lower corner", static=True)
     hi: tuple = setting(doc="upper corner", static=True)
     periodic: Any = setting(False, "periodic flag, one for all axes or one per axis",
-                            static=True)
+                            types=(bool, tuple, list), static=True)
     walls: Mapping = setting(None, "walls by side name")
 
     @property

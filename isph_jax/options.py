@@ -22,14 +22,16 @@ float setting can.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import sys
 from typing import Any, Callable
 
-from .params import Param, ParameterError
+from .params import ParameterError, Spec
 
 __all__ = ["setting", "Options", "Xu", "Fickian", "TaylorPhi", "Jacobi", "TwoLevel", "CG",
            "Explicit", "Implicit", "ISPH", "Prescribed", "Numerics", "is_traced", "KERNELS", "DTYPES",
-           "options_table"]
+           "options_table", "spec_of", "choice_name", "choose",
+           "shifting_setting", "interface_setting"]
 
 KERNELS = ("quintic", "wendland_c2")
 DTYPES = ("float32", "float64")
@@ -46,14 +48,21 @@ def is_traced(value) -> bool:
 
 
 def setting(default=dataclasses.MISSING, doc: str = "", *, low=None, high=None,
-            low_open=False, choices=None, types=None, static=False, kind=None,
+            low_open=False, choices=None, types=None, names=None, static=False, kind=None,
             default_factory=dataclasses.MISSING):
-    """A documented option field.  ``low``/``high``/``low_open``/``choices`` bound a
-    number or a string (as :class:`~isph_jax.params.Param` does); ``types`` lists the
-    allowed classes of an option-valued field (``None`` allowed if listed); ``static``:
-    fixes the discretisation, never traced."""
+    """A documented option field, the one schema of every setting (options, scenes).
+
+    ``low``/``high``/``low_open``/``choices`` bound a number or a string; ``kind``
+    (``int``, ``float``, ``bool``, ``str``) defaults to the type of a scalar ``default``.
+    ``types`` lists the allowed classes of an option-valued field (``None`` allowed if
+    listed) and ``names`` the string for each choice there (``{"none": None, "xu": Xu}``;
+    a value ``functools.partial(Implicit, theta=0.5)`` names a configured one): the
+    field then also takes the string.  ``static``: fixes the discretisation, never
+    traced.  :func:`spec_of` reads the range back."""
+    if kind is None and types is None and isinstance(default, (bool, int, float, str)):
+        kind = type(default)
     meta = dict(doc=doc, low=low, high=high, low_open=low_open, choices=choices, types=types,
-                static=static, kind=kind)
+                names=names, static=static, kind=kind)
     if default_factory is not dataclasses.MISSING:
         return dataclasses.field(default_factory=default_factory, metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -61,6 +70,56 @@ def setting(default=dataclasses.MISSING, doc: str = "", *, low=None, high=None,
 
 def _type_name(t) -> str:
     return "None" if t is type(None) else t.__name__
+
+
+def choice_name(names: dict, value) -> str | None:
+    """The string of ``names`` (a setting's) that names ``value``: a ``None`` entry
+    matches None, a class its instances, a ``partial`` its instances with those keywords;
+    the first entry of the value's class where no keywords match."""
+    loose = None
+    for name, make in names.items():
+        if make is None:
+            if value is None:
+                return name
+            continue
+        cls = make.func if isinstance(make, functools.partial) else make
+        if type(value) is cls:
+            kw = make.keywords if isinstance(make, functools.partial) else {}
+            if all(getattr(value, k) == v for k, v in kw.items()):
+                return name
+            loose = loose or name
+    return loose
+
+
+def choose(names: dict, name: str, old=None):
+    """The value ``name`` stands for in ``names``; ``old`` where it already is one
+    (so that its own settings are kept)."""
+    if name not in names:
+        raise KeyError(name)
+    if old is not None and choice_name(names, old) == name:
+        return old
+    make = names[name]
+    return None if make is None else make()
+
+
+def spec_of(f: dataclasses.Field, *, name: str | None = None, default=dataclasses.MISSING
+            ) -> Spec:
+    """The range of field ``f`` as a :class:`~isph_jax.params.Spec` under ``name`` (the
+    field's own by default), with ``default`` (the field's by default).  A field with
+    ``names`` takes its strings (true/false: a bool)."""
+    m = f.metadata
+    if default is dataclasses.MISSING:
+        default = f.default_factory() if f.default_factory is not dataclasses.MISSING \
+            else f.default
+    name = name or f.name
+    if m.get("names"):
+        keys = tuple(m["names"])
+        is_bool = keys == ("true", "false")
+        label = choice_name(m["names"], default)
+        return Spec(name, bool if is_bool else str, label == "true" if is_bool else label,
+                    m.get("doc", ""), choices=None if is_bool else keys)
+    return Spec(name, m["kind"], default, m.get("doc", ""), m.get("low"), m.get("high"),
+                m.get("low_open", False), m.get("choices"), optional=default is None)
 
 
 def check_field(owner: str, f: dataclasses.Field, value):
@@ -71,18 +130,19 @@ def check_field(owner: str, f: dataclasses.Field, value):
     if m.get("types") is not None:
         if not isinstance(value, tuple(m["types"])):
             allowed = " or ".join(_type_name(t) for t in m["types"])
+            if m.get("names"):
+                allowed += " (or " + "|".join(m["names"]) + ")"
             raise ParameterError(f"{name}: must be {allowed}, got {value!r}")
         return
     kind = m.get("kind")
     if kind is None or is_traced(value) or (value is None and f.default is None):
         return
-    param = Param(name, kind, f.default, m.get("doc", ""), m.get("low"), m.get("high"),
-                  m.get("low_open", False), m.get("choices"))
+    spec = spec_of(f, name=name, default=f.default)
     numeric = kind in (int, float)
     if (numeric and (isinstance(value, (bool, str)) or value is None)) or (
             kind is bool and not isinstance(value, bool)):
-        param._fail(value)
-    param.coerce(value)
+        spec._fail(value)
+    spec.coerce(value)
 
 
 class Options:
@@ -90,7 +150,12 @@ class Options:
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
-            check_field(type(self).__name__, f, getattr(self, f.name))
+            value = getattr(self, f.name)
+            names = f.metadata.get("names")
+            if names and isinstance(value, (str, bool)) and str(value).lower() in names:
+                value = choose(names, str(value).lower())  # "none", "fickian", ...
+                object.__setattr__(self, f.name, value)
+            check_field(type(self).__name__, f, value)
         self.validate()
 
     def validate(self):
@@ -202,8 +267,10 @@ class CG(Options):
     tol: float = setting(1e-6, "relative residual tolerance", low=0.0, high=0.1,
                          low_open=True, kind=float, static=True)
     maxiter: int = setting(1000, "iteration cap", low=1, high=100000, kind=int, static=True)
-    preconditioner: Any = setting(default_factory=TwoLevel, doc="Jacobi() or TwoLevel()",
-                                  types=(Jacobi, TwoLevel))
+    preconditioner: Any = setting(default_factory=TwoLevel, doc="TwoLevel() (Jacobi + coarse "
+                                  "grid) or Jacobi()",
+                                  types=(Jacobi, TwoLevel),
+                                  names={"two-level": TwoLevel, "jacobi": Jacobi})
 
 
 @options
@@ -225,6 +292,18 @@ class Implicit(Options):
                            kind=int, static=True)
 
 
+def shifting_setting():
+    """A ``shifting`` setting (the flows', a scene's): Xu by default, or by name."""
+    return setting(default_factory=Xu, doc="Xu() (4.1), Fickian() or None", types=(Xu, Fickian, type(None)),
+                   names={"none": None, "xu": Xu, "fickian": Fickian})
+
+
+def interface_setting():
+    """An ``interface`` setting: the Taylor correction of Phi, or None (true/false)."""
+    return setting(default_factory=TaylorPhi, doc="TaylorPhi() (5.3) or None", types=(TaylorPhi, type(None)),
+                   names={"true": TaylorPhi, "false": None})
+
+
 @options
 class ISPH(Options):
     """The incompressible SPH flow solver: the projection step (3.1)-(3.5) of Cummins &
@@ -243,12 +322,13 @@ class ISPH(Options):
     delta of the surface-tension force (:mod:`isph_jax.stages.surface_tension`), in
     units of ``dx``."""
 
-    shifting: Any = setting(default_factory=Xu, doc="Xu(), Fickian() or None",
-                            types=(Xu, Fickian, type(None)))
-    interface: Any = setting(default_factory=TaylorPhi, doc="TaylorPhi() or None",
-                             types=(TaylorPhi, type(None)))
-    viscous: Any = setting(default_factory=Explicit, doc="Explicit() or Implicit()",
-                           types=(Explicit, Implicit))
+    shifting: Any = shifting_setting()
+    interface: Any = interface_setting()
+    viscous: Any = setting(default_factory=Explicit, doc="Explicit() (dt <= 0.125 h^2 / nu) "
+                           "or Implicit(), a second CG per step without that limit", types=(Explicit, Implicit),
+                           names={"explicit": Explicit,
+                                  "implicit": functools.partial(Implicit, theta=1.0),
+                                  "crank-nicolson": functools.partial(Implicit, theta=0.5)})
     viscosity_mean: str = setting("arithmetic",
                                   "mu_ij across pairs: 'arithmetic' or 'harmonic'",
                                   choices=("arithmetic", "harmonic"), kind=str, static=True)
@@ -258,7 +338,8 @@ class ISPH(Options):
     pressure_gradient: str = setting("difference", "the pressure gradient of (3.4): "
                                      "'difference' (2.6) or 'symmetric'",
                                      choices=("difference", "symmetric"), kind=str, static=True)
-    density_relaxation: float = setting(0.0, "alpha of the density-invariance PPE source",
+    density_relaxation: float = setting(0.0, "alpha of the density-invariance PPE source "
+                                        "(0: the paper's divergence-only PPE)",
                                         low=0.0, high=1.0, kind=float)
     velocity_correction: bool = setting(False, "Taylor-correct v and p after shifting (4.3)",
                                         kind=bool, static=True)
@@ -277,10 +358,8 @@ class Prescribed(Options):
     velocity: Callable = setting(None, "the field u(x, t) -> (N, d)")
     reverse_at: float | None = setting(None, "time at which the field reverses", low=0.0,
                                        kind=float, static=True)
-    shifting: Any = setting(default_factory=Xu, doc="Xu(), Fickian() or None",
-                            types=(Xu, Fickian, type(None)))
-    interface: Any = setting(default_factory=TaylorPhi, doc="TaylorPhi() or None",
-                             types=(TaylorPhi, type(None)))
+    shifting: Any = shifting_setting()
+    interface: Any = interface_setting()
 
     def validate(self):
         if not callable(self.velocity):

@@ -1,8 +1,11 @@
-"""Typed, ranged scene parameters: one source for the CLI, the Python API and errors.
+"""What a setting allows, and the error that says so.
 
-Every check happens on the host before anything is compiled; a bad value raises
-:class:`ParameterError` (a ``ValueError``) whose message names the parameter and what is
-allowed, e.g. ``nx: must be an integer in [8, 1000], got 0``.
+A :class:`Spec` is the range of one setting as :func:`isph_jax.options.setting`
+declares it (read back from the field's metadata by :func:`isph_jax.options.spec_of`;
+nothing declares a Spec by hand).  Every check happens on the host before anything is
+compiled; a bad value raises :class:`ParameterError` (a ``ValueError``) whose message
+names the parameter and what is allowed, e.g. ``nx: must be an integer in [8, 1000],
+got 0``.
 """
 from __future__ import annotations
 
@@ -10,7 +13,7 @@ import dataclasses
 import math
 from typing import Any, Sequence
 
-__all__ = ["Param", "ParameterError", "resolve", "parse_assignments"]
+__all__ = ["Spec", "ParameterError", "resolve", "parse_assignments"]
 
 
 class ParameterError(ValueError):
@@ -18,8 +21,9 @@ class ParameterError(ValueError):
 
 
 @dataclasses.dataclass(frozen=True)
-class Param:
-    """One scene parameter.
+class Spec:
+    """The range of one setting, under the name it is given by (a field's, or a flat
+    alias's).
 
     kind: ``int``, ``float``, ``bool`` or ``str``; ``low``/``high`` bound numbers
     (inclusive; ``low_open`` makes the lower bound exclusive); ``choices`` lists the
@@ -87,7 +91,7 @@ class Param:
         return value_c
 
 
-def resolve(specs: Sequence[Param], given: dict) -> dict:
+def resolve(specs: Sequence[Spec], given: dict) -> dict:
     """Defaults overridden by ``given``; unknown names and bad values raise
     :class:`ParameterError`."""
     by_name = {p.name: p for p in specs}

@@ -1,8 +1,8 @@
 """Settings by dotted path, for a case or any option: :func:`settings` lists them
 (numbers, strings, bools, vectors; ``phases.0.mu``, ``solver.shifting.c``,
 ``box.walls.top.velocity``, ``stages.0.params.g``), :func:`traceable` the float ones a
-differentiable run may trace, :func:`with_settings` replaces values by path (validated
-again), :func:`parse_value` reads a command-line value.  JAX-free."""
+differentiable run may trace, :func:`lookup` reads one, :func:`with_settings` replaces
+values by path (validated again), :func:`parse_value` reads a command-line value.  JAX-free."""
 from __future__ import annotations
 
 import dataclasses
@@ -15,7 +15,7 @@ from .case import is_vector
 from .options import is_traced
 from .params import ParameterError
 
-__all__ = ["settings", "traceable", "with_settings", "parse_value"]
+__all__ = ["settings", "traceable", "with_settings", "lookup", "parse_value"]
 
 
 def _children(obj):
@@ -61,6 +61,23 @@ def traceable(case) -> dict[str, Any]:
         return (isinstance(v, (float, np.floating)) or
                 (isinstance(v, tuple) and not any(isinstance(e, bool) for e in v)))
     return {k: v for k, v in settings(case, static=False).items() if is_float(v)}
+
+
+def lookup(obj, path: str):
+    """``(owner, value)`` at dotted ``path``: the object holding its last key and the
+    value there; ``(None, None)`` where the path leads through a setting that is off or
+    of another kind (``shifting.c`` once ``shifting`` is None)."""
+    owner = None
+    for key in path.split("."):
+        kids = _children(obj)
+        found = None if kids is None else next((v for k, v, _ in kids if k == key), _NONE)
+        if kids is None or found is _NONE:
+            return None, None
+        owner, obj = obj, found
+    return owner, obj
+
+
+_NONE = object()
 
 
 def _replace_path(obj, keys: list[str], value, full: str):

@@ -28,10 +28,9 @@ import numpy as np
 
 from .. import plots
 from ..case import Box, Case, NoSlip, Phase
-from ..config import FLOW_FLAGS
-from ..options import ISPH, Numerics
-from ..params import Param
-from .base import Scene
+from ..options import ISPH, Numerics, Options, options, setting
+from .base import (FLOW_ALIASES, Scene, numerics_setting, nx_setting, save_every_setting,
+                   solver_setting, t_end_setting)
 
 GHIA = os.environ.get("ISPH_JAX_GHIA", os.path.join(os.path.dirname(__file__), "ghia1982.json"))
 
@@ -86,18 +85,25 @@ def lid_cavity() -> Box:
     return Box(lo=(0.0, 0.0), hi=(1.0, 1.0), walls={"top": NoSlip(velocity=(1.0, 0.0))})
 
 
-OWN = [
-    Param("nx", int, 50, "particles per side of the unit square", 8, 1000),
-    Param("re", float, 100.0, "Reynolds number U L / nu", 1.0, 1e4),
-    Param("t_end", float, 30.0, "end time (upper bound; see steady_tol)", 0.0, 1000.0, low_open=True),
-    Param("steady_tol", float, 1e-3, "stop when KE changes less than this over one time unit",
-          0.0, 1.0),
-]
+@options
+class CavityOptions(Options):
+    """The ``cavity`` scene's settings."""
+
+    nx: int = nx_setting(50)
+    re: float = setting(100.0, "Reynolds number U L / nu", low=1.0, high=1e4)
+    t_end: float = t_end_setting(30.0, doc="end time (upper bound; see steady_tol)")
+    steady_tol: float = setting(1e-3,
+                                "stop when KE changes less than this over one time unit",
+                                low=0.0, high=1.0)
+    solver: ISPH = solver_setting(ISPH(density_relaxation=0.05,
+                                       pressure_gradient="symmetric"))
+    numerics: Numerics = numerics_setting()
+    save_every: int | None = save_every_setting(100)
 
 
-def case(*, nx=50, re=100.0, t_end=30.0, steady_tol=1e-3,
-         solver=ISPH(density_relaxation=0.05, pressure_gradient="symmetric"),
-         numerics=Numerics(), save_every=100) -> Case:
+def case(o: CavityOptions) -> Case:
+    nx, re, t_end, steady_tol, solver = o.nx, o.re, o.t_end, o.steady_tol, o.solver
+    numerics, save_every = o.numerics, o.save_every
     ref = ghia_reference(re)
 
     def summarize(res, setup):
@@ -131,7 +137,7 @@ def case(*, nx=50, re=100.0, t_end=30.0, steady_tol=1e-3,
 
 
 SCENE = Scene(name="cavity", doc="lid-driven cavity against Ghia et al. 1982 (walls, moving lid)",
-              case=case, own=OWN, flags=FLOW_FLAGS,
+              options=CavityOptions, case=case, aliases=FLOW_ALIASES,
               measures={
                   "re": "the lid's Reynolds number",
                   "steady_ke_change": "relative change of the kinetic energy over the last time "

@@ -23,22 +23,12 @@ import numpy as np
 
 from .. import sdf
 from ..case import Box, Case, Phase
-from ..config import FLOW_FLAGS, TWO_PHASE_FLAGS
-from ..options import ISPH, Numerics
-from ..params import Param
-from .base import Scene
+from ..options import ISPH, Numerics, Options, options, setting
+from .base import (FLOW_ALIASES, Scene, TWO_PHASE_ALIASES, numerics_setting, nx_setting,
+                   save_every_setting, solver_setting, t_end_setting)
 
 RADIUS = 0.25
 CENTER = (0.5, 0.5)
-
-OWN = [
-    Param("nx", int, 40, "particles per unit length", 8, 1000),
-    Param("density_ratio", float, 1.0, "rho_drop / rho_outside", 1e-3, 1e3),
-    Param("sigma", float, 1.0, "surface tension coefficient", 0.0, 1e4, low_open=True),
-    Param("nu", float, 0.1, "kinematic viscosity of both fluids", 1e-6, 10.0),
-    Param("t_end", float, 1.0, "end time", 0.0, 1000.0, low_open=True),
-]
-
 
 def laplace_jump(x, p, fluid, *, dx: float) -> float:
     """Mean pressure deeper than 3 dx inside the drop minus that farther than 3 dx out."""
@@ -47,9 +37,24 @@ def laplace_jump(x, p, fluid, *, dx: float) -> float:
     return float(p[r < RADIUS - 3 * dx].mean() - p[r > RADIUS + 3 * dx].mean())
 
 
-def case(*, nx=40, density_ratio=1.0, sigma=1.0, nu=0.1, t_end=1.0,
-         solver=ISPH(density_relaxation=0.05, viscosity_mean="harmonic"),
-         numerics=Numerics(), save_every=None) -> Case:
+@options
+class DropletOptions(Options):
+    """The ``droplet`` scene's settings."""
+
+    nx: int = nx_setting(40, "particles per unit length")
+    density_ratio: float = setting(1.0, "rho_drop / rho_outside", low=1e-3, high=1e3)
+    sigma: float = setting(1.0, "surface tension coefficient", low=0.0, high=1e4,
+                           low_open=True)
+    nu: float = setting(0.1, "kinematic viscosity of both fluids", low=1e-6, high=10.0)
+    t_end: float = t_end_setting(1.0)
+    solver: ISPH = solver_setting(ISPH(density_relaxation=0.05, viscosity_mean="harmonic"))
+    numerics: Numerics = numerics_setting()
+    save_every: int | None = save_every_setting(None)
+
+
+def case(o: DropletOptions) -> Case:
+    nx, density_ratio, sigma, nu, t_end = o.nx, o.density_ratio, o.sigma, o.nu, o.t_end
+    solver, numerics, save_every = o.solver, o.numerics, o.save_every
     dx = 1.0 / nx
     exact = sigma / RADIUS
 
@@ -74,7 +79,8 @@ def case(*, nx=40, density_ratio=1.0, sigma=1.0, nu=0.1, t_end=1.0,
 
 SCENE = Scene(name="static-droplet",
               doc="a drop at rest held by surface tension: the Laplace jump",
-              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS,
+              options=DropletOptions, case=case,
+              aliases={**FLOW_ALIASES, **TWO_PHASE_ALIASES},
               measures={
                   "laplace_jump": "mean pressure more than 3 dx inside the drop minus that "
                                   "more than 3 dx outside, at the end",

@@ -20,10 +20,9 @@ import numpy as np
 
 from .. import sdf
 from ..case import Box, Case, NoSlip, Phase
-from ..config import FLOW_FLAGS, TWO_PHASE_FLAGS
-from ..options import ISPH, Numerics
-from ..params import Param
-from .base import Scene
+from ..options import ISPH, Numerics, Options, options, setting
+from .base import (FLOW_ALIASES, Scene, TWO_PHASE_ALIASES, numerics_setting, nx_setting,
+                   save_every_setting, solver_setting, t_end_setting)
 from .layered_couette import interface_offset
 
 
@@ -32,17 +31,23 @@ def exact_pressure(y, *, rho_heavy: float, rho_light: float = 1.0, g: float = 1.
     return g * np.where(y > 0.5, rho_light, rho_heavy) * (0.5 - y)
 
 
-OWN = [
-    Param("nx", int, 40, "particles per unit length", 8, 1000),
-    Param("density_ratio", float, 10.0, "rho_heavy / rho_light (lower / upper)", 1.0, 1e4),
-    Param("nu", float, 0.01, "kinematic viscosity of both fluids", 1e-6, 10.0),
-    Param("t_end", float, 1.0, "end time", 0.0, 1000.0, low_open=True),
-]
+@options
+class HydrostaticOptions(Options):
+    """The ``hydrostatic`` scene's settings."""
+
+    nx: int = nx_setting(40, "particles per unit length")
+    density_ratio: float = setting(10.0, "rho_heavy / rho_light (lower / upper)", low=1.0,
+                                   high=1e4)
+    nu: float = setting(0.01, "kinematic viscosity of both fluids", low=1e-6, high=10.0)
+    t_end: float = t_end_setting(1.0)
+    solver: ISPH = solver_setting(ISPH(viscosity_mean="harmonic"))
+    numerics: Numerics = numerics_setting()
+    save_every: int | None = save_every_setting(None)
 
 
-def case(*, nx=40, density_ratio=10.0, nu=0.01, t_end=1.0,
-         solver=ISPH(viscosity_mean="harmonic"),
-         numerics=Numerics(), save_every=None) -> Case:
+def case(o: HydrostaticOptions) -> Case:
+    nx, density_ratio, nu, t_end, solver = o.nx, o.density_ratio, o.nu, o.t_end, o.solver
+    numerics, save_every = o.numerics, o.save_every
     dx, rho_h = 1.0 / nx, density_ratio
 
     def observe(s):
@@ -78,7 +83,8 @@ def case(*, nx=40, density_ratio=10.0, nu=0.01, t_end=1.0,
 
 SCENE = Scene(name="hydrostatic-column",
               doc="two fluids at rest under gravity, heavy below: the density jump's test",
-              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS,
+              options=HydrostaticOptions, case=case,
+              aliases={**FLOW_ALIASES, **TWO_PHASE_ALIASES},
               measures={
                   "density_ratio": "heavy over light density",
                   "umax_end": "largest fluid speed at the end (exact: 0)",

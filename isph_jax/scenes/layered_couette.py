@@ -26,10 +26,9 @@ import numpy as np
 
 from .. import plots, sdf
 from ..case import Box, Case, NoSlip, Phase
-from ..config import FLOW_FLAGS, TWO_PHASE_FLAGS
-from ..options import ISPH, Implicit, Numerics, Xu
-from ..params import Param
-from .base import Scene
+from ..options import ISPH, Implicit, Numerics, Options, Xu, options, setting
+from .base import (FLOW_ALIASES, Scene, TWO_PHASE_ALIASES, numerics_setting, nx_setting,
+                   save_every_setting, solver_setting, t_end_setting)
 
 
 def exact_profile(y, *, mu0: float, mu1: float, u_top: float = 1.0):
@@ -61,18 +60,27 @@ def interface_offset(s, dx, *, above: bool = True):
     return jnp.sum(jnp.where(near, level - 0.5, 0.0)) / jnp.maximum(jnp.sum(near), 1)
 
 
-OWN = [
-    Param("nx", int, 40, "particles per unit length", 8, 1000),
-    Param("viscosity_ratio", float, 200.0, "mu_1 / mu_0 (upper / lower)", 1e-4, 1e4),
-    Param("re", float, 10.0, "Reynolds number U L / nu_0 of the lower fluid", 1.0, 1e4),
-    Param("t_end", float, 20.0, "end time", 0.0, 1000.0, low_open=True),
-]
+@options
+class LayeredCouetteOptions(Options):
+    """The ``layered-couette`` scene's settings."""
+
+    nx: int = nx_setting(40, "particles per unit length")
+    viscosity_ratio: float = setting(200.0, "mu_1 / mu_0 (upper / lower)", low=1e-4,
+                                     high=1e4)
+    re: float = setting(10.0, "Reynolds number U L / nu_0 of the lower fluid", low=1.0,
+                        high=1e4)
+    t_end: float = t_end_setting(20.0)
+    solver: ISPH = solver_setting(ISPH(viscous=Implicit(), density_relaxation=0.05,
+                                       viscosity_mean="harmonic",
+                                       shifting=Xu(near_interface="tangential")))
+    numerics: Numerics = numerics_setting()
+    save_every: int | None = save_every_setting(None)
 
 
-def case(*, nx=40, viscosity_ratio=200.0, re=10.0, t_end=20.0,
-         solver=ISPH(viscous=Implicit(), density_relaxation=0.05, viscosity_mean="harmonic",
-                     shifting=Xu(near_interface="tangential")),
-         numerics=Numerics(), save_every=None) -> Case:
+def case(o: LayeredCouetteOptions) -> Case:
+    nx, viscosity_ratio, re = o.nx, o.viscosity_ratio, o.re
+    t_end, solver = o.t_end, o.solver
+    numerics, save_every = o.numerics, o.save_every
     dx, mu0 = 1.0 / nx, 1.0 / re
     mu1 = mu0 * viscosity_ratio
 
@@ -108,7 +116,8 @@ def case(*, nx=40, viscosity_ratio=200.0, re=10.0, t_end=20.0,
 
 
 SCENE = Scene(name="layered-couette", doc="two-layer Couette flow with an exact steady profile",
-              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS,
+              options=LayeredCouetteOptions, case=case,
+              aliases={**FLOW_ALIASES, **TWO_PHASE_ALIASES},
               measures={
                   "profile_l2_error": "RMS of u - u_exact (the piecewise-linear profile), in lid "
                                       "speeds",

@@ -36,10 +36,9 @@ import numpy as np
 
 from .. import plots, sdf
 from ..case import Box, Case, Phase
-from ..config import FLOW_FLAGS, TWO_PHASE_FLAGS
-from ..options import ISPH, Numerics
-from ..params import Param
-from .base import Scene
+from ..options import ISPH, Numerics, Options, options, setting
+from .base import (FLOW_ALIASES, Scene, TWO_PHASE_ALIASES, numerics_setting, nx_setting,
+                   save_every_setting, solver_setting, t_end_setting)
 from .two_phase_cavity import interface_sharpness
 
 K = 2.0 * math.pi  # the wavenumber of the perturbation (one wavelength across the box)
@@ -75,20 +74,28 @@ def fit_growth(t, b, *, limit: float = LINEAR_LIMIT):
     return float(best), misfit(best)[1], n
 
 
-OWN = [
-    Param("nx", int, 50, "particles per unit length", 8, 1000),
-    Param("amplitude", float, 0.15, "amplitude a of the interface y = 1 - a sin(2 pi x)",
-          0.0, 0.5),
-    Param("density_ratio", float, 1.8, "rho_heavy / rho_light (upper / lower)", 1.0, 1e4),
-    Param("re", float, 420.0, "Reynolds number V L_y / nu", 1.0, 1e5),
-    Param("t_end", float, 5.0, "end time", 0.0, 1000.0, low_open=True),
-]
+@options
+class RayleighTaylorOptions(Options):
+    """The ``rayleigh-taylor`` scene's settings."""
+
+    nx: int = nx_setting(50, "particles per unit length")
+    amplitude: float = setting(0.15, "amplitude a of the interface y = 1 - a sin(2 pi x)",
+                               low=0.0, high=0.5)
+    density_ratio: float = setting(1.8, "rho_heavy / rho_light (upper / lower)", low=1.0,
+                                   high=1e4)
+    re: float = setting(420.0, "Reynolds number V L_y / nu", low=1.0, high=1e5)
+    t_end: float = t_end_setting(5.0)
+    solver: ISPH = solver_setting(ISPH())
+    numerics: Numerics = numerics_setting()
+    save_every: int | None = save_every_setting(None)
 
 
-def case(*, nx=50, amplitude=0.15, density_ratio=1.8, re=420.0, t_end=5.0, solver=ISPH(),
-         numerics=Numerics(), save_every=None) -> Case:
+def case(o: RayleighTaylorOptions) -> Case:
     """Frames every time unit (t = 1, ..., 5 at the default ``t_end``) unless
     ``save_every`` is given."""
+    nx, amplitude, density_ratio = o.nx, o.amplitude, o.density_ratio
+    re, t_end = o.re, o.t_end
+    solver, numerics, save_every = o.solver, o.numerics, o.save_every
     dx, nu = 1.0 / nx, 1.0 * 2.0 / re
     rho_h = density_ratio
     atwood = (rho_h - 1.0) / (rho_h + 1.0)
@@ -153,7 +160,8 @@ def case(*, nx=50, amplitude=0.15, density_ratio=1.8, re=420.0, t_end=5.0, solve
 
 SCENE = Scene(name="rayleigh-taylor",
               doc="Rayleigh-Taylor instability, density 1.8 over 1 (PySPH's example)",
-              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS,
+              options=RayleighTaylorOptions, case=case,
+              aliases={**FLOW_ALIASES, **TWO_PHASE_ALIASES},
               measures={
                   "atwood": "(rho_heavy - rho_light) / (rho_heavy + rho_light)",
                   "nu": "kinematic viscosity",

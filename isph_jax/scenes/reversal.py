@@ -14,19 +14,20 @@ import numpy as np
 
 from .. import plots
 from ..case import Box, Case, Phase
-from ..options import Numerics, Prescribed
-from ..params import Param
+from ..options import Numerics, Prescribed, setting
 
-__all__ = ["reversal_case", "reversal_params", "reversal_summary", "error_area", "MEASURES"]
+__all__ = ["steps_setting", "dt_setting", "reversal_case", "reversal_summary", "error_area", "MEASURES"]
 
 
-def reversal_params(*, steps: int, dt: float, nx: int = 100) -> list[Param]:
-    """The parameters every transport scene takes (with its own defaults)."""
-    return [
-        Param("nx", int, nx, "particles per side of the unit square", 8, 1000),
-        Param("steps", int, steps, "steps before the reversal (as many after)", 1, 10**6),
-        Param("dt", float, dt, "time step", 0.0, 1.0, low_open=True),
-    ]
+def steps_setting(default: int):
+    """The ``steps`` setting of a transport scene: steps before the reversal."""
+    return setting(default, "steps before the reversal (as many after)", low=1, high=10**6,
+                   static=True)
+
+
+def dt_setting(default: float):
+    """The ``dt`` setting of a transport scene."""
+    return setting(default, "time step", low=0.0, high=1.0, low_open=True, static=True)
 
 
 MEASURES = {

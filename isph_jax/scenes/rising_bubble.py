@@ -21,24 +21,27 @@ from ..lazy import jnp
 
 from .. import plots, sdf
 from ..case import Box, Case, FreeSlip, NoSlip, Phase
-from ..config import FLOW_FLAGS, TWO_PHASE_FLAGS
-from ..options import ISPH, Numerics, TaylorPhi
-from ..params import Param
-from .base import Scene
+from ..options import ISPH, Numerics, Options, TaylorPhi, options
+from .base import (FLOW_ALIASES, Scene, TWO_PHASE_ALIASES, numerics_setting, nx_setting,
+                   save_every_setting, solver_setting, t_end_setting)
 
 REFERENCE = {"rise_velocity_max": 0.2417, "rise_velocity_max_t": 0.9213,
              "circularity_min": 0.9013, "circularity_min_t": 1.9, "centroid_y_t3": 1.0813}
 
-OWN = [
-    Param("nx", int, 40, "particles per unit length", 8, 1000),
-    Param("t_end", float, 3.0, "end time", 0.0, 1000.0, low_open=True),
-]
+@options
+class RisingBubbleOptions(Options):
+    """The ``rising-bubble`` scene's settings."""
+
+    nx: int = nx_setting(40, "particles per unit length")
+    t_end: float = t_end_setting(3.0)
+    solver: ISPH = solver_setting(ISPH(
+        density_relaxation=0.05, viscosity_mean="harmonic", viscous_stress="full",
+        interface=TaylorPhi(conservative=True, redistance_every=10)))
+    numerics: Numerics = numerics_setting()
+    save_every: int | None = save_every_setting(None)
 
 
-def case(*, nx=40, t_end=3.0,
-         solver=ISPH(density_relaxation=0.05, viscosity_mean="harmonic", viscous_stress="full",
-                     interface=TaylorPhi(conservative=True, redistance_every=10)),
-         numerics=Numerics(), save_every=None) -> Case:
+def case(o: RisingBubbleOptions) -> Case:
     """``u_ref = 0.5``, about twice the bubble's largest rise velocity.
 
     The Φ correction keeps the bubble's volume (``conservative``) and Φ a distance
@@ -50,6 +53,8 @@ def case(*, nx=40, t_end=3.0,
     bubble deforms too much (at Hysing's test 2, density ratio 1000, keep ``"morris"``:
     the full stress is not stable there).  The benchmark quantities against Hysing's
     test 1, with and without the Φ correction: ``benchmarks/RESULTS.md``, rising bubble."""
+    nx, t_end, solver = o.nx, o.t_end, o.solver
+    numerics, save_every = o.numerics, o.save_every
     dx = 1.0 / nx
     eps = solver.csf_width * dx
 
@@ -93,7 +98,8 @@ def case(*, nx=40, t_end=3.0,
 
 
 SCENE = Scene(name="rising-bubble", doc="Hysing et al. (2009) rising bubble, test case 1",
-              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS,
+              options=RisingBubbleOptions, case=case,
+              aliases={**FLOW_ALIASES, **TWO_PHASE_ALIASES},
               measures={
                   "rise_velocity_max": "largest mean vertical velocity of the bubble",
                   "rise_velocity_max_t": "its time",

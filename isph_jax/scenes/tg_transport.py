@@ -4,15 +4,16 @@ the fixed field (5.1) carries a disc of radius 0.4 at (0.5, 0.5) for 400 steps o
 vanish on the square's sides, so the box is periodic."""
 from __future__ import annotations
 
+from typing import Any
+
 from ..lazy import jnp
 
 from .. import sdf
 from ..case import Box
-from ..config import TRANSPORT_FLAGS
-from ..options import Numerics, TaylorPhi, Xu
-from ..params import Param
-from .base import Scene
-from .reversal import MEASURES, reversal_case, reversal_params
+from ..options import (Numerics, Options, interface_setting, options, setting,
+                       shifting_setting)
+from .base import Scene, TRANSPORT_ALIASES, numerics_setting, nx_setting, save_every_setting
+from .reversal import MEASURES, dt_setting, steps_setting, reversal_case
 
 
 def taylor_green_field(x, t):
@@ -21,12 +22,24 @@ def taylor_green_field(x, t):
     return jnp.stack([-jnp.cos(a) * jnp.sin(b), jnp.sin(a) * jnp.cos(b)], axis=1)
 
 
-OWN = [*reversal_params(steps=400, dt=0.00125),
-       Param("radius", float, 0.4, "radius of the phase-1 disc", 0.0, 0.5, low_open=True)]
+@options
+class TgTransportOptions(Options):
+    """The ``tg-transport`` scene's settings."""
+
+    nx: int = nx_setting(100)
+    steps: int = steps_setting(400)
+    dt: float = dt_setting(0.00125)
+    radius: float = setting(0.4, "radius of the phase-1 disc", low=0.0, high=0.5,
+                            low_open=True)
+    shifting: Any = shifting_setting()
+    interface: Any = interface_setting()
+    numerics: Numerics = numerics_setting()
+    save_every: int | None = save_every_setting(50)
 
 
-def case(*, nx=100, steps=400, dt=0.00125, radius=0.4, shifting=Xu(), interface=TaylorPhi(),
-         numerics=Numerics(), save_every=50):
+def case(o: TgTransportOptions):
+    nx, steps, dt, radius, shifting = o.nx, o.steps, o.dt, o.radius, o.shifting
+    interface, numerics, save_every = o.interface, o.numerics, o.save_every
     disc = sdf.circle((0.5, 0.5), radius, period=(1.0, 1.0))
     return reversal_case(name="tg-transport", velocity=taylor_green_field, region=disc,
                          box=Box(lo=(0.0, 0.0), hi=(1.0, 1.0), periodic=True), nx=nx,
@@ -37,5 +50,5 @@ def case(*, nx=100, steps=400, dt=0.00125, radius=0.4, shifting=Xu(), interface=
 
 SCENE = Scene(name="tg-transport",
               doc="Taylor-Green transport with reversal (paper Fig. 2-4, 7), periodic",
-              case=case, own=OWN, flags=TRANSPORT_FLAGS,
+              options=TgTransportOptions, case=case, aliases=TRANSPORT_ALIASES,
               measures=MEASURES)

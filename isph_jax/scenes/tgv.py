@@ -12,10 +12,9 @@ import numpy as np
 
 from .. import plots
 from ..case import Box, Case, Phase
-from ..config import FLOW_FLAGS
-from ..options import ISPH, Numerics
-from ..params import Param
-from .base import Scene
+from ..options import ISPH, Numerics, Options, options, setting
+from .base import (FLOW_ALIASES, Scene, numerics_setting, nx_setting, save_every_setting,
+                   solver_setting, t_end_setting)
 
 
 def exact_velocity(x, t, nu):
@@ -63,26 +62,32 @@ def errors(res, setup, nu: float) -> dict:
             "vel_l1_error": float(h["vel_l1"][-1])}
 
 
-OWN = [
-    Param("nx", int, 50, "particles per side of the unit square", 8, 1000),
-    Param("re", float, 100.0, "Reynolds number U L / nu", 1.0, 1e5),
-    Param("t_end", float, 1.0, "end time", 0.0, 100.0, low_open=True),
-    Param("perturb", float, 1e-6, "random initial displacement of the lattice, in units of dx "
-          "(uniform in [-perturb, perturb] per coordinate; velocity and pressure are the "
-          "exact fields at the displaced positions)", 0.0, 0.5),
-    Param("seed", int, 0, "seed of the initial displacement", 0, 2**31 - 1),
-]
+@options
+class TgvOptions(Options):
+    """The ``tgv`` scene's settings."""
+
+    nx: int = nx_setting(50)
+    re: float = setting(100.0, "Reynolds number U L / nu", low=1.0, high=1e5)
+    t_end: float = t_end_setting(1.0, 100.0)
+    perturb: float = setting(1e-6, "random initial displacement of the lattice, in units "
+                             "of dx (uniform in [-perturb, perturb] per coordinate; velocity "
+                             "and pressure are the exact fields at the displaced positions)",
+                             low=0.0, high=0.5)
+    seed: int = setting(0, "seed of the initial displacement", low=0, high=2**31 - 1)
+    solver: ISPH = solver_setting(ISPH(velocity_correction=True))
+    numerics: Numerics = numerics_setting(Numerics(neighbor_capacity=1.5, courant=0.125))
+    save_every: int | None = save_every_setting(50)
 
 
-def case(*, nx=50, re=100.0, t_end=1.0, perturb=1e-6, seed=0,
-         solver=ISPH(velocity_correction=True),
-         numerics=Numerics(neighbor_capacity=1.5, courant=0.125), save_every=50) -> Case:
+def case(o: TgvOptions) -> Case:
     """The vortex at ``U = 1`` (Re = ``re``), against the exact decay.  Its defaults
     differ from the library's: a lattice displaced by ``perturb`` = 1e-6 dx, the (4.3)
     corrections (``velocity_correction``), ``courant`` = 0.125 and 1.5x neighbour head
     room; each is measured in ``benchmarks/RESULTS.md``, "The tgv defaults".
     ``tgv(perturb=0.0, velocity_correction=False, courant=0.25)`` is the plain ISPH of
     the paper's §3-4 from the exact lattice."""
+    nx, re, t_end, perturb, seed = o.nx, o.re, o.t_end, o.perturb, o.seed
+    solver, numerics, save_every = o.solver, o.numerics, o.save_every
     nu = 1.0 / re
 
     def l1(s):
@@ -108,7 +113,7 @@ def case(*, nx=50, re=100.0, t_end=1.0, perturb=1e-6, seed=0,
 
 
 SCENE = Scene(name="tgv", doc="decaying Taylor-Green vortex, periodic (ISPH validation)",
-              case=case, own=OWN, flags=FLOW_FLAGS,
+              options=TgvOptions, case=case, aliases=FLOW_ALIASES,
               measures={
                   "re": "the Reynolds number U L / nu",
                   "ke_rel_error": "kinetic energy at the end against the exact decay, relative",

@@ -24,10 +24,9 @@ import numpy as np
 
 from .. import plots, sdf
 from ..case import Case, Phase
-from ..config import FLOW_FLAGS, TWO_PHASE_FLAGS
-from ..options import ISPH, Implicit, Numerics
-from ..params import Param
-from .base import Scene
+from ..options import ISPH, Implicit, Numerics, Options, options, setting
+from .base import (FLOW_ALIASES, Scene, TWO_PHASE_ALIASES, numerics_setting, nx_setting,
+                   save_every_setting, solver_setting, t_end_setting)
 from .cavity import lid_cavity
 
 
@@ -47,21 +46,32 @@ def interface_sharpness(x, phi, fluid, neighbors, kernel):
     return float(np.mean(frac_same[f] < 0.5))
 
 
-OWN = [
-    Param("nx", int, 50, "particles per side of the unit square", 8, 1000),
-    Param("re", float, 200.0, "Reynolds number U L / nu_2 of the lower, less viscous fluid", 1.0, 1e4),
-    Param("viscosity_ratio", float, 200.0, "mu_1 / mu_2 (upper / lower)", 1.0, 1e4),
-    Param("density_ratio", float, 1.0, "rho_1 / rho_2 (upper / lower; no gravity)", 1e-3, 1e3),
-    Param("t_end", float, 8.0, "end time", 0.0, 1000.0, low_open=True),
-]
+@options
+class TwoPhaseCavityOptions(Options):
+    """The ``two-phase-cavity`` scene's settings."""
+
+    nx: int = nx_setting(50)
+    re: float = setting(200.0,
+                        "Reynolds number U L / nu_2 of the lower, less viscous fluid",
+                        low=1.0, high=1e4)
+    viscosity_ratio: float = setting(200.0, "mu_1 / mu_2 (upper / lower)", low=1.0,
+                                     high=1e4)
+    density_ratio: float = setting(1.0, "rho_1 / rho_2 (upper / lower; no gravity)",
+                                   low=1e-3, high=1e3)
+    t_end: float = t_end_setting(8.0)
+    solver: ISPH = solver_setting(ISPH(viscous=Implicit(), density_relaxation=0.05,
+                                       viscosity_mean="harmonic"))
+    numerics: Numerics = numerics_setting()
+    save_every: int | None = save_every_setting(None)
 
 
-def case(*, nx=50, re=200.0, viscosity_ratio=200.0, density_ratio=1.0, t_end=8.0,
-         solver=ISPH(viscous=Implicit(), density_relaxation=0.05, viscosity_mean="harmonic"),
-         numerics=Numerics(), save_every=None) -> Case:
+def case(o: TwoPhaseCavityOptions) -> Case:
     """Frames every quarter of the run (every 2 time units to t = 8) unless
     ``save_every`` is given.  ``density_ratio``: the upper fluid's density over the
     lower one's (1, the paper's case; ``re`` stays the lower fluid's)."""
+    nx, re, viscosity_ratio = o.nx, o.re, o.viscosity_ratio
+    density_ratio, t_end = o.density_ratio, o.t_end
+    solver, numerics, save_every = o.solver, o.numerics, o.save_every
     mu2 = 1.0 / re
     label = (f"two-phase cavity, mu1/mu2={viscosity_ratio:g}, Re2={re:g}, Φ correction="
              f"{'off' if solver.interface is None else 'on'}, nx={nx}")
@@ -91,7 +101,8 @@ def case(*, nx=50, re=200.0, viscosity_ratio=200.0, density_ratio=1.0, t_end=8.0
 
 SCENE = Scene(name="two-phase-cavity",
               doc="the paper's two-phase lid-driven cavity (Fig. 8), viscosity ratio 200",
-              case=case, own=OWN, flags=FLOW_FLAGS + TWO_PHASE_FLAGS,
+              options=TwoPhaseCavityOptions, case=case,
+              aliases={**FLOW_ALIASES, **TWO_PHASE_ALIASES},
               measures={
                   "re_lower": "the lower fluid's Reynolds number", "re_upper": "the upper's",
                   "interface_outliers": "fraction of fluid particles whose phase differs from the "

@@ -14,17 +14,18 @@ the Xu shift, which goes as 1/r^2, throws it out.)  Measures against the exact s
 """
 from __future__ import annotations
 
+from typing import Any
+
 import math
 
 from ..lazy import jnp
 
 from .. import sdf
 from ..case import Box
-from ..config import TRANSPORT_FLAGS
-from ..options import Numerics, TaylorPhi, Xu
-from ..params import Param
-from .base import Scene
-from .reversal import MEASURES, error_area, reversal_case, reversal_params
+from ..options import (Numerics, Options, interface_setting, options, setting,
+                       shifting_setting)
+from .base import Scene, TRANSPORT_ALIASES, numerics_setting, nx_setting, save_every_setting
+from .reversal import MEASURES, dt_setting, steps_setting, error_area, reversal_case
 
 OMEGA = 2.0 * math.pi
 R_TAPER = (0.45, 0.5)  # the rotation goes to rest between these distances from the centre
@@ -49,16 +50,27 @@ def rotation(x, t):
     return (OMEGA * taper)[:, None] * jnp.stack([0.5 - x[:, 1], x[:, 0] - 0.5], axis=1)
 
 
-OWN = [*reversal_params(steps=2500, dt=0.0004),
-       Param("reverse", bool, False, "after the revolution, rotate back as far")]
+@options
+class ZalesakOptions(Options):
+    """The ``zalesak`` scene's settings."""
+
+    nx: int = nx_setting(100)
+    steps: int = steps_setting(2500)
+    dt: float = dt_setting(0.0004)
+    reverse: bool = setting(False, "after the revolution, rotate back as far")
+    shifting: Any = shifting_setting()
+    interface: Any = interface_setting()
+    numerics: Numerics = numerics_setting()
+    save_every: int | None = save_every_setting(250)
 
 
-def case(*, nx=100, steps=2500, dt=0.0004, reverse=False, shifting=Xu(), interface=TaylorPhi(),
-         numerics=Numerics(), save_every=250):
+def case(o: ZalesakOptions):
     """2500 steps per revolution: Xu's ``alpha = V_max dt`` is then 0.11 dx at nx = 100
     (V_max = 0.9 pi at r = 0.45), as in the paper's Taylor–Green test (0.125 dx); at
     0.57 dx (nx = 40, 200 steps) the shift packs the sheared fluid of the taper against
     the walls until particles nearly touch and are thrown out."""
+    nx, steps, dt, reverse, shifting = o.nx, o.steps, o.dt, o.reverse, o.shifting
+    interface, numerics, save_every = o.interface, o.numerics, o.save_every
     disc = slotted_disc()
     return reversal_case(name="zalesak", velocity=rotation, region=disc,
                          box=Box(lo=(0.0, 0.0), hi=(1.0, 1.0)), nx=nx, steps=steps, dt=dt,
@@ -69,7 +81,7 @@ def case(*, nx=100, steps=2500, dt=0.0004, reverse=False, shifting=Xu(), interfa
 
 
 SCENE = Scene(name="zalesak", doc="Zalesak's slotted disc in solid-body rotation (corners)",
-              case=case, own=OWN, flags=TRANSPORT_FLAGS,
+              options=ZalesakOptions, case=case, aliases=TRANSPORT_ALIASES,
               measures={
                   **MEASURES,
                   "error_area": "area where the particles' phase (nearest particle, on a grid "

@@ -23,10 +23,11 @@ def _flow(**kw):
 
 @pytest.mark.parametrize("make, name", [
     (lambda: ij.ISPH(pressure_gradient="symetric"), "ISPH.pressure_gradient"),
-    (lambda: ij.ISPH(shifting="xu"), "ISPH.shifting: must be Xu or Fickian or None"),
+    (lambda: ij.ISPH(shifting="xuu"), "ISPH.shifting: must be Xu or Fickian or None "
+                                      "(or none|xu|fickian)"),
     (lambda: ij.Xu(c=2.0), "Xu.c: must be a number in (0, 1]"),
     (lambda: ij.Xu(c="0.04"), "Xu.c"),
-    (lambda: ij.CG(preconditioner="jacobi"), "CG.preconditioner"),
+    (lambda: ij.CG(preconditioner="jacobian"), "CG.preconditioner"),
     (lambda: ij.Numerics(kernel="quintik"), "Numerics.kernel: must be one of"),
     (lambda: ij.NoSlip(velocity="fast"), "NoSlip.velocity"),
     (lambda: ij.Box(lo=(0, 0), hi=(1, 1), periodic=(True, False),
@@ -45,6 +46,15 @@ def test_bad_options_fail_at_construction_naming_the_field(make, name):
     with pytest.raises(ParameterError) as info:
         make()
     assert name in str(info.value)
+
+
+def test_an_option_valued_setting_takes_the_names_of_its_choices():
+    # the strings of the command line and the TOML files work in Python too
+    assert ij.ISPH(shifting="none").shifting is None
+    assert ij.ISPH(shifting="fickian").shifting == ij.Fickian()
+    assert ij.ISPH(viscous="crank-nicolson").viscous == ij.Implicit(theta=0.5)
+    assert ij.CG(preconditioner="jacobi").preconditioner == ij.Jacobi()
+    assert ij.ISPH(interface=False).interface is None
 
 
 @pytest.mark.parametrize("kw, text", [

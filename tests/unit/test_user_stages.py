@@ -22,7 +22,7 @@ CASE_FILE = textwrap.dedent('''
     import jax.numpy as jnp
 
     import isph_jax as ij
-    from isph_jax.scenes.tgv import case as tgv
+    from isph_jax.scenes.tgv import SCENE as tgv
     from isph_jax.stages import stage
 
 
