@@ -38,7 +38,8 @@ __all__ = ["run_scene", "build_scene", "scene_function", "resolve_case", "resume
 log = logging.getLogger("isph_jax")
 CHECKPOINT = "checkpoint.h5"
 # a given dt above this many times the stable step is refused (unless force): the
-# stability map (benchmarks/RESULTS.md) has no run that stayed accurate that far out
+# stability map (benchmarks/RESULTS.md, "Stability map") has no run that stayed
+# accurate that far out
 DT_REFUSE_FACTOR = 10.0
 
 

@@ -20,7 +20,7 @@ step's other intermediates from its input state, so reverse mode stores one stat
 one pressure and one neighbour list per step, not the step's pair arrays (on ``tgv``
 nx = 50 about 2 MB a step instead of 90 MB), and is faster for it: streaming the
 stored pair arrays in and out cost more than recomputing them (``benchmarks/RESULTS.md``,
-"the cost of a reverse pass").  ``checkpoint_every = k`` also wraps chunks of ``k``
+"The cost of a reverse pass").  ``checkpoint_every = k`` also wraps chunks of ``k``
 steps: the backward pass then keeps only the states at chunk boundaries and recomputes
 one chunk at a time, for one more forward pass (``benchmarks/gradients.py`` measures
 both).
@@ -311,7 +311,8 @@ def ensemble_value_and_grad(losses, *, adjoint: Reverse | Forward = Reverse()) -
     std), leaf by leaf.  Where a member's derivative is chaotic the mean is the
     statistic a user wants and ``stderr`` says how well the ensemble pins it;
     where it grows exponentially (the exact derivative over a long horizon) no
-    ensemble of a practical size averages it out (``benchmarks/RESULTS.md``)."""
+    ensemble of a practical size averages it out (``benchmarks/RESULTS.md``,
+    "Gradients over a whole run")."""
     losses = list(losses)
     if len(losses) < 2:
         raise ParameterError(f"losses: an ensemble needs at least 2 members for its "

@@ -6,17 +6,10 @@ seen by the fluid is extrapolated (Adami et al. 2012, :mod:`isph_jax.stages.boun
 Steady state: the run stops at ``t_end`` or earlier once the kinetic energy changes by
 less than ``steady_tol`` (relative) over one time unit, checked after every saved chunk.
 
-Two departures from the paper's projection, both measured at Re = 100, nx = 50 (RMS
-difference from Ghia, u / v): the PPE carries the density-invariance source
-(``density_relaxation = 0.05``; 0 is the paper's divergence-only PPE): 0.021 / 0.021
--> 0.010 / 0.010, steady at t = 8.5 instead of 18; and the pressure gradient is the
-momentum-conserving symmetric form (``pressure_gradient = "symmetric"``, with the
-pressure offset to a zero minimum): 0.0051 / 0.0038, and the only form with which
-Re = 1000 runs at all (with the difference form nx = 30 blows up at t ~ 3.3, two
-particles collapsing onto one another near the lid; with the symmetric form nx = 50
-is steady at t = 27).  The Taylor–Green vortex keeps the paper's difference form: the
-symmetric one (whose offset pressure adds a regularising, dissipative force) makes its
-L1 error 10 % instead of 1.7 % at nx = 50.
+Two departures from the paper's projection: the density-invariance source in the PPE
+(``density_relaxation = 0.05``) and the momentum-conserving pressure gradient
+(``pressure_gradient = "symmetric"``); why (``benchmarks/RESULTS.md``, "The cavities'
+projection options").
 """
 from __future__ import annotations
 

@@ -52,7 +52,8 @@ def case(o: RisingBubbleOptions) -> Case:
     normal viscous stress across the viscosity jump is half what it should be, and the
     bubble deforms too much (at Hysing's test 2, density ratio 1000, keep ``"morris"``:
     the full stress is not stable there).  The benchmark quantities against Hysing's
-    test 1, with and without the Φ correction: ``benchmarks/RESULTS.md``, rising bubble."""
+    test 1, with and without the Φ correction: ``benchmarks/RESULTS.md``, "Rising
+    bubble"."""
     nx, t_end, solver = o.nx, o.t_end, o.solver
     numerics, save_every = o.numerics, o.save_every
     dx = 1.0 / nx

@@ -11,12 +11,9 @@ the implicit viscous step (a second matrix-free CG), which leaves the advective 
 ``0.25 h / U`` (0.005, 1,600 steps).  Viscosities are averaged harmonically across
 the interface by default (``viscosity_mean``).
 
-Two additions to the paper's method, both measured (nx = 30, t = 8; benchmarks/RESULTS.md):
-the PPE carries the density-invariance source (``density_relaxation = 0.05``,
-:func:`~isph_jax.stages.projection.pressure_project`): with the divergence-only PPE the
-viscous layer dragged by the lid opens voids under the lid and packs fluid against the
-bottom wall, the neighbour capacity grows 45 -> 95 and the run stalls near t = 2; and
-the Φ correction is limited (:func:`~isph_jax.stages.shifting.correct_phi`).
+Two additions to the paper's method: the PPE carries the density-invariance source
+(``density_relaxation = 0.05``) and the Φ correction is limited; why
+(``benchmarks/RESULTS.md``, "The cavities' projection options").
 """
 from __future__ import annotations
 

@@ -60,3 +60,22 @@ def test_the_readme_options_table_is_generated_from_the_settings():
     assert options_table() in readme, ("regenerate the README's options table: "
                                        "python -c 'from isph_jax.options import "
                                        "options_table; print(options_table())'")
+
+
+def test_every_results_section_the_code_points_to_exists():
+    # docstrings point into benchmarks/RESULTS.md by section name: ``RESULTS.md``,
+    # "Name" (the name may wrap onto the next line)
+    import re
+
+    heads = {line[3:].strip() for line in
+             (ROOT / "benchmarks" / "RESULTS.md").read_text().splitlines()
+             if line.startswith("## ")}
+    pointers = []
+    for path in list((ROOT / "isph_jax").rglob("*.py")) + [ROOT / "README.md"]:
+        text = path.read_text()
+        for m in re.finditer(r'RESULTS\.md`{0,2}\)?,?\s*(?:\(\s*)?"([^"]+)"', text):
+            pointers.append((path.name, " ".join(m.group(1).split())))
+    assert len(pointers) >= 10
+    missing = [(f, name) for f, name in pointers if name not in heads]
+    assert not missing, missing
+    assert (ROOT / "benchmarks" / "HISTORY.md").stat().st_size > 0
