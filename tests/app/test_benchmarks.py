@@ -134,7 +134,7 @@ def test_speed_accuracy_keeps_the_faster_of_two_runs():
 
 @pytest.mark.slow
 def test_two_phase_failure_map_quick(tmp_path):
-    _script("two_phase_flows").main(["--quick", "--only", "failure-map", "--out", str(tmp_path)])
+    _script("two_phase_failure").main(["--quick", "--out", str(tmp_path)])
     rows = _load(tmp_path / "two_phase_failure.json")["rows"]
     assert (tmp_path / "two_phase_failure.png").stat().st_size > 0
     assert len(rows) == 6  # RT at ratio 1000 and the two bubbles, each at cfl 1 and 4
@@ -151,8 +151,8 @@ def test_two_phase_failure_map_quick(tmp_path):
 
 
 @pytest.mark.slow
-def test_two_phase_flows_hydrostatic_quick(tmp_path):
-    mod = _script("two_phase_flows")
+def test_density_jump_hydrostatic_quick(tmp_path):
+    mod = _script("density_jump")
     mod.main(["--quick", "--only", "hydrostatic", "--out", str(tmp_path)])
     rows = _load(tmp_path / "hydrostatic.json")["rows"]
     pair = [r for r in rows if r["gradient"] == "pair density"]
@@ -192,8 +192,8 @@ def test_equal_error_interpolates_log_log():
 
 
 @pytest.mark.slow
-def test_two_phase_flows_cg_sizes_quick(tmp_path):
-    _script("two_phase_flows").main(["--quick", "--only", "cg-sizes", "--out", str(tmp_path)])
+def test_density_jump_cg_sizes_quick(tmp_path):
+    _script("density_jump").main(["--quick", "--only", "cg-sizes", "--out", str(tmp_path)])
     rows = json.load(open(tmp_path / "cg_column_sizes.json"))["rows"]
     assert [r["nx"] for r in rows] == [12, 16]
     assert all(r["status"] == "ok" and r["cg_not_converged"] == 0 for r in rows)

@@ -1,7 +1,8 @@
 """Density jumps and gravity (issue 16) at reduced size: the pair-density projection, the
 hydrostatic wall condition, the column at rest, a short Rayleigh–Taylor run, the growth
 fit, ``sdf.above`` and ``Case.displacement``.  The full-size runs are
-``benchmarks/two_phase_flows.py`` (benchmarks/RESULTS.md)."""
+``benchmarks/density_jump.py``, ``rayleigh_taylor.py``, ``capillary.py`` and
+``rising_bubble.py`` (benchmarks/RESULTS.md)."""
 import math
 
 import jax.numpy as jnp
@@ -18,7 +19,7 @@ from isph_jax.scenes.rayleigh_taylor import fit_growth, linear_growth_rate
 
 def test_column_at_rest_stays_at_rest(ratio=1000.0):
     # hydrostatic-column at nx = 16 to t = 0.5 (40 steps).  Measured at nx = 20, t = 1
-    # (benchmarks/two_phase_flows.py --only hydrostatic): max |u| over the run 2.5e-3
+    # (benchmarks/density_jump.py --only hydrostatic): max |u| over the run 2.5e-3
     # (ratio 10), 3.1e-3 (1000), pressure error 0.11 % / 0.13 %; with the one-density
     # gradient 0.96 (ratio 10) and a blow-up at step 2 (1000).  The bounds sit 3-4x
     # above the pair-density figures and far below the one-density ones.
@@ -105,7 +106,7 @@ def test_two_phase_cavity_takes_a_density_ratio():
 
 
 def test_static_droplet_laplace_jump():
-    # nx = 20 to t = 0.25 (80 steps).  Measured (benchmarks/two_phase_flows.py --only
+    # nx = 20 to t = 0.25 (80 steps).  Measured (benchmarks/capillary.py --only
     # droplet, t = 1, 2026-12-18): at nx = 20, ratio 10, the jump -0.67 % from sigma / R
     # = 4 and the largest speed 2.0e-2 (1 % of the capillary speed 2); at nx = 40 -1.0 %,
     # 1.1e-2.
