@@ -13,7 +13,6 @@ Writes ``benchmarks/results/ab_timing.json``.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import subprocess
@@ -22,7 +21,7 @@ import tempfile
 
 import numpy as np
 
-from common import RESULTS, write_json
+from common import cli, write_json
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CASES = {"tgv nx=50 t=1": ("tgv", dict(nx=50, t_end=1.0)),
@@ -51,14 +50,7 @@ def one(path, scene, prm, runs):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--before", required=True, help="the commit to compare against")
-    ap.add_argument("--rounds", type=int, default=5)
-    ap.add_argument("--runs", type=int, default=3, help="runs per process (the fastest counts)")
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out", default=RESULTS)
-    a = ap.parse_args(argv)
+def run(a):
     cases = QUICK if a.quick else CASES
     with tempfile.TemporaryDirectory() as tmp:
         before = os.path.join(tmp, "before")
@@ -89,6 +81,16 @@ def main(argv=None):
     write_json("ab_timing.json", {"before": a.before, "rounds": a.rounds, "runs": a.runs,
                                   "quick": a.quick,
                                   "rows": rows}, a.out)
+
+
+def _options(ap):
+    ap.add_argument("--before", required=True, help="the commit to compare against")
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--runs", type=int, default=3, help="runs per process (the fastest counts)")
+
+
+def main(argv=None):
+    return cli(__doc__, {"ab": run}, argv, options=_options)
 
 
 if __name__ == "__main__":

@@ -12,19 +12,18 @@
   row-averaged u(y) against the exact profile and their order in nx, particles that
   changed phase, the drift of Φ's zero level from y = 0.5, all with the paper's free
   shift (``shift_interface="free"``; the scene's default is the tangential shift, which
-  ``interface_methods.py --couette`` measures with every Φ correction).  Writes
+  ``interface_couette.py`` measures with every Φ correction).  Writes
   ``layered_couette.json``, ``layered_couette.png`` and ``layered_couette/``.
 """
 from __future__ import annotations
 
-import argparse
 import os
 import shutil
 import tempfile
 
 import numpy as np
 
-from common import RESULTS, write_json
+from common import cli, write_json
 
 import matplotlib  # noqa: E402
 
@@ -139,16 +138,8 @@ def couette(out_dir, quick):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", choices=("zalesak", "couette"))
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out", default=RESULTS)
-    a = ap.parse_args(argv)
-    os.makedirs(a.out, exist_ok=True)
-    if a.only in (None, "zalesak"):
-        zalesak(a.out, a.quick)
-    if a.only in (None, "couette"):
-        couette(a.out, a.quick)
+    return cli(__doc__, {"zalesak": lambda a: zalesak(a.out, a.quick),
+                         "couette": lambda a: couette(a.out, a.quick)}, argv)
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ import os
 import platform
 import signal
 import subprocess
+import sys
 from typing import Callable, Mapping
 
 RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
@@ -130,7 +131,8 @@ def save_figure(fig, out_dir: str, name: str, *, dpi: int = 150) -> str:
 def cli(doc: str, parts: Mapping[str, Callable], argv=None, *, options=None):
     """Parse ``[--only PART] [--quick] [--out DIR]`` (and the script's own ``options``,
     a function that adds arguments to the parser), then run every part asked for
-    (all of them without ``--only``) in order, each as ``part(args)``."""
+    (all of them without ``--only``) in order, each as ``part(args)``; ``args.argv`` is
+    the command line given.  Returns ``{part: its result}``."""
     ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     if len(parts) > 1:
         ap.add_argument("--only", choices=tuple(parts), help="run one part")
@@ -139,6 +141,7 @@ def cli(doc: str, parts: Mapping[str, Callable], argv=None, *, options=None):
     if options is not None:
         options(ap)
     a = ap.parse_args(argv)
+    a.argv = list(sys.argv[1:] if argv is None else argv)  # recorded with a result
     os.makedirs(a.out, exist_ok=True)
     only = getattr(a, "only", None)
     return {name: part(a) for name, part in parts.items() if only in (None, name)}

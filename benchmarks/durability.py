@@ -12,25 +12,19 @@ the final state.  Writes ``benchmarks/results/durability.json``.
 """
 from __future__ import annotations
 
-import argparse
 import os
 import tempfile
 import time
 
 import numpy as np
 
-from common import RESULTS, write_json
+from common import cli, write_json
 
 from isph_jax import build_scene, run_scene  # noqa: E402
 from isph_jax.checkpoint import read_checkpoint, write_checkpoint  # noqa: E402
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--rounds", type=int, default=2)
-    ap.add_argument("--out", default=RESULTS)
-    a = ap.parse_args(argv)
+def run(a):
     prm = dict(nx=20, t_end=0.5, save_every=10) if a.quick else dict(nx=100, t_end=2.5,
                                                                       save_every=50)
     every = 20 if a.quick else 500
@@ -66,6 +60,14 @@ def main(argv=None):
     for row in rows:
         print(row, flush=True)
     write_json("durability.json", res, a.out)
+
+
+def _options(ap):
+    ap.add_argument("--rounds", type=int, default=2)
+
+
+def main(argv=None):
+    return cli(__doc__, {"durability": run}, argv, options=_options)
 
 
 if __name__ == "__main__":

@@ -16,7 +16,6 @@ is PySPH's time over this engine's.  Writes ``results/equal_error.json``.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import statistics
@@ -26,7 +25,7 @@ import tempfile
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from common import PEERS, RESULTS, write_json  # noqa: E402
+from common import PEERS, cli, write_json
 from startup import timed  # noqa: E402
 
 
@@ -45,19 +44,11 @@ def at_error(points, target):
     return float(np.exp(t[k] + w * (t[k + 1] - t[k]))), "extrapolated"
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--nx", default="25,50,100")
-    ap.add_argument("--targets", default="0.01,0.005")
-    ap.add_argument("--rounds", type=int, default=1)
-    ap.add_argument("--pysph-venv", default=os.path.expanduser("~/.cache/isph_jax_peers/pysph"))
-    ap.add_argument("--out", default=RESULTS)
-    a = ap.parse_args(argv)
+def run(a):
     nxs = [int(v) for v in a.nx.split(",")]
     pysph = os.path.join(a.pysph_venv, "bin", "python")
     work = tempfile.mkdtemp(prefix="isph_equal_error_")
     ours_cmd = [sys.executable, "-m", "isph_jax.cli", "run", "tgv", "--no-figures", "--quiet"]
-
     def ours(nx, tag):
         r = timed(ours_cmd + ["--set", f"nx={nx}", "--out", os.path.join(work, f"{tag}{nx}")])
         assert r["rc"] == 0, r["stderr"][-2000:]
@@ -66,7 +57,6 @@ def main(argv=None):
         return {"whole_s": r["wall_s"], "simulation_s": m["wall_s"], "compile_s": m["compile_s"],
                 "vel_l1_error": m["vel_l1_error"], "steps": m["steps_total"],
                 "peak_mib": r["peak_mib"]}
-
     def peer(nx):
         r = timed([pysph, os.path.join(PEERS, "pysph_tgv.py"), "--scheme", "isph", "--nx",
                    str(nx), "--tf", "1.0"], cwd=PEERS)
@@ -74,7 +64,6 @@ def main(argv=None):
         m = json.loads(r["stdout"].strip().splitlines()[-1])
         return {"whole_s": r["wall_s"], "simulation_s": m["wall_s"],
                 "vel_l1_error": m["vel_l1_error"], "steps": m["steps"], "peak_mib": r["peak_mib"]}
-
     have_peer = os.path.exists(pysph)
     if have_peer:
         peer(min(nxs))  # its Cython build, not timed
@@ -108,11 +97,22 @@ def main(argv=None):
                              "pysph_over_ours": got["PySPH 1.0b2 isph"][0] / got["isph-jax"][0]}
             ratios[f"L1 {100 * target:g} %"] = row
     path = write_json("equal_error.json", {
-        "command": "python benchmarks/equal_error.py " + " ".join(argv or sys.argv[1:]),
+        "command": "python benchmarks/equal_error.py " + " ".join(a.argv),
         "rows": summary, "runs": {c: {str(k): v for k, v in r.items()} for c, r in rows.items()},
         "at_equal_error": ratios}, out_dir=a.out)
     print(json.dumps({"rows": summary, "at_equal_error": ratios}, indent=1))
     print(path)
+
+
+def _options(ap):
+    ap.add_argument("--nx", default="25,50,100")
+    ap.add_argument("--targets", default="0.01,0.005")
+    ap.add_argument("--rounds", type=int, default=1)
+    ap.add_argument("--pysph-venv", default=os.path.expanduser("~/.cache/isph_jax_peers/pysph"))
+
+
+def main(argv=None):
+    return cli(__doc__, {"equal-error": run}, argv, options=_options)
 
 
 if __name__ == "__main__":

@@ -23,7 +23,6 @@ Writes ``benchmarks/results/fault_injection.json``; *other* must be 0.
 """
 from __future__ import annotations
 
-import argparse
 import contextlib
 import os
 import random
@@ -36,7 +35,7 @@ import time
 
 import numpy as np
 
-from common import RESULTS, sigterm_after_frame, write_json
+from common import cli, sigterm_after_frame, write_json
 
 import isph_jax as ij  # noqa: E402
 from isph_jax.io import frame_steps, read_trajectory  # noqa: E402
@@ -186,14 +185,7 @@ def concurrent(root, prm, ref):
     return [row]
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--flips", type=int, default=3)
-    ap.add_argument("--kills", type=int, default=3)
-    ap.add_argument("--out", default=RESULTS)
-    a = ap.parse_args(argv)
+def run(a):
     prm = dict(nx=8 if a.quick else 12, steps=24, dt=0.005, save_every=4)  # 2 x 24 steps
     every, rng = 8, random.Random(a.seed)
     t0 = time.perf_counter()
@@ -211,6 +203,15 @@ def main(argv=None):
     return counts
 
 
+def _options(ap):
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--flips", type=int, default=3)
+    ap.add_argument("--kills", type=int, default=3)
+
+
+def main(argv=None):
+    return cli(__doc__, {"fault-injection": run}, argv, options=_options)
+
+
 if __name__ == "__main__":
-    c = main()
-    sys.exit(1 if c["other"] else 0)
+    sys.exit(1 if main()["fault-injection"]["other"] else 0)

@@ -13,7 +13,6 @@ Writes ``results/gpu_check_<platform>.json`` (the device named in it).
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -23,7 +22,7 @@ import jax
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from common import RESULTS, write_json  # noqa: E402
+from common import cli, write_json
 from scaling import timed_chunk  # noqa: E402
 
 from isph_jax import build_scene, simulate  # noqa: E402
@@ -54,13 +53,7 @@ def measure(nx: int, dtype: str) -> dict:
             "total_s": time.perf_counter() - t0}
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--budget", type=float, default=420.0, help="seconds for all sizes")
-    ap.add_argument("--dtype", default="float64", choices=("float32", "float64"))
-    ap.add_argument("--sizes", default="100,316,1000", help="nx values (N = nx^2)")
-    ap.add_argument("--out", default=RESULTS)
-    a = ap.parse_args(argv)
+def run(a):
     start = time.perf_counter()
     rows, skipped, last = [], [], 0.0
     for nx in (int(v) for v in a.sizes.split(",")):
@@ -79,11 +72,21 @@ def main(argv=None):
         print(json.dumps(row), flush=True)
     dev = jax.devices()[0]
     path = write_json(f"gpu_check_{dev.platform}.json", {
-        "command": "python benchmarks/gpu_check.py " + " ".join(argv or sys.argv[1:]),
+        "command": "python benchmarks/gpu_check.py " + " ".join(a.argv),
         "device_kind": dev.device_kind, "platform": dev.platform, "warm_steps": WARM,
         "timed_steps": STEPS, "rows": rows, "skipped": skipped,
         "elapsed_s": time.perf_counter() - start}, out_dir=a.out)
     print(path)
+
+
+def _options(ap):
+    ap.add_argument("--budget", type=float, default=420.0, help="seconds for all sizes")
+    ap.add_argument("--dtype", default="float64", choices=("float32", "float64"))
+    ap.add_argument("--sizes", default="100,316,1000", help="nx values (N = nx^2)")
+
+
+def main(argv=None):
+    return cli(__doc__, {"gpu-check": run}, argv, options=_options)
 
 
 if __name__ == "__main__":

@@ -1,9 +1,7 @@
-"""Interface methods side by side (issue 17): every shifting law x interface-aware form x
+"""Interface methods side by side: every shifting law x interface-aware form x
 Φ-correction variant on the six interface scenes, at reduced size.
 
     python benchmarks/interface_methods.py [--only SCENE] [--quick]
-    python benchmarks/interface_methods.py --failure [--quick]
-    python benchmarks/interface_methods.py --couette [--nx 40,80] [--variants A,B] [--quick]
 
 Combinations (28 per scene):
 * shifting law: ``xu`` (4.1), ``fickian`` (Lind et al. 2012, A = 2);
@@ -32,44 +30,23 @@ velocity, centroid and circularity) and the wall time.  A run that stops is a ro
 its status, step and quantity.  Writes ``interface_methods.json`` and
 ``interface_methods.png`` (misclassified, volume error and ``|grad Phi|`` drift per
 scene and combination).
-
-``--failure``: the failure chart of ``benchmarks/reversal_study.py --only failure``
-redrawn for the best combinations: misclassified particles against the reversal time
-(``steps x dt``, dt = 0.00125, T = 0.25 ... 2) on ``tg-transport`` at nx = 50 and 100,
-for Xu alone (the colour carried), the paper's Xu + (5.3), Xu + (5.3) + the volume
-offset, the tangential and the still Xu shift + (5.3); each with its volume error (a
-row that lacks a combination gets it run).  The goal
-(issue 17): at every T up to 2 the best one cuts Xu alone's count 5x or more with a
-volume error of at most 1 %.  Writes ``interface_failure.json/.png``.
-
-``--couette``: ``layered-couette`` (the flat interface at y = 0.5 that must not move)
-at viscosity ratio 10 and 200 (``--ratios``) to t = 20 at each ``--nx``, for every Φ
-variant with the free and with the tangential Xu shift, and for the still shift with
-(5.3): the zero level's offset from y = 0.5 (final and largest, in dx; goal 0.1 dx), the particles that
-changed phase (goal 0), the velocity profile's L2 error (goal: that of the run without
-correction with the same shift: ``none``).  The tangential shift is the scene's default.
-Writes ``interface_couette.json``.
+The same methods over the reversal time: ``interface_failure.py``; on layered-couette:
+``interface_couette.py``.
 """
 from __future__ import annotations
 
-import argparse
 import itertools
 import json
-import os
 import time
 
 import numpy as np
 
-from common import RESULTS, write_json
+from common import cli, command, pyplot, read_json, save_figure, write_json
 
-import matplotlib  # noqa: E402
+from isph_jax import SimulationError, build_scene, run_scene
+from isph_jax.operators import correction_matrix, fluid_pairs, gradient, pair_geometry
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from isph_jax import SimulationError, build_scene, run_scene  # noqa: E402
-from isph_jax.operators import (correction_matrix, fluid_pairs, gradient,  # noqa: E402
-                                pair_geometry)
+plt = pyplot()
 
 SCENES = {
     "tg-transport": dict(nx=50),
@@ -79,6 +56,8 @@ SCENES = {
     "rayleigh-taylor": dict(nx=24, t_end=3.0),
     "rising-bubble": dict(nx=20, t_end=3.0),
 }
+
+
 QUICK = {
     "tg-transport": dict(nx=20, steps=40, dt=0.005),
     "single-vortex": dict(nx=20, steps=40, dt=0.005),
@@ -87,6 +66,8 @@ QUICK = {
     "rayleigh-taylor": dict(nx=16, t_end=0.5),
     "rising-bubble": dict(nx=16, t_end=0.3),
 }
+
+
 # Every field of the correction is set, so a variant means the same on every scene
 # (rising-bubble's own default is conservative + re-distanced)
 _PLAIN = dict(phi_correction=True, phi_order=1, phi_conservative=False, redistance_every=0)
@@ -106,6 +87,8 @@ FORMS = ("free", "tangential")
 # has no shift to follow there.
 COMBOS = (list(itertools.product(LAWS, FORMS, PHI))
           + list(itertools.product(LAWS, ("still",), ("none", "taylor"))))
+
+
 KEYS = ("misclassified", "misclassified_deep", "volume_error_max", "volume_error_final",
         "E_V_final", "interface_outliers", "heavy_front_t3", "light_front_t3",
         "rise_velocity_max", "rise_velocity_max_t", "centroid_y_end", "circularity_min",
@@ -171,169 +154,36 @@ def figure(rows, out_dir):
             if r_ == 0:
                 ax.set_title(scene, fontsize=9)
     axes[0, 0].legend(fontsize=6)
-    fig.savefig(os.path.join(out_dir, "interface_methods.png"), dpi=130)
-    plt.close(fig)
+    save_figure(fig, out_dir, "interface_methods.png", dpi=130)
 
 
-BEST = {"xu": dict(shifting="xu", phi_correction=False),
-        "xu+taylor": dict(shifting="xu", phi_correction=True),
-        "xu+conservative": dict(shifting="xu", phi_correction=True, phi_conservative=True),
-        "xu/tangential+taylor": dict(shifting="xu", shift_interface="tangential",
-                                     phi_correction=True),
-        "xu/still+taylor": dict(shifting="xu", shift_interface="still", phi_correction=True),
-        "xu/still+conservative": dict(shifting="xu", shift_interface="still",
-                                       phi_correction=True, phi_conservative=True)}
-
-
-def failure_outputs(rows, out_dir, *, dt, command):
-    """``interface_failure.png`` and ``.json`` from the failure rows."""
-    nxs = sorted({x["nx"] for x in rows})
-    fig, axes = plt.subplots(1, len(nxs), figsize=(5.5 * len(nxs), 4), constrained_layout=True,
-                             squeeze=False)
-    for ax, nx in zip(axes[0], nxs):
-        r = [x for x in rows if x["nx"] == nx]
-        T = [x["t_reverse"] for x in r]
-        for (name, style) in zip(BEST, ("r-s", "b-^", "g-o", "m-D", "k-v", "c--x")):
-            ax.plot(T, [max(x[name], 0.5) if name in x else np.nan for x in r], style,
-                    label=name)
-        ax.set_yscale("log")
-        ax.set_xlabel("reversal time  steps x dt")
-        ax.set_ylabel("misclassified particles (0 drawn at 0.5)")
-        ax.set_title(f"tg-transport, nx = {nx}, dt = {dt}")
-        ax.legend(fontsize=7)
-    fig.savefig(os.path.join(out_dir, "interface_failure.png"), dpi=130)
-    plt.close(fig)
-    write_json("interface_failure.json", {"rows": rows, "combinations": BEST, "command": command},
-               out_dir)
-
-
-def failure(out_dir, quick):
-    nxs = (20,) if quick else (50, 100)
-    dt = 0.005 if quick else 0.00125
-    times = (0.25, 0.5) if quick else (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)
-    path = os.path.join(out_dir, "interface_failure.json")
-    rows = json.load(open(path))["rows"] if os.path.exists(path) and not quick else []
-    for nx in nxs:
-        for T in times:
-            steps = int(round(T / dt))
-            row = next((r for r in rows if (r["nx"], r["t_reverse"], r.get("dt")) == (nx, T, dt)),
-                       None)
-            if row is None:
-                row = {"nx": nx, "t_reverse": T, "steps": steps, "dt": dt}
-                rows.append(row)
-            missing = [name for name in BEST if name not in row]
-            if not missing:  # a stopped study goes on where it stopped
-                continue
-            for name in missing:
-                _, m = run_scene("tg-transport", nx=nx, dt=dt, steps=steps, figures=False,
-                                 **BEST[name])
-                row[name] = m["misclassified"]
-                row[f"{name}_deep"] = m["misclassified_deep"]
-                row[f"{name}_exact_count_change"] = m["exact_count_change"]
-                row[f"{name}_volume_error_max"] = m["volume_error_max"]
-                row[f"{name}_wall_s"] = m["wall_s"]
-            rows.sort(key=lambda r: (r["nx"], r["t_reverse"]))
-            print("failure", row, flush=True)
-            # written after every row: a stopped study keeps what it measured
-            failure_outputs(rows, out_dir, dt=dt, command="python benchmarks/interface_methods.py"
-                            " --failure" + (" --quick" if quick else ""))
-    return rows
-
-
-COUETTE = {**{f"xu/free {k}": dict(PHI[k], shifting="xu", shift_interface="free") for k in PHI},
-           **{f"xu/tangential {k}": dict(PHI[k], shift_interface="tangential") for k in PHI},
-           "xu/still taylor": dict(PHI["taylor"], shift_interface="still")}
-COUETTE_KEYS = ("interface_offset_dx", "interface_offset_max_dx", "changed_phase",
-                "profile_l2_error", "profile_max_error", "mean_height_drift", "wall_s")
-
-
-def couette(out_dir, quick, nxs, variants=None, ratios=(10.0, 200.0)):
-    t_end = 1.0 if quick else 20.0
-    nxs = (16,) if quick else nxs
-    path = os.path.join(out_dir, "interface_couette.json")
-
-    def stored():
-        return json.load(open(path))["rows"] if os.path.exists(path) and not quick else []
-
-    key = lambda r: (r["viscosity_ratio"], r["nx"], r["variant"])  # noqa: E731
-    done = {key(r) for r in stored()}
-    mine = []
-
-    def merged():  # re-read before writing: studies of other variants may run beside this one
-        ours = {key(r) for r in mine}
-        order = list(COUETTE)
-        rank = lambda v: order.index(v) if v in order else len(order)  # noqa: E731
-        return sorted([r for r in stored() if key(r) not in ours] + mine,
-                      key=lambda r: (r["nx"], r["viscosity_ratio"], rank(r["variant"])))
-
-    for nx in nxs:
-        for ratio in ratios:
-            for name, kw in COUETTE.items():
-                if (ratio, nx, name) in done or name not in (variants or COUETTE):
-                    continue
-                _, m = run_scene("layered-couette", nx=nx, viscosity_ratio=ratio, t_end=t_end,
-                                 figures=False, **kw)
-                row = {"viscosity_ratio": ratio, "nx": nx, "variant": name,
-                       **{k: m[k] for k in COUETTE_KEYS}}
-                mine.append(row)
-                print("couette", row, flush=True)
-                write_json("interface_couette.json",
-                           {"rows": merged(), "t_end": t_end, "variants": COUETTE,
-                            "command": "python benchmarks/interface_methods.py --couette"
-                            + (" --quick" if quick else "")}, out_dir)
-    return merged()
-
-
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", choices=tuple(SCENES))
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--failure", action="store_true", help="the failure chart instead")
-    ap.add_argument("--couette", action="store_true", help="the layered-couette study instead")
-    ap.add_argument("--nx", default="40", help="--couette: resolutions, comma-separated")
-    ap.add_argument("--variants", help="--couette: only these variants, comma-separated"
-                    f" (of {', '.join(COUETTE)})")
-    ap.add_argument("--ratios", default="10,200",
-                    help="--couette: viscosity ratios, comma-separated (of 10, 200)")
-    ap.add_argument("--out", default=RESULTS)
-    a = ap.parse_args(argv)
-    os.makedirs(a.out, exist_ok=True)
-    if a.failure:
-        return failure(a.out, a.quick)
-    if a.couette:
-        variants = a.variants.split(",") if a.variants else None
-        unknown = set(variants or ()) - set(COUETTE)
-        if unknown:
-            ap.error(f"--variants: unknown {sorted(unknown)}; allowed: {', '.join(COUETTE)}")
-        ratios = tuple(float(r) for r in a.ratios.split(","))
-        if set(ratios) - {10.0, 200.0}:
-            ap.error(f"--ratios: {a.ratios!r}; allowed: 10, 200")
-        return couette(a.out, a.quick, tuple(int(n) for n in a.nx.split(",")), variants, ratios)
+def study(a, scene):
+    """Every combination on ``scene`` not yet in the JSON (an interrupted study goes on
+    where it stopped); the JSON after every run, the figure at the end."""
     sizes = QUICK if a.quick else SCENES
-    path = os.path.join(a.out, "interface_methods.json")
-    rows = json.load(open(path))["rows"] if os.path.exists(path) else []
+    rows = (read_json("interface_methods.json", a.out) or {}).get("rows", [])
     key = lambda r: (r["scene"], json.dumps(r["params"], sort_keys=True), r["shifting"],  # noqa: E731
                      r["shift_interface"], r["phi"])
     done = {key(r) for r in rows}
-    command = "python benchmarks/interface_methods.py" + (" --quick" if a.quick else "")
-    for scene, params in sizes.items():
-        if a.only not in (None, scene):
+    cmd = command("interface_methods.py", *(["--quick"] if a.quick else []))
+    for law, form, phi in COMBOS:
+        probe = {"scene": scene, "params": sizes[scene], "shifting": law,
+                 "shift_interface": form, "phi": phi}
+        if key(probe) in done:
             continue
-        for law, form, phi in COMBOS:
-            probe = {"scene": scene, "params": params, "shifting": law, "shift_interface": form,
-                     "phi": phi}
-            if key(probe) in done:
-                continue
-            row = one(scene, params, law, form, phi)
-            rows.append(row)
-            print("interface", {k: (round(v, 5) if isinstance(v, float) else v)
-                                for k, v in row.items() if k != "params"}, flush=True)
-            write_json("interface_methods.json", {"rows": rows, "phi_variants": PHI,
-                                                  "command": command}, a.out)
+        row = one(scene, sizes[scene], law, form, phi)
+        rows.append(row)
+        print("interface", {k: (round(v, 5) if isinstance(v, float) else v)
+                            for k, v in row.items() if k != "params"}, flush=True)
+        write_json("interface_methods.json", {"rows": rows, "phi_variants": PHI,
+                                              "command": cmd}, a.out)
     figure(rows, a.out)
-    write_json("interface_methods.json", {"rows": rows, "phi_variants": PHI, "command": command},
-               a.out)
-    return rows
+    return write_json("interface_methods.json", {"rows": rows, "phi_variants": PHI,
+                                                 "command": cmd}, a.out)
+
+
+def main(argv=None):
+    return cli(__doc__, {s: (lambda a, s=s: study(a, s)) for s in SCENES}, argv)
 
 
 if __name__ == "__main__":

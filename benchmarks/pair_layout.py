@@ -16,14 +16,13 @@ variant per round; the final kinetic energies show the variants compute the same
 """
 from __future__ import annotations
 
-import argparse
 import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from common import RESULTS, write_json  # noqa: E402
+from common import cli, write_json
 
 import isph_jax as ij  # noqa: E402
 from isph_jax.metrics import kinetic_energy  # noqa: E402
@@ -73,14 +72,7 @@ def timed(setup, steps):
     return (time.perf_counter() - t0) / steps, res
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--nx", type=int, default=100)
-    ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--steps", type=int, default=60)
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out", default=RESULTS)
-    a = ap.parse_args(argv)
+def run(a):
     if a.quick:
         a.nx, a.rounds, a.steps = 24, 1, 10
     base, _ = ij.build_scene("tgv", nx=a.nx)
@@ -109,6 +101,16 @@ def main(argv=None):
                       f"--steps {a.steps}"}
     print(out["ratio_to_default"], flush=True)
     write_json("pair_layout.json", out, a.out)
+
+
+def _options(ap):
+    ap.add_argument("--nx", type=int, default=100)
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=60)
+
+
+def main(argv=None):
+    return cli(__doc__, {"pair-layout": run}, argv, options=_options)
 
 
 if __name__ == "__main__":

@@ -17,15 +17,13 @@ defaults block runs all three variants separately and checks that identity.
 """
 from __future__ import annotations
 
-import argparse
 import os
 import shutil
-import sys
 import tempfile
 
 import numpy as np
 
-from common import RESULTS, write_json  # noqa: E402
+from common import cli, write_json  # noqa: E402
 
 import matplotlib  # noqa: E402
 
@@ -161,19 +159,11 @@ def sweep(out_dir, quick):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out", default=RESULTS)
-    ap.add_argument("--only", choices=("defaults", "failure", "sweep"), default=None)
-    a = ap.parse_args(argv)
-    os.makedirs(a.out, exist_ok=True)
-    if a.only in (None, "defaults"):
-        rows = defaults_block(a.out, a.quick)
-        write_json("reversal.json", {"runs": rows}, a.out)
-    if a.only in (None, "failure"):
-        failure_study(a.out, a.quick)
-    if a.only in (None, "sweep"):
-        sweep(a.out, a.quick)
+    return cli(__doc__, {
+        "defaults": lambda a: write_json("reversal.json",
+                                         {"runs": defaults_block(a.out, a.quick)}, a.out),
+        "failure": lambda a: failure_study(a.out, a.quick),
+        "sweep": lambda a: sweep(a.out, a.quick)}, argv)
 
 
 if __name__ == "__main__":

@@ -23,9 +23,7 @@ Writes ``roofline.json`` under ``--out``.
 """
 from __future__ import annotations
 
-import argparse
 import os
-import sys
 import time
 
 import jax
@@ -33,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
 
-from common import RESULTS, write_json  # noqa: E402
+from common import cli, write_json
 
 from isph_jax import build_scene, compilation, simulate  # noqa: E402
 from isph_jax.operators import laplacian_coefficients, pair_geometry  # noqa: E402
@@ -107,15 +105,15 @@ def measure(nx, dtype):
     return row
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out", default=RESULTS)
-    a = ap.parse_args(argv)
+def run(a):
     nxs = (16,) if a.quick else (50, 100, 200)
     rows = [measure(nx, dt) for nx in nxs for dt in ("float64", "float32")]
     os.makedirs(a.out, exist_ok=True)
     write_json("roofline.json", {"reps": REPS, "rounds": ROUNDS, "rows": rows}, out_dir=a.out)
+
+
+def main(argv=None):
+    return cli(__doc__, {"roofline": run}, argv)
 
 
 if __name__ == "__main__":

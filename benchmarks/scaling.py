@@ -18,20 +18,18 @@ Writes ``scaling.json`` and ``scaling.png`` under ``--out``.
 """
 from __future__ import annotations
 
-import argparse
 import collections
 import glob
 import gzip
 import json
 import os
-import sys
 import tempfile
 import time
 
 import jax
 import numpy as np
 
-from common import RESULTS, write_json  # noqa: E402
+from common import cli, write_json
 
 import matplotlib  # noqa: E402
 
@@ -174,14 +172,7 @@ def plot(rows, slopes, out, dtype):
     plt.close(fig)
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out", default=RESULTS)
-    ap.add_argument("--dtype", default="float64", choices=("float32", "float64"))
-    ap.add_argument("--nx", default="50,71,100,141,200,283,400,1000",
-                    help="resolutions (N = nx^2 particles; 1000: a million)")
-    a = ap.parse_args(argv)
+def run(a):
     nxs = (16, 24) if a.quick else tuple(int(v) for v in a.nx.split(","))
     rows = [measure(nx, a.dtype) for nx in nxs]
     slopes = {
@@ -194,9 +185,19 @@ def main(argv=None):
     print("slopes", slopes, flush=True)
     os.makedirs(a.out, exist_ok=True)
     write_json("scaling.json", {"command": "python benchmarks/scaling.py " + " ".join(
-        argv if argv is not None else sys.argv[1:]), "warm_steps": WARM, "timed_steps": STEPS,
+        a.argv), "warm_steps": WARM, "timed_steps": STEPS,
         "rows": rows, "loglog_slopes": slopes}, out_dir=a.out)
     plot(rows, slopes, a.out, a.dtype)
+
+
+def _options(ap):
+    ap.add_argument("--dtype", default="float64", choices=("float32", "float64"))
+    ap.add_argument("--nx", default="50,71,100,141,200,283,400,1000",
+                    help="resolutions (N = nx^2 particles; 1000: a million)")
+
+
+def main(argv=None):
+    return cli(__doc__, {"scaling": run}, argv, options=_options)
 
 
 if __name__ == "__main__":

@@ -11,14 +11,12 @@ Writes benchmarks/results/speed.json.
 """
 from __future__ import annotations
 
-import argparse
-import os
 import subprocess
 import sys
 import tempfile
 import time
 
-from common import RESULTS, write_json  # noqa: E402
+from common import cli, write_json
 
 from isph_jax import build_scene, simulate  # noqa: E402
 from isph_jax.stages import chain  # noqa: E402
@@ -65,17 +63,17 @@ def cli_run(quick):
         return time.perf_counter() - t0
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out", default=RESULTS)
-    a = ap.parse_args(argv)
+def run(a):
     nx, steps = (30, 25) if a.quick else (100, 200)
     res = {f"nx{nx}_{dt}": split(nx, dt, steps) for dt in ("float64", "float32")}
     res["cli_default_run_s"] = cli_run(a.quick)
     res["cli_command"] = "isph-jax run tg-transport --out DIR" + (" (quick: nx=30, steps=50)" if a.quick else "")
     print(res["cli_default_run_s"], flush=True)
     write_json("speed.json", res, a.out)
+
+
+def main(argv=None):
+    return cli(__doc__, {"speed": run}, argv)
 
 
 if __name__ == "__main__":

@@ -18,15 +18,13 @@ Writes benchmarks/results/stability_map.json and stability_map.png.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import subprocess
-import sys
 
 import numpy as np
 
-from common import RESULTS, write_json  # noqa: E402
+from common import cli, write_json
 
 import matplotlib  # noqa: E402
 
@@ -71,12 +69,7 @@ def min_distance(x, periodic_l=1.0):
     return float(r.min())
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out", default=RESULTS)
-    ap.add_argument("--pysph-venv", default=DEFAULT_PYSPH)
-    a = ap.parse_args(argv)
+def run(a):
     with_pysph = not a.quick and os.path.exists(os.path.join(a.pysph_venv, "bin", "python"))
     nx, t_end = (16, 0.5) if a.quick else (32, 2.0)
     cfls = (0.5, 2.0) if a.quick else (0.5, 1.0, 2.0, 3.0, 4.0)
@@ -104,6 +97,14 @@ def main(argv=None):
     os.makedirs(a.out, exist_ok=True)
     write_json("stability_map.json", {"clump_threshold_dx": CLUMP, "rows": rows}, out_dir=a.out)
     plot(rows, os.path.join(a.out, "stability_map.png"))
+
+
+def _options(ap):
+    ap.add_argument("--pysph-venv", default=DEFAULT_PYSPH)
+
+
+def main(argv=None):
+    return cli(__doc__, {"stability-map": run}, argv, options=_options)
 
 
 LABELS = {"none": "no shifting", "xu": "Xu", "pysph-isph-xu": "PySPH ISPH+Xu"}

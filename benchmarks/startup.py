@@ -23,7 +23,6 @@ Writes ``results/startup.json``.  The medians are what RESULTS.md quotes.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import statistics
@@ -33,7 +32,7 @@ import tempfile
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from common import PEERS, RESULTS, write_json  # noqa: E402
+from common import PEERS, cli, write_json  # noqa: E402
 
 CACHE_ENV = "ISPH_JAX_COMPILATION_CACHE"
 
@@ -83,19 +82,13 @@ print(json.dumps({"cache": compilation.cache_dir(), "import_s": t_import,
 """
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--pairs", type=int, default=3)
-    ap.add_argument("--pysph-venv", default=os.path.expanduser("~/.cache/isph_jax_peers/pysph"))
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out", default=RESULTS)
-    a = ap.parse_args(argv)
+def run(a):
     nx, t_end = (16, 0.1) if a.quick else (50, 1.0)
     pairs = 1 if a.quick else a.pairs
     py = sys.executable
-    cli = [py, "-m", "isph_jax.cli"]
+    isph = [py, "-m", "isph_jax.cli"]
     work = tempfile.mkdtemp(prefix="isph_startup_")
-    res = {"command": "python benchmarks/startup.py " + " ".join(argv or sys.argv[1:])}
+    res = {"command": "python benchmarks/startup.py " + " ".join(a.argv)}
 
     imports = {}
     for name, code in (("isph_jax", "import isph_jax"),
@@ -107,7 +100,7 @@ def main(argv=None):
         rows = [timed([py, "-c", code]) for _ in range(3)]
         imports[name] = {"median_s": median(rows), "peak_mib": rows[-1]["peak_mib"]}
     res["imports"] = imports
-    bad = [timed(cli + ["run", "tgv", "--set", "nx=3", "--out", os.path.join(work, "bad")])
+    bad = [timed(isph + ["run", "tgv", "--set", "nx=3", "--out", os.path.join(work, "bad")])
            for _ in range(3)]
     assert all(r["rc"] == 2 for r in bad), bad[0]["stderr"]
     res["bad_input"] = {"median_s": median(bad), "peak_mib": bad[-1]["peak_mib"],
@@ -128,7 +121,7 @@ def main(argv=None):
         timed([pysph, os.path.join(PEERS, "pysph_tgv.py"), "--scheme", "isph", "--nx", "50",
                "--tf", "1.0"], cwd=PEERS)
     warm_cache = os.path.join(work, "cache-warm")
-    run = cli + ["run", "tgv", "--set", f"nx={nx}", "--set", f"t_end={t_end}", "--no-figures",
+    run = isph + ["run", "tgv", "--set", f"nx={nx}", "--set", f"t_end={t_end}", "--no-figures",
                  "--quiet"]
     timed(run + ["--out", os.path.join(work, "warm-up")], env={CACHE_ENV: warm_cache})
     rows = {"isph-jax cold cache": [], "isph-jax warm cache": [], "PySPH 1.0b2 isph": []}
@@ -169,6 +162,15 @@ def main(argv=None):
     print(json.dumps({k: v for k, v in res.items() if k != "inside_one_process"}, indent=1))
     print(json.dumps(inside, indent=1))
     print(path)
+
+
+def _options(ap):
+    ap.add_argument("--pairs", type=int, default=3)
+    ap.add_argument("--pysph-venv", default=os.path.expanduser("~/.cache/isph_jax_peers/pysph"))
+
+
+def main(argv=None):
+    return cli(__doc__, {"startup": run}, argv, options=_options)
 
 
 if __name__ == "__main__":

@@ -57,7 +57,7 @@ def test_speed_accuracy_quick(tmp_path):
 
 
 def test_speed_accuracy_cavity_quick(tmp_path):
-    _script("speed_accuracy").main(["--case", "cavity", "--quick", "--out", str(tmp_path)])
+    _script("speed_accuracy_cavity").main(["--quick", "--out", str(tmp_path)])
     d = _load(tmp_path / "speed_accuracy_cavity.json")
     assert (tmp_path / "speed_accuracy_cavity.png").stat().st_size > 0
     (row,) = d["rows"]
@@ -108,11 +108,11 @@ def test_stability_map_quick(tmp_path):
 
 @pytest.mark.slow
 def test_shift_sweep_quick(tmp_path):
-    _script("solver_study").main(["--quick", "--only", "shift-sweep", "--out", str(tmp_path)])
+    _script("tgv_study").main(["--quick", "--only", "shift-sweep", "--out", str(tmp_path)])
     d = _load(tmp_path / "shift_sweep.json")
     assert (tmp_path / "shift_sweep.png").stat().st_size > 0
     assert {r["variant"] for r in d["rows"]} == {label for label, _ in
-                                                 _script("solver_study").SWEEP_VARIANTS}
+                                                 _script("tgv_study").SWEEP_VARIANTS}
     for r in d["rows"]:
         # ten samples after t = 0; the RMS of the signed errors is the reported one
         assert len(r["umax_signed_error"]) == 11
@@ -121,7 +121,7 @@ def test_shift_sweep_quick(tmp_path):
 
 
 def test_speed_accuracy_keeps_the_faster_of_two_runs():
-    keep = _script("speed_accuracy").keep_faster
+    keep = _script("speed_chart").keep_faster
     row = {"code": "c", "method": "m", "nx": 25, "vel_l1_error": 0.1, "umax_rel_error": 0.2,
            "umax_rms_error": 0.3, "wall_s": 5.0}
     other = {**row, "code": "d"}

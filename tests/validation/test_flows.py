@@ -1,4 +1,5 @@
-"""Reduced-size solver validations (benchmarks/solver_study.py runs the full ones)."""
+"""Reduced-size solver validations (benchmarks/tgv_study.py and cavity_study.py run the
+full ones)."""
 import numpy as np
 import pytest
 
@@ -41,7 +42,7 @@ def test_tgv_without_shifting_degrades(tgv_runs):
 
 @pytest.mark.slow
 def test_shift_sweep_breaks_the_lattice_symmetry():
-    # benchmarks/solver_study.py --only shift-sweep at t = 0.2 (its first 40 steps, the
+    # benchmarks/tgv_study.py --only shift-sweep at t = 0.2 (its first 40 steps, the
     # same dt): from the exact lattice the simultaneous shift keeps the symmetry and the
     # vortex breaks up (L1 measured 9.6 % at t = 0.2); a sweep in 4 random classes does
     # not (1.9 %), nor does PySPH's in-place shift (2.1 %).  The thresholds sit halfway

@@ -1,6 +1,7 @@
 """Gradients over whole runs (the frozen-stage modes, forward mode) and the growth of
 sensitivities per stage, at reduced size (``benchmarks/gradient_growth.py`` and
-``benchmarks/parameter_studies.py`` run them at full size)."""
+``benchmarks/viscosity_fit.py``, ``shift_fit.py`` and ``shift_fit_whole.py`` run
+them at full size)."""
 import os
 import sys
 
@@ -128,7 +129,7 @@ def test_reverse_pass_recomputes_steps_instead_of_storing_them():
     its memory (tgv nx = 50: 0.16 GB against 4.5 GB over 50 steps)."""
     import contextlib
 
-    from gradients import _stored_intermediates  # benchmarks/: the plain scan
+    from gradient_cost import _stored_intermediates  # benchmarks/: the plain scan
 
     out = {}
     for label, context in (("checkpointed", contextlib.nullcontext),

@@ -1,83 +1,37 @@
-"""Differentiable runs: gradient checks, memory with and without checkpointing, the cost
-of a gradient, and vmapped ensembles (issue: differentiable runs).
+"""What a gradient through a run costs: reverse-mode memory with and without
+checkpointing, the time of a gradient against a forward run per mode, where that time
+goes (XLA op times), and vmapped ensembles against separate runs.
 
-    python benchmarks/gradients.py [--quick] [--only check|memory|speed|profile|ensemble]
+    python benchmarks/gradient_cost.py [--only memory|speed|profile|ensemble] [--quick]
 
-Writes benchmarks/results/gradient_check.json (each check's rel_error against central
-finite differences) and benchmarks/results/gradients.json (memory, speed, ensemble).
-Memory: XLA's buffer assignment for the compiled reverse-mode program (argument,
-output and temporary bytes: what the run needs at its peak), for ``n_steps`` steps of
-``tgv``; the checkpointed program is also run and its process peak RSS recorded.
+Memory: XLA's buffer assignment for the compiled reverse-mode program (argument, output
+and temporary bytes: what the run needs at its peak), for ``n_steps`` steps of ``tgv``;
+the checkpointed program is also run and its process peak RSS recorded.  Writes
+``gradients.json`` (each part merged into the file).  Whether the gradients are right:
+``gradient_check.py``.
 """
 from __future__ import annotations
 
-import argparse
 import contextlib
 import json
 import os
 import resource
-import sys
 import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from common import RESULTS, write_json  # noqa: E402
+from common import cli, read_json, write_json
 
 jax.config.update("jax_enable_x64", True)
-from isph_jax.metrics import kinetic_energy  # noqa: E402
-from isph_jax import compilation  # noqa: E402
-from isph_jax import scene_function  # noqa: E402
+from isph_jax import compilation, scene_function  # noqa: E402
 from isph_jax.differentiable import (Forward, Reverse, ensemble, neighbor_overflow,  # noqa: E402
-                                     smoothed_phase_volume, value_and_grad)
-
-
+                                     value_and_grad)
+from isph_jax.metrics import kinetic_energy  # noqa: E402
 
 NU = "phases.0.mu"  # the tgv's viscosity (rho = 1: mu = nu)
 ADJOINT = {"reverse": Reverse(), "forward": Forward()}
-C = "solver.shifting.c"  # Xu's C
-LID = "box.walls.top.velocity"  # the cavity lid's velocity vector
-
-
-def _fd(f, x, rel=1e-4):
-    h = rel * abs(x)
-    return float((f(x + h) - f(x - h)) / (2 * h))
-
-
-def gradient_checks(quick: bool) -> list[dict]:
-    rows = []
-    # (i) d KE(step 20) / d nu, tgv nx = 20 (20 CG solves, implicit adjoint)
-    fn, th = scene_function("tgv", wrt=(NU,), nx=20, n_steps=20, cg_tol=1e-12)
-    plain = lambda t: kinetic_energy(fn(t)[0])  # noqa: E731
-    loss = compilation.jit(plain)  # (compiler options go on the outermost jit only)
-    g = float(compilation.jit(jax.grad(plain))(th)[NU])
-    fd = _fd(lambda nu: loss({NU: nu}), th[NU])
-    rows.append({"check": "dKE(step 20)/dnu, tgv nx=20, 20 CG solves", "grad": g, "fd": fd,
-                 "rel_error": abs(g - fd) / abs(fd)})
-    # (ii) d smoothed phase-1 volume after 50 steps / d shift_c, tg-transport nx = 30, Φ on
-    fn, th = scene_function("tg-transport", wrt=(C,), nx=30, n_steps=50)
-    plain = lambda t: smoothed_phase_volume(fn(t)[0], eps=1.0 / 30)  # noqa: E731
-    loss = compilation.jit(plain)
-    g = float(compilation.jit(jax.grad(plain))(th)[C])
-    fd = _fd(lambda c: loss({C: c}), th[C])
-    rows.append({"check": "dV_smooth(step 50)/dC, tg-transport nx=30, phi correction",
-                 "grad": g, "fd": fd, "rel_error": abs(g - fd) / abs(fd)})
-    # (iii) lid speed of the cavity: gradient through wall velocities and 10 CG solves
-    n = 10
-    fn, th = scene_function("cavity", wrt=(LID,), nx=16 if quick else 20, n_steps=n,
-                            cg_tol=1e-12)
-
-    def plain(u):  # the lid's speed: its velocity is (u, 0)
-        return kinetic_energy(fn({LID: jnp.stack([u, 0.0 * u])})[0])
-
-    loss = compilation.jit(plain)
-    u0 = float(th[LID][0])
-    g = float(compilation.jit(jax.grad(plain))(u0))
-    fd = _fd(loss, u0)
-    rows.append({"check": f"dKE(step {n})/d lid_speed, cavity, {n} CG solves", "grad": g,
-                 "fd": fd, "rel_error": abs(g - fd) / abs(fd)})
-    return rows
 
 
 def _memory_bytes(compiled) -> dict:
@@ -251,41 +205,20 @@ def ensembles(quick: bool) -> dict:
             "vmapped_over_separate": t_batch / t_single}
 
 
+def _part(name, fn):
+    def run(a):
+        r = fn(a.quick)
+        print(name, r)
+        old = read_json("gradients.json", a.out) or {}
+        res = {**{k: v for k, v in old.items() if k != "provenance"}, name: r}
+        return write_json("gradients.json", res, a.out)
+    return run
+
+
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="reduced sizes (the test suite's run)")
-    ap.add_argument("--only", choices=("check", "memory", "speed", "profile", "ensemble"))
-    ap.add_argument("--out", default=None, help="results folder (default benchmarks/results)")
-    a = ap.parse_args(argv)
-    kw = {} if a.out is None else {"out_dir": a.out}
-    paths = []
-    if a.only in (None, "check"):
-        rows = gradient_checks(a.quick)
-        for r in rows:
-            print(f"{r['check']}: grad {r['grad']:.10g} fd {r['fd']:.10g} rel {r['rel_error']:.2e}")
-        paths.append(write_json("gradient_check.json", {"fd_relative_step": 1e-4, "checks": rows},
-                                **kw))
-    res = {}
-    if a.only in (None, "memory"):
-        res["memory"] = memory(a.quick)
-        print("memory", res["memory"])
-    if a.only in (None, "speed"):
-        res["speed"] = speed(a.quick)
-        print("speed", res["speed"])
-    if a.only in (None, "profile"):
-        res["profile"] = profile(a.quick)
-    if a.only in (None, "ensemble"):
-        res["ensemble"] = ensembles(a.quick)
-        print("ensemble", res["ensemble"])
-    if res:
-        path = os.path.join(a.out or RESULTS, "gradients.json")
-        if a.only is not None and os.path.exists(path):  # one block re-run: keep the others
-            with open(path) as f:
-                old = json.load(f)
-            res = {**{k: old[k] for k in ("memory", "speed", "profile", "ensemble")
-                      if k in old}, **res}
-        paths.append(write_json("gradients.json", res, **kw))
-    return paths
+    return cli(__doc__, {"memory": _part("memory", memory), "speed": _part("speed", speed),
+                         "profile": _part("profile", profile),
+                         "ensemble": _part("ensemble", ensembles)}, argv)
 
 
 if __name__ == "__main__":

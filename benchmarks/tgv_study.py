@@ -1,42 +1,33 @@
-"""Validation of the ISPH solver (issue: projection solver).
+"""The Taylor–Green vortex (Re = 100, to t = 1) as the solver's validation: the scene's
+defaults and the choices behind them.
 
-    python benchmarks/solver_study.py [--quick] [--only tgv|tgv-spread|shift-sweep|lattice-start|cavity|two-phase|viscous-cost]
+    python benchmarks/tgv_study.py [--only tgv|tgv-spread|shift-sweep|lattice-start] [--quick]
 
-Writes under benchmarks/results/:
-  tgv.json, tgv_error.png        Taylor-Green vortex Re = 100 to t = 1, nx in {25, 50,
-                                 100}, with and without Xu shifting; convergence order;
-                                 error against time; per-step split (neighbours, CG, rest)
-  lattice_start.json             candidate defaults for a lattice start (displacements,
-                                 sweep classes, the Fickian shift) at nx = 50 and 100
-  tgv_spread.json                the same run from lattices displaced by 1e-6 dx (10
-                                 seeds, float64 and float32): the chaotic spread of the
-                                 end-time errors
-  cavity.json, cavity/*.png      lid-driven cavity against Ghia et al. (1982)
-  two_phase.json, two_phase/*    the paper's two-phase cavity, with and without Φ correction
-  two_phase_viscous.json         explicit against implicit viscosity: cost per step, to t = 8
+* ``tgv``: nx in {25, 50, 100} at the defaults, with and without Xu shifting, and the
+  paper's plain ISPH at nx = 50; convergence order; error against time; per-step split
+  (neighbours, CG, rest).  ``tgv.json``, ``tgv_error.png``.
+* ``tgv-spread``: the same run from lattices displaced by 1e-6 dx (10 seeds, float64
+  and float32): the chaotic spread of the end-time errors.  ``tgv_spread.json``.
+* ``shift-sweep``: the Xu shift applied to all particles at once and in 4 random classes
+  in turn, from the exact and from displaced lattices.  ``shift_sweep.json/.png``.
+* ``lattice-start``: candidate defaults for a lattice start (displacements, sweep
+  classes, the Fickian shift, the (4.3) corrections) at nx = 25, 50 and 100.
+  ``lattice_start.json``.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
-import shutil
-import sys
-import tempfile
-import time
 
 import numpy as np
 
-from common import RESULTS, TGV_PLAIN, provenance, write_json  # noqa: E402
+from common import TGV_PLAIN, cli, provenance, pyplot, write_json
 
-import matplotlib  # noqa: E402
+from isph_jax import build_scene, run_scene, simulate
+from isph_jax.metrics import summarize
+from isph_jax.scenes.tgv import umax_error_samples
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from isph_jax import SimulationError, build_scene, run_scene, simulate  # noqa: E402
-from isph_jax.metrics import summarize  # noqa: E402
-from isph_jax.scenes.tgv import umax_error_samples  # noqa: E402
+plt = pyplot()
 
 TGV_KEYS = ("n_particles", "steps_total", "dt", "vel_l1_error", "umax_rel_error", "ke_rel_error",
             "cg_iters_mean", "cg_iters_max", "cg_not_converged", "neighbor_rebuilds",
@@ -223,99 +214,11 @@ def shift_sweep(out_dir, quick):
     write_json("shift_sweep.json", {"re": 100.0, "t_end": t_end, "rows": rows}, out_dir)
 
 
-CAVITY_CASES = [  # (re, nx, t_end, overrides of the scene defaults)
-    (100, 50, 30.0, {}),
-    (100, 50, 30.0, {"pressure_gradient": "difference"}),
-    (100, 50, 30.0, {"pressure_gradient": "difference", "density_relaxation": 0.0}),
-    (1000, 50, 40.0, {}),
-    (1000, 100, 40.0, {}),
-]
-
-
-def cavity(out_dir, quick, select=None):
-    """``select``: (re, nx) to run only those cases; rows of other cases already in
-    cavity.json are kept (the nx = 100, Re = 1000 case alone takes most of an hour)."""
-    cases = [(100, 20, 5.0, {})] if quick else [
-        c for c in CAVITY_CASES if select is None or (c[0], c[1]) == select]
-    path = os.path.join(out_dir, "cavity.json")
-    rows = []
-    if select is not None and os.path.exists(path):
-        with open(path) as f:
-            rows = [r for r in json.load(f).get("rows", [])
-                    if (r.get("re"), r.get("n_fluid")) != (select[0], select[1] ** 2)]
-    for re, nx, t_end, over in cases:
-        label = "_".join(f"{k}-{v}" for k, v in over.items())
-        with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            try:
-                _, m = run_scene("cavity", re=re, nx=nx, t_end=t_end, out=tmp, **over)
-            except SimulationError as e:
-                m = {"status": "failed", "scene": "cavity", "re": re, "n_fluid": nx * nx,
-                     "error": str(e), "figures": [], "params": None}
-            m["total_s"] = time.perf_counter() - t0
-            d = os.path.join(out_dir, "cavity")
-            os.makedirs(d, exist_ok=True)
-            for f in m["figures"]:
-                shutil.copy(os.path.join(tmp, f),
-                            os.path.join(d, f"re{int(re)}_nx{nx}{'_' + label if label else ''}_{f}"))
-        m.pop("params")
-        rows.append({"overrides": over, **m})
-        print("cavity", rows[-1], flush=True)
-        write_json("cavity.json", {"rows": rows}, out_dir)  # after each case: runs are long
-
-
-def two_phase(out_dir, quick):
-    kw = dict(nx=20, t_end=2.0) if quick else dict(nx=50, t_end=8.0)
-    rows = []
-    for pc in (True, False):
-        with tempfile.TemporaryDirectory() as tmp:
-            _, m = run_scene("two-phase-cavity", phi_correction=pc, out=tmp, **kw)
-            d = os.path.join(out_dir, "two_phase")
-            os.makedirs(d, exist_ok=True)
-            for f in m["figures"]:
-                shutil.copy(os.path.join(tmp, f), os.path.join(d, f"phi_{'on' if pc else 'off'}_{f}"))
-        m.pop("params")
-        rows.append({"phi_correction": pc, **m})
-        print("two-phase", rows[-1], flush=True)
-    write_json("two_phase.json", {"rows": rows}, out_dir)
-
-
-def viscous_cost(out_dir, quick):
-    """Explicit against implicit viscosity in the two-phase cavity: the explicit step is
-    cheaper but limited to dt <= 0.125 h^2 / nu_max; time both per step over a short run
-    and project the cost of reaching t = 8."""
-    nx = 20 if quick else 50
-    rows = []
-    for visc, t_end in (("explicit", 0.01), ("implicit", 0.5)):
-        _, m = run_scene("two-phase-cavity", nx=nx, viscous=visc, t_end=t_end, figures=False)
-        rows.append({"viscous": visc, "dt": m["dt"], "steps_run": m["steps_total"],
-                     "ms_per_step": m["ms_per_step"], "compile_s": m["compile_s"],
-                     "steps_to_t8": round(8.0 / m["dt"]),
-                     "projected_s_to_t8": 8.0 / m["dt"] * m["ms_per_step"] / 1e3})
-        print("viscous", rows[-1], flush=True)
-    write_json("two_phase_viscous.json", {"nx": nx, "rows": rows,
-               "implicit_speedup_to_t8": rows[0]["projected_s_to_t8"] / rows[1]["projected_s_to_t8"]},
-               out_dir)
-
-
 def main(argv=None):
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out", default=RESULTS)
-    ap.add_argument("--only", choices=("tgv", "tgv-spread", "shift-sweep", "lattice-start",
-                                       "cavity", "two-phase", "viscous-cost"),
-                    default=None)
-    ap.add_argument("--cavity-case", nargs=2, type=int, metavar=("RE", "NX"),
-                    help="run only this cavity case (keeps the other rows of cavity.json)")
-    a = ap.parse_args(argv)
-    os.makedirs(a.out, exist_ok=True)
-    sel = None if a.cavity_case is None else tuple(a.cavity_case)
-    for name, fn in (("tgv", tgv), ("tgv-spread", tgv_spread), ("shift-sweep", shift_sweep),
-                     ("lattice-start", lattice_start),
-                     ("cavity", lambda o, q: cavity(o, q, sel)),
-                     ("two-phase", two_phase), ("viscous-cost", viscous_cost)):
-        if a.only in (None, name):
-            fn(a.out, a.quick)
+    return cli(__doc__, {"tgv": lambda a: tgv(a.out, a.quick),
+                         "tgv-spread": lambda a: tgv_spread(a.out, a.quick),
+                         "shift-sweep": lambda a: shift_sweep(a.out, a.quick),
+                         "lattice-start": lambda a: lattice_start(a.out, a.quick)}, argv)
 
 
 if __name__ == "__main__":
