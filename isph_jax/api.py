@@ -17,17 +17,15 @@ from . import plots
 from .checkpoint import CheckpointError, read_checkpoint, restore, write_checkpoint
 from .config import config_of, dump_toml
 from .differentiable import Forward, Reverse, setup_function, with_smoothing
-from .errors import RunInterrupted, SimulationError
+from .errors import RunInterrupted, SimulationError, failure_report
 from .io import TrajectoryWriter, atomic_write, read_trajectory
 from .metrics import summarize
-from .options import ISPH
 from .params import ParameterError
 from .paths import settings
 from .run import simulate
 from .runfolder import (OutputError, RunFolderError, RunLock, check_out, check_resumable,
                         prepare, remove_temp_files, run_identity)
 from .setup import Setup, build
-from .timestep import stable_limit, viscous_nu_max
 from .targets import (case_sha256, check_case_file, file_sha256, resolve_case,
                       resolve_config)
 
@@ -114,40 +112,6 @@ def _flat_attrs(config: dict) -> dict:
     return {k: config_of(v) for k, v in config.items() if v is not None}
 
 
-def _suggestion(err: SimulationError, setup: Setup) -> str | None:
-    """What the failure suggests, where something is known."""
-    case = setup.case
-    if err.quantity in ("umax", "x", "v", "p", "phi") and err.state is not None:
-        fluid = np.asarray(err.state.fluid)
-        vmax = float(np.max(np.linalg.norm(np.asarray(err.state.v)[fluid], axis=1)))
-        nu = viscous_nu_max(case)
-        dt_max = stable_limit(case, h=setup.kernel.h, u_ref=max(vmax, setup.u_ref))
-        vc = isinstance(case.solver, ISPH) and case.solver.velocity_correction
-        return (f"the stability limit at the last good state (V_max = {vmax:.3g}"
-                + ("" if nu is None else f", nu_max = {nu:.3g}") + f") is dt <= {dt_max:.3g}; "
-                f"this run used dt = {setup.dt:.3g}: set a smaller dt (or cfl)"
-                + ("; the velocity correction (4.3) narrows the stable steps: "
-                   "velocity_correction=false widens them" if vc else ""))
-    if err.quantity == "cg_residual":
-        return ("the pressure solve stalled: raise cg_maxiter (CG.maxiter), use the two-level "
-                "preconditioner, or look for a blow-up (umax in the history) just before")
-    if err.quantity == "neighbor_list":
-        return ("particles packed far closer than the lattice: a smaller time step, or "
-                "shifting (Xu), keeps them apart")
-    return None
-
-
-def _failure_report(err: SimulationError, setup: Setup, writer) -> dict:
-    return {"status": "interrupted" if isinstance(err, RunInterrupted) else "failed",
-            "cause": type(err).__name__, "error": str(err), "step": err.step,
-            "time": err.time, "quantity": err.quantity, "value": err.value,
-            "particles": err.particles, "positions": err.positions,
-            "last_good_step": None if err.state is None else int(err.state.step),
-            "last_good_frame": None if writer is None or not writer.steps else writer.steps[-1],
-            "checkpoint": CHECKPOINT if err.state is not None else None,
-            "suggestion": _suggestion(err, setup)}
-
-
 def _write_json(path, payload):
     def write(tmp):
         with open(tmp, "w") as f:
@@ -228,7 +192,7 @@ def _run(setup: Setup, config: dict, *, out, progress, figures, checkpoint_every
                            save_every=setup.save_every, until=setup.until, carry=start.carry,
                            history=start.history, **kw)
     except SimulationError as err:
-        report = _failure_report(err, setup, writer)
+        report = failure_report(err, setup, writer, checkpoint=CHECKPOINT)
         if writer is not None:
             writer.close(complete=False)  # every frame written so far is whole
             if err.state is not None and not isinstance(err, RunInterrupted):

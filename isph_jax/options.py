@@ -26,7 +26,7 @@ import functools
 import sys
 from typing import Any, Callable
 
-from .params import ParameterError, Spec
+from .params import ParameterError, choice_name, choose, spec_of
 
 __all__ = ["setting", "Options", "Xu", "Fickian", "TaylorPhi", "Jacobi", "TwoLevel", "CG",
            "Explicit", "Implicit", "ISPH", "Prescribed", "Numerics", "is_traced", "KERNELS", "DTYPES",
@@ -70,56 +70,6 @@ def setting(default=dataclasses.MISSING, doc: str = "", *, low=None, high=None,
 
 def _type_name(t) -> str:
     return "None" if t is type(None) else t.__name__
-
-
-def choice_name(names: dict, value) -> str | None:
-    """The string of ``names`` (a setting's) that names ``value``: a ``None`` entry
-    matches None, a class its instances, a ``partial`` its instances with those keywords;
-    the first entry of the value's class where no keywords match."""
-    loose = None
-    for name, make in names.items():
-        if make is None:
-            if value is None:
-                return name
-            continue
-        cls = make.func if isinstance(make, functools.partial) else make
-        if type(value) is cls:
-            kw = make.keywords if isinstance(make, functools.partial) else {}
-            if all(getattr(value, k) == v for k, v in kw.items()):
-                return name
-            loose = loose or name
-    return loose
-
-
-def choose(names: dict, name: str, old=None):
-    """The value ``name`` stands for in ``names``; ``old`` where it already is one
-    (so that its own settings are kept)."""
-    if name not in names:
-        raise KeyError(name)
-    if old is not None and choice_name(names, old) == name:
-        return old
-    make = names[name]
-    return None if make is None else make()
-
-
-def spec_of(f: dataclasses.Field, *, name: str | None = None, default=dataclasses.MISSING
-            ) -> Spec:
-    """The range of field ``f`` as a :class:`~isph_jax.params.Spec` under ``name`` (the
-    field's own by default), with ``default`` (the field's by default).  A field with
-    ``names`` takes its strings (true/false: a bool)."""
-    m = f.metadata
-    if default is dataclasses.MISSING:
-        default = f.default_factory() if f.default_factory is not dataclasses.MISSING \
-            else f.default
-    name = name or f.name
-    if m.get("names"):
-        keys = tuple(m["names"])
-        is_bool = keys == ("true", "false")
-        label = choice_name(m["names"], default)
-        return Spec(name, bool if is_bool else str, label == "true" if is_bool else label,
-                    m.get("doc", ""), choices=None if is_bool else keys)
-    return Spec(name, m["kind"], default, m.get("doc", ""), m.get("low"), m.get("high"),
-                m.get("low_open", False), m.get("choices"), optional=default is None)
 
 
 def check_field(owner: str, f: dataclasses.Field, value):
