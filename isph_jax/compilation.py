@@ -1,13 +1,8 @@
 """XLA compiler options for the engine's compiled functions, and ``jit`` with them.
 
 On the CPU backend, jaxlib 0.10's XLA hands some fusions to the YNNPACK library
-(``__ynn_fusion`` in the compiled HLO).  For the shapes of SPH pair sums that is a large
-slowdown: the squared distance ``sum(d * d, axis=-1)`` over jax-md's (N, 9 x cell
-capacity, 2) candidate array became a YNN reduce that took 1.7-4 ms at N = 2,500 where
-XLA's own loop takes a fraction of that.  Measured on this project's 2-core CPU machine
-(jaxlib 0.10.2, float64, tgv nx = 50, Xu shifting): one forced jax-md dense rebuild
-7.1 ms with YNN fusions, 4.3 ms without; a whole scanned ``tgv`` step 15.5 ms against
-12.1 ms (``benchmarks/speed_accuracy.py`` compares whole runs).  ``options()`` therefore
+(``__ynn_fusion`` in the compiled HLO), a large slowdown for the shapes of SPH pair sums
+(``benchmarks/RESULTS.md``, "Why the code is as it is").  ``options()`` therefore
 turns YNN fusions off (``xla_cpu_experimental_ynn_fusion_type = ""``) on the CPU
 backend; on other backends, and on jaxlib builds that do not know the option (it is
 probed once with a trivial compilation), it is empty.

@@ -1,11 +1,12 @@
 """jax-md's ``space`` and ``partition`` without the rest of its package.
 
 ``import jax_md`` runs the package's ``__init__``, which imports every submodule
-(``energy``, ``nn`` and through it ``e3nn_jax`` and SciPy, ``rigid_body``, ...): 8-12 s
-on a 2-core machine, of which this engine uses nothing.  :func:`load` registers
+(``energy``, ``nn`` and through it ``e3nn_jax`` and SciPy, ``rigid_body``, ...), of
+which this engine uses nothing (the cost: ``benchmarks/RESULTS.md``, "Why the code is as
+it is").  :func:`load` registers
 ``jax_md`` as a bare package (its ``__path__`` only, ``__init__`` not executed) and
 imports the two submodules from it, which import only each other, ``util`` and
-``dataclasses`` (measured: ``import jax`` 2.3 s; this, JAX included, 1.9 s).
+``dataclasses``.
 
 The bare package resolves any other attribute by importing that submodule on first use
 (``jax_md.energy`` still works in the same process), and if ``jax_md`` is already

@@ -89,9 +89,8 @@ def memory_estimate(n: int, *, support: float, skin: float, dx: float, dim: int,
     """Bytes a run's step keeps, and the neighbour slots per particle it will have:
     ``n x slots x 16`` numbers of ``itemsize`` bytes.  The pair geometry alone is 8 numbers
     a slot (index, mask, 2 displacements, distance, kernel value, 2 gradient components)
-    and the solves and the scan keep about as much again; measured: 965 MB of XLA
-    buffers for a 20-step chunk of the 160,000-particle tgv with 58 slots (104 bytes a
-    slot in float64; benchmarks/scaling.py)."""
+    and the solves and the scan keep about as much again (``benchmarks/RESULTS.md``,
+    "Why the code is as it is")."""
     r = (support + skin) / dx
     per = (math.pi * r**2 if dim == 2 else 4.0 / 3.0 * math.pi * r**3)
     slots = int(math.ceil(per * capacity))

@@ -78,9 +78,9 @@ class Neighbors:
         compiled rebuild: the cell capacity is counted on the host, the list is built
         at a generous width by jax-md's own (jit-compiled) update and cut to jax-md's
         capacity rule, ``int(occupancy x capacity_multiplier + extra_capacity)``.
-        jax-md's eager ``allocate`` runs some 80 small XLA compilations instead (4 s
-        for 2,500 particles on a 2-core CPU); it remains the fallback where the host
-        count fell short."""
+        jax-md's eager ``allocate`` runs some 80 small XLA compilations instead
+        (``benchmarks/RESULTS.md``, "Why the code is as it is"); it remains the
+        fallback where the host count fell short."""
         xh = np.asarray(x)
         rel_h = xh - np.asarray(self.domain.lo, xh.dtype)  # _rel on the host
         rel = compilation.to_device(rel_h)

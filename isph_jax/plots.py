@@ -1,7 +1,7 @@
 """Matplotlib figures (the paper's Fig. 2–7): phase snapshots with the exact interface,
 a zoom on the final interface, and the V_n(t) / E_V(t) curves.  Each function writes a
 PNG and returns its path; none keeps global figure state.  Matplotlib is imported by
-the first figure (0.8 s), not by this module, so a run without figures never loads it."""
+the first figure, not by this module, so a run without figures never loads it."""
 from __future__ import annotations
 
 import numpy as np

@@ -17,9 +17,8 @@ in the dense-slot form of the neighbour list::
   ``E = Z^T A Z`` the Galerkin coarse operator (:func:`galerkin`), assembled from the
   pair weights and inverted once (:class:`CoarseCorrection`).  The coarse space
   removes the smooth error modes that make Jacobi-CG slow, so the iteration count
-  depends on the block size more than on the resolution.  Measured on the tgv at
-  nx = 50 (a mid-run configuration, tolerance 1e-6, warm start, ``E`` of that
-  configuration): Jacobi 99 iterations; blocks of 2 / 4 / 8 dx: 16 / 23 / 35.
+  depends on the block size more than on the resolution (``benchmarks/RESULTS.md``,
+  "Why the code is as it is").
 
   Up to :data:`MAX_BLOCKS` blocks, ``E^{-1}`` is dense.  Beyond, the blocks keep their
   size and ``E^{-1}`` is replaced by a symmetric W-cycle over a hierarchy of Cartesian
@@ -133,11 +132,9 @@ class CoarseCorrection:
     ``E`` is the Galerkin operator of one configuration (the scene's initial one),
     inverted once on the host, not every step: any symmetric positive definite
     ``E^{-1}`` keeps the preconditioner symmetric positive definite, and in these flows
-    (incompressible, shifted towards uniform spacing) ``E`` moves little.  Measured on
-    the tgv at nx = 50 after 150 steps: ``|E(t) - E(0)| / |E(t)| = 0.12``, 21 CG
-    iterations with ``E(t)``, 23 with ``E(0)`` (Jacobi alone: 90); the cavity at nx = 50
-    after 400 steps: 28 / 29 (Jacobi 190).  Factorising ``E`` inside every step cost
-    more than the iterations it saved (3 ms at n_c = 169 against 0.2 ms per iteration).
+    (incompressible, shifted towards uniform spacing) ``E`` moves little, and
+    factorising it every step costs more than the iterations it saves
+    (``benchmarks/RESULTS.md``, "Why the code is as it is").
 
     ``levels`` empty: ``inverse`` is ``E^{-1}`` on the blocks.  Otherwise ``levels[0]``
     is ``E`` itself as a stencil, each further level its aggregate, and ``inverse`` the

@@ -10,10 +10,8 @@ velocities (the largest fluid speed over the run and at its end), with the CSF n
 and curvature from Φ (:mod:`isph_jax.stages.surface_tension`).
 
 The solver carries the density-invariance source (``density_relaxation = 0.05``, as the
-two-phase cavity does): without it the spurious currents disorder the particles, the
-divergence-only PPE's Laplacian loses accuracy on the disordered cloud and the jump
-drifts (measured at nx = 40, t = 1: 27 % high, max speed 0.017; with it 0.005 %,
-8e-4).  Viscosities are averaged harmonically.
+two-phase cavity does; why: ``benchmarks/RESULTS.md``, "Why the code is as it is").
+Viscosities are averaged harmonically.
 """
 from __future__ import annotations
 

@@ -9,8 +9,9 @@ interface and ``U - tau (1 - y) / mu_1`` above.  ``viscosity_ratio = mu_1 / mu_0
 ``1 / (pi^2 nu_0) = 1``, so t = 20 is well past the steady state (at ``re = 100`` it
 is 10 and the profile at t = 20 is still 6 % off).  It checks the per-phase viscosity
 of the paper's two-phase cavity against an exact solution, and the Φ correction on an
-interface that must not move at all: measured are the L2 and max error of the row-averaged profile u(y), how many particles changed
-phase, and how far the zero level of Φ has moved from y = 0.5.
+interface that must not move at all: measured are the L2 and max error of the
+row-averaged profile u(y), how many particles changed phase, and how far the zero level
+of Φ has moved from y = 0.5.
 
 The one setting that differs from the two-phase cavity's: the shift is tangential within
 the kernel support of Φ = 0 (``Xu(near_interface="tangential")``).  With the paper's free

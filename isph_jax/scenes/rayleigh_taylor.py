@@ -18,14 +18,14 @@ the viscous linear rate ``sqrt(A k g + nu^2 k^4) - nu k^2``.
 
 A small amplitude (``<= 0.05``) is the linear test, in the linear theory's setting:
 periodic in x (side walls are no eigenmode boundary for the sine, and their no-slip
-layers, ``sqrt(nu t) ~ 0.1`` thick by t = 2, damp the mode: with walls the fitted rate
-was 21 % low at nx = 50 and 100 alike), and from a lattice displaced by the linear mode
+layers, ``sqrt(nu t) ~ 0.1`` thick by t = 2, damp the mode), and from a lattice
+displaced by the linear mode
 (the stream function ``psi = -(a / k) cos(k x) f(y)``, ``f = sinh(k y) / sinh(k)`` below
 the interface and ``sinh(k (2 - y)) / sinh(k)`` above: divergence-free, no normal
 displacement at the walls, ``eta = 1 - a sin(k x)`` at y = 1).  On the plain lattice
 an amplitude below the spacing moves no particle across the interface: every
-particle's phase, so the density field, is flat, and the mode does not grow (measured
-at nx = 50, a = 0.01: |b| grew 1.4-fold by t = 2.5 where theory gives 9-fold).
+particle's phase, so the density field, is flat, and the mode does not grow
+(``benchmarks/RESULTS.md``, "Why the code is as it is").
 """
 from __future__ import annotations
 
