@@ -22,7 +22,7 @@ nx = 50 about 2 MB a step instead of 90 MB), and is faster for it: streaming the
 stored pair arrays in and out cost more than recomputing them (``benchmarks/RESULTS.md``,
 "The cost of a reverse pass").  ``checkpoint_every = k`` also wraps chunks of ``k``
 steps: the backward pass then keeps only the states at chunk boundaries and recomputes
-one chunk at a time, for one more forward pass (``benchmarks/gradients.py`` measures
+one chunk at a time, for one more forward pass (``benchmarks/gradient_cost.py`` measures
 both).
 
 Phase counts (``V_n``, misclassified particles) are piecewise constant in every
@@ -261,7 +261,7 @@ def ensemble(fn: Callable, *, devices=None):
 
     Under ``vmap`` the neighbour-list rebuild decision (a ``lax.cond`` in jax-md)
     becomes a select: every member rebuilds every step, so a batch costs more per
-    member than a lone run's rebuild rate suggests (``benchmarks/gradients.py``
+    member than a lone run's rebuild rate suggests (``benchmarks/gradient_cost.py``
     measures it)."""
     devices = list(jax.devices() if devices is None else devices)
     batched = compilation.jit(jax.vmap(fn))
