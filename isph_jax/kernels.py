@@ -85,6 +85,21 @@ class Kernel:
         r = np.sqrt(sum(c**2 for c in np.meshgrid(*([g] * self.dim), indexing="ij")))
         return float(np.sum(self.w(r))) * dx**self.dim
 
+    def laplacian_lattice_factor(self, dx: float, eta2: float) -> float:
+        """The Morris Laplacian (2.7) of ``y^2 / 2`` (exactly 1) on a square lattice of
+        spacing ``dx``, with the regularisation ``eta^2 = eta2 h^2``: the factor by which
+        the discrete viscous term is off on an undisturbed lattice (0.994 for the quintic
+        kernel at h = dx, eta2 = 0.01)."""
+        m = int(math.ceil(self.support / dx))
+        g = np.arange(-m, m + 1) * dx
+        pts = np.stack(np.meshgrid(*([g] * self.dim), indexing="ij"), -1).reshape(-1, self.dim)
+        r = np.linalg.norm(pts, axis=1)
+        keep = (r > 0) & (r < self.support)
+        pts, r = pts[keep], r[keep]
+        xdw = -r * np.asarray(self.dw_dr(r))  # (x_i - x_j) . grad_i W with x_i = 0
+        return float(np.sum(dx**self.dim * 2.0 * xdw / (r**2 + eta2 * self.h**2)
+                            * 0.5 * pts[:, -1] ** 2))
+
     def grad_w(self, rij, r):
         """``grad_i W_ij = dW/dr * rij / r`` with ``rij = x_i - x_j``.
 

@@ -21,7 +21,7 @@ from .neighbors import Neighbors
 from .options import ISPH, is_traced
 from .params import ParameterError
 from .state import FLUID, WALL
-from .walls import Boundaries, BoxWalls, WallMotion, lattice
+from .walls import Boundaries, BoxWalls, WallMotion, lattice, wall_geometry
 
 __all__ = ["Layout", "make_layout", "memory_estimate", "host_eval", "region_values",
            "check_sizes", "wall_motion", "check_wall_functions", "BYTES_PER_SLOT",
@@ -267,7 +267,12 @@ def wall_motion(case: Case, lay: Layout, dtype) -> WallMotion | None:
         for rows, vel in fixed:
             host[rows] = np.asarray(vel, np.float64)
         steady = compilation.to_device(host, dtype)
-    return WallMotion(steady=steady, moving=tuple(moving), mirror=mirror)
+    depth = normal = None
+    if isinstance(case.solver, ISPH) and case.solver.wall_velocity == "taylor":
+        depth, normal = wall_geometry(lay.x, lay.wall_rows, lay.box_walls,
+                                      tuple(s.region for s in case.solids))
+    return WallMotion(steady=steady, moving=tuple(moving), mirror=mirror, depth=depth,
+                      normal=normal)
 
 
 def check_wall_functions(case: Case, lay: Layout):

@@ -274,8 +274,8 @@ class ISPH(Options):
 
     shifting: Any = shifting_setting()
     interface: Any = interface_setting()
-    viscous: Any = setting(default_factory=Explicit, doc="Explicit() (dt <= 0.125 h^2 / nu) "
-                           "or Implicit(), a second CG per step without that limit", types=(Explicit, Implicit),
+    viscous: Any = setting(default_factory=Explicit, doc="Explicit() or Implicit() (a second "
+                           "CG, no viscous dt limit)", types=(Explicit, Implicit),
                            names={"explicit": Explicit,
                                   "implicit": functools.partial(Implicit, theta=1.0),
                                   "crank-nicolson": functools.partial(Implicit, theta=0.5)})
@@ -289,11 +289,16 @@ class ISPH(Options):
                                      "'difference' (2.6) or 'symmetric'",
                                      choices=("difference", "symmetric"), kind=str, static=True)
     density_relaxation: float = setting(0.0, "alpha of the density-invariance PPE source "
-                                        "(0: the paper's divergence-only PPE)",
+                                        "(0: the paper's)",
                                         low=0.0, high=1.0, kind=float)
     velocity_correction: bool = setting(False, "Taylor-correct v and p after shifting (4.3)",
                                         kind=bool, static=True)
     cg: Any = setting(default_factory=CG, doc="the pressure solve, CG(...)", types=(CG,))
+    viscous_norm: str = setting("paper", "(2.7) as written, or 'lattice': exact on the "
+                                "lattice", choices=("paper", "lattice"), static=True)
+    wall_velocity: str = setting("shepard", "walls: 'shepard' (Adami et al. 2012) or "
+                                 "'taylor' (second order)", choices=("shepard", "taylor"),
+                                 static=True)
     csf_width: float = setting(3.0, "half-width eps of the surface-tension delta, in dx",
                                low=0.5, high=5.0, kind=float, static=True)
 

@@ -23,6 +23,7 @@ def _subplots(*grid, figsize):
     return fig, axes
 
 __all__ = ["figures", "snapshots", "interface_zoom", "volume_history", "error_history",
+           "velocity_profile",
            "speed_map", "centrelines", "final_frame"]
 
 PHASE_COLORS = ("#c6d7ea", "#1f3b73")  # phase 2 light, phase 1 dark (as in the paper)
@@ -246,6 +247,19 @@ def couette_profile(y, u, u_exact, offset, *, dt, dx, path, title=""):
     b.set_xlabel("t")
     b.set_ylabel("zero level of Φ above y = 0.5 [dx]")
     fig.suptitle(title, fontsize=9)
+    fig.savefig(path, dpi=150)
+    return path
+
+
+def velocity_profile(y, u, u_exact, *, path, title=""):
+    """The particles' u against their height y, over the exact profile (y sorted)."""
+    fig, a = _subplots(1, 1, figsize=(4.5, 3.8))
+    a.plot(u_exact, y, "k-", lw=1, label="exact")
+    a.plot(u, y, "b.", ms=2, label="isph-jax (particles)")
+    a.set_xlabel("u")
+    a.set_ylabel("y")
+    a.legend(fontsize=8)
+    a.set_title(title, fontsize=9)
     fig.savefig(path, dpi=150)
     return path
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 from .domain import Domain
 from .kernels import Kernel
 from .neighbors import Neighbors
+from .operators import ETA2
 from .options import ISPH, Explicit, Fickian, Prescribed, Xu
 from .stages import (advance_clock, advect_rk4, begin_step, chain, correct_phi,
                      implicit_viscous_predict, pressure_project, refresh_neighbors, shift_xu,
@@ -86,16 +87,20 @@ def flow_chain(solver: ISPH, *, dt: float, dx: float, kernel: Kernel, domain: Do
     tension)."""
     h = kernel.h
     refresh = refresh_neighbors(neighbors=neighbors, kernel=kernel)
-    walls = [] if motion is None else [wall_velocity(motion=motion, dt=dt)]
+    walls = [] if motion is None else [
+        wall_velocity(motion=motion, dt=dt, taylor=solver.wall_velocity == "taylor",
+                      gravity=gravity)]
     harmonic = solver.viscosity_mean == "harmonic"
     full = phi and solver.viscous_stress == "full"  # one phase: mu uniform, the term 0
     v = solver.viscous
+    scale = (1.0 if solver.viscous_norm == "paper" else
+             1.0 / kernel.laplacian_lattice_factor(dx, ETA2))
     viscous = (viscous_predict(dt=dt, h=h, gravity=gravity, harmonic=harmonic,
-                               full_stress=full)
+                               full_stress=full, scale=scale)
                if isinstance(v, Explicit) else
                implicit_viscous_predict(dt=dt, h=h, gravity=gravity, harmonic=harmonic,
                                         theta=v.theta, tol=v.tol, maxiter=v.maxiter,
-                                        full_stress=full))
+                                        full_stress=full, scale=scale))
     box = None if boundaries is None else boundaries.box
     confinement = None if box is None else confine(walls=box)
     cg = solver.cg

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["BoxWalls", "Boundaries", "WallMotion", "lattice"]
+__all__ = ["BoxWalls", "Boundaries", "WallMotion", "lattice", "wall_geometry"]
 
 
 def lattice(lo, hi, dx):
@@ -117,11 +117,15 @@ class WallMotion:
     (N,) bool times its velocity ``fn(t) -> (d,)``.  ``mirror`` (N, d) float, or None
     for all ones: 1 where a wall particle's velocity component mirrors the fluid's
     (``2 u_w - v~``: no-slip, and the normal component of a free-slip wall), 0 where it
-    copies it (``v~``: the tangential components of a free-slip wall)."""
+    copies it (``v~``: the tangential components of a free-slip wall).  ``depth`` (N,)
+    and ``normal`` (N, d): each wall particle's distance to the wall surface and the unit
+    normal from it into the fluid (:func:`wall_geometry`; zero for fluid rows)."""
 
     steady: jax.Array
     moving: Sequence[tuple[np.ndarray, Callable]] = ()
     mirror: np.ndarray | None = None
+    depth: np.ndarray | None = None
+    normal: np.ndarray | None = None
 
     @property
     def depends_on_time(self) -> bool:
@@ -133,3 +137,33 @@ class WallMotion:
         for mask, fn in self.moving:
             v = jnp.where(jnp.asarray(mask)[:, None], jnp.asarray(fn(t), dtype), v)
         return v
+
+
+def wall_geometry(x, wall_rows, box: BoxWalls | None, solids=()):
+    """``(depth (N,), normal (N, d))`` of every wall particle on the host: its distance
+    to the wall surface and the unit normal from the surface point nearest to it into
+    the fluid.  ``wall_rows``: ``[(rows (N,) bool, ("box", side) | ("solid", i))]``; a
+    box wall particle not in any (a corner block) takes the box's nearest point too.
+    Fluid rows: 0."""
+    x = np.asarray(x, np.float64)
+    depth, normal = np.zeros(len(x)), np.zeros_like(x)
+    solid_rows = np.zeros(len(x), bool)
+    for rows, (kind, key) in wall_rows:
+        if kind != "solid" or not rows.any():
+            continue
+        solid_rows |= rows
+        sdf = solids[key]
+        xr = jnp.asarray(x[rows])
+        g = np.asarray(jax.vmap(jax.grad(lambda p: sdf(p[None])[0]))(xr))
+        depth[rows] = -np.asarray(sdf(xr))
+        normal[rows] = g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-30)
+    if box is not None:
+        lo, hi = np.asarray(box.lo), np.asarray(box.hi)
+        walled = np.asarray(box.axes)
+        outside = np.any(walled & ((x < lo) | (x > hi)), axis=1) & ~solid_rows
+        q = np.where(walled, np.clip(x, lo, hi), x)
+        delta = (q - x)[outside]
+        d = np.linalg.norm(delta, axis=1)
+        depth[outside] = d
+        normal[outside] = delta / np.maximum(d, 1e-30)[:, None]
+    return depth, normal

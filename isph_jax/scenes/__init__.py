@@ -12,6 +12,7 @@ from .tgv import SCENE as _tgv
 from .droplet import SCENE as _droplet
 from .hydrostatic import SCENE as _hydrostatic
 from .layered_couette import SCENE as _layered_couette
+from .poiseuille import SCENE as _poiseuille
 from .rayleigh_taylor import SCENE as _rayleigh_taylor
 from .rising_bubble import SCENE as _rising_bubble
 from .two_phase_cavity import SCENE as _two_phase_cavity
@@ -19,7 +20,7 @@ from .zalesak import SCENE as _zalesak
 
 SCENES: dict[str, Scene] = {s.name: s for s in (_tg_transport, _single_vortex, _tgv, _cavity,
                                                _two_phase_cavity, _zalesak, _layered_couette,
-                                               _hydrostatic, _rayleigh_taylor,
+                                               _poiseuille, _hydrostatic, _rayleigh_taylor,
                                                _droplet, _rising_bubble)}
 
 __all__ = ["SCENES", "Scene", "get_scene"]

@@ -38,6 +38,7 @@ FLOW_ALIASES = {
     "velocity_correction": "solver.velocity_correction",
     "density_relaxation": "solver.density_relaxation",
     "pressure_gradient": "solver.pressure_gradient",
+    "viscous_norm": "solver.viscous_norm", "wall_velocity": "solver.wall_velocity",
     "cg_tol": "solver.cg.tol", "cg_maxiter": "solver.cg.maxiter",
     "preconditioner": "solver.cg.preconditioner",
     "coarse_block": "solver.cg.preconditioner.block", **_NUMERICS}
@@ -84,6 +85,31 @@ def _field(opts, path: str):
     return next(f for f in dataclasses.fields(owner) if f.name == key), value
 
 
+def _field_of_any(opts, path: str):
+    """:func:`_field`, or where the path runs through an option that is off (``shift_c``
+    with ``shifting = none``), the field and default of the first choice that has it."""
+    f, value = _field(opts, path)
+    if f is not None:
+        return f, value
+    obj = opts
+    keys = path.split(".")
+    for i, key in enumerate(keys):
+        fld = next((x for x in dataclasses.fields(obj) if x.name == key), None)
+        if fld is None:
+            return None, None
+        nxt = getattr(obj, key)
+        if nxt is None:
+            rest = ".".join(keys[i + 1:])
+            for make in (fld.metadata.get("names") or {}).values():
+                if make is not None and rest:
+                    found = _field(make(), rest)
+                    if found[0] is not None:
+                        return found
+            return None, None
+        obj = nxt
+    return None, None
+
+
 @dataclasses.dataclass(frozen=True)
 class Scene:
     """A named scene.  ``options``: its option class (every field a ``setting()``);
@@ -111,7 +137,7 @@ class Scene:
         defaults = self.options()
         out = [spec_of(f) for f in self._own()]
         for name, path in self.aliases.items():
-            f, value = _field(defaults, path)
+            f, value = _field_of_any(defaults, path)
             if f is None:
                 raise ValueError(f"alias {name}: {path} is off in {self.name}'s defaults")
             out.append(spec_of(f, name=name, default=value))

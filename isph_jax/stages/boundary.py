@@ -3,6 +3,7 @@ safeguard (geometry in :mod:`isph_jax.walls`)."""
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 from ..state import State
 from ..walls import BoxWalls, WallMotion
@@ -34,14 +35,28 @@ def confine(*, walls: BoxWalls, margin: float = 0.25, name: str = "confine") -> 
 
 
 @remakeable
-def wall_velocity(*, motion: WallMotion, dt: float, name: str = "wall_velocity") -> Stage:
+def wall_velocity(*, motion: WallMotion, dt: float, taylor: bool = False, gravity=None,
+                  name: str = "wall_velocity") -> Stage:
     """Wall particles take ``v_w = 2 v_prescribed - v~_w`` with ``v~_w`` the Shepard
     average of the fluid velocities around them (Adami, Hu & Adams 2012), so the
     no-slip, no-penetration condition holds on the wall surface rather than at the wall
     particles; fluid particles are untouched.  Components that ``motion.mirror`` marks 0
     (the tangential ones of a free-slip wall) copy ``v~_w`` instead: no shear stress,
-    no flow through the wall.  The prescription is taken at the end of
-    the step, ``t^{n+1}``.  Needs ``state.pairs``."""
+    no flow through the wall.  The prescription is taken at the end of the step,
+    ``t^{n+1}``.
+
+    ``taylor``: the fluid's profile along the wall normal ``n`` is taken as ``v(y) = v_w
+    + a y + c y^2 / 2`` (``y`` the height above the wall surface): ``a`` from the Shepard
+    means of ``v``, ``y`` and ``y^2`` over the fluid neighbours, the curvature ``c`` of the
+    tangential components from the momentum balance at the wall, ``nu c = (grad p /
+    rho - g)_t`` (``gravity``; ``grad p`` by least squares over the fluid neighbours),
+    and the wall particle at depth ``d`` takes ``v(-d)``: exact for a quadratic profile
+    (needs ``motion.depth`` and ``motion.normal``).  Needs ``state.pairs``."""
+    if taylor and (motion.depth is None or motion.normal is None):
+        raise ValueError("wall_velocity(taylor=True): the motion carries no wall geometry")
+    if taylor:  # the mean fluid height is kept above half the first wall row's depth
+        depth = np.asarray(motion.depth)
+        floor = 0.5 * float(np.min(depth[depth > 0])) if (depth > 0).any() else 0.0
 
     def apply(s: State, carry, links):
         prescribed = motion.at(s.t + dt, s.v.dtype) if motion.depends_on_time else motion.steady
@@ -49,10 +64,47 @@ def wall_velocity(*, motion: WallMotion, dt: float, name: str = "wall_velocity")
         w = jnp.where(p.mask & s.fluid[p.j], p.w, 0.0)
         wsum = jnp.sum(w, axis=1)
         vt = jnp.einsum("nk,nkd->nd", w, s.v[p.j]) / jnp.where(wsum > 0, wsum, 1.0)[:, None]
-        mirrored = 2.0 * prescribed - vt
+        inv = 1.0 / jnp.where(wsum > 0, wsum, 1.0)
+        mirrored = 2.0 * prescribed - vt if not taylor else _taylor(s, w, inv, vt, prescribed)
         if motion.mirror is not None:
             mirrored = jnp.where(jnp.asarray(motion.mirror) > 0, mirrored, vt)
         vw = jnp.where((wsum > 0)[:, None], mirrored, prescribed)
         return s.replace(v=jnp.where(s.fluid[:, None], s.v, vw.astype(s.v.dtype))), carry
 
+    def _taylor(s, w, inv, vt, prescribed):
+        p = s.pairs
+        dtype = s.v.dtype
+        n = jnp.asarray(motion.normal, dtype)
+        d = jnp.asarray(motion.depth, dtype)
+        # heights of the fluid neighbours above the wall point nearest to particle i
+        y = -jnp.einsum("nkd,nd->nk", p.xij, n) - d[:, None]
+        ybar = jnp.sum(w * y, axis=1) * inv
+        y2bar = jnp.sum(w * y * y, axis=1) * inv
+        nu = jnp.sum(w * (s.mu / s.rho)[p.j], axis=1) * inv
+        rho = jnp.sum(w * s.rho[p.j], axis=1) * inv
+        force = _pressure_gradient(s, w) / jnp.where(rho > 0, rho, 1.0)[:, None]
+        if gravity is not None:
+            force = force - jnp.asarray(gravity, dtype)
+        force = force - jnp.sum(force * n, axis=1, keepdims=True) * n  # tangential part
+        c = force / jnp.where(nu > 0, nu, 1.0)[:, None]
+        h = jnp.maximum(ybar, floor)[:, None]
+        a = (vt - prescribed - 0.5 * c * y2bar[:, None]) / h
+        return prescribed - a * d[:, None] + 0.5 * c * (d * d)[:, None]
+
     return Stage(name=name, apply=apply)
+
+
+def _pressure_gradient(s: State, w):
+    """Least-squares ``grad p`` at every particle from its fluid neighbours (weights
+    ``w`` (N, K)): the ``(p_0, grad p)`` that fit ``p_j ~ p_0 + grad p . (x_j - x_i)``.
+    (N, d)."""
+    p = s.pairs
+    r = -p.xij  # x_j - x_i
+    one = jnp.ones(r.shape[:-1] + (1,), r.dtype)
+    b = jnp.concatenate([one, r], axis=-1)  # (N, K, 1 + d)
+    m = jnp.einsum("nk,nka,nkb->nab", w, b, b)
+    rhs = jnp.einsum("nk,nka,nk->na", w, b, s.p[p.j])
+    scale = jnp.trace(m, axis1=1, axis2=2)[:, None, None] + 1e-300
+    eye = jnp.eye(m.shape[-1], dtype=m.dtype)
+    coef = jnp.linalg.solve(m + 1e-10 * scale * eye, rhs[..., None])[..., 0]
+    return coef[:, 1:]

@@ -36,15 +36,18 @@ def _transpose(s: State):
 
 @remakeable
 def viscous_predict(*, dt: float, h: float, gravity=None, harmonic: bool = False,
-                    full_stress: bool = False, name: str = "viscous") -> Stage:
+                    full_stress: bool = False, scale: float = 1.0,
+                    name: str = "viscous") -> Stage:
     """Explicit ``v* = v^n + dt (visc(v^n) + g)`` (3.2), Morris term on the pairs of
     ``x*``; ``harmonic`` selects the harmonic viscosity mean; ``full_stress`` adds
     :func:`~isph_jax.operators.viscous_transpose`, the rest of ``div(mu (grad v +
     grad v^T)) / rho`` where the viscosity varies.  Fluid only.
-    ``gravity``: see :func:`body_acceleration`."""
+    ``gravity``: see :func:`body_acceleration`; ``scale``: a factor on the Morris term
+    (``1 / Kernel.laplacian_lattice_factor``: exact on the lattice)."""
 
     def apply(s: State, carry, links):
-        acc = viscous_morris(s.v, s.pairs, volume=s.volume, rho=s.rho, mu=s.mu, h=h,
+        mu = s.mu if scale == 1.0 else s.mu * scale
+        acc = viscous_morris(s.v, s.pairs, volume=s.volume, rho=s.rho, mu=mu, h=h,
                              harmonic=harmonic)
         if full_stress:
             acc = acc + _transpose(s)
@@ -59,7 +62,8 @@ def viscous_predict(*, dt: float, h: float, gravity=None, harmonic: bool = False
 @remakeable
 def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: bool = False,
                              theta: float = 1.0, tol: float = 1e-8, maxiter: int = 1000,
-                             full_stress: bool = False, name: str = "viscous") -> Stage:
+                             full_stress: bool = False, scale: float = 1.0,
+                             name: str = "viscous") -> Stage:
     """Theta-method viscous step ``(I - theta dt visc) v* = v^n + (1 - theta) dt visc(v^n)
     + dt g`` on fluid particles (``theta`` in (0, 1]: 1 backward Euler, 1/2 Crank–Nicolson).
 
@@ -73,7 +77,8 @@ def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: boo
     both velocity components are solved together (block-diagonal system), warm-started
     from ``v^n``; its iteration count is the carry, observed as ``visc_iters``.
     ``full_stress``: :func:`~isph_jax.operators.viscous_transpose` of ``v^n`` joins the
-    right-hand side explicitly (``dt`` times it)."""
+    right-hand side explicitly (``dt`` times it).  ``scale``: as for
+    :func:`viscous_predict`."""
     if not 0.0 < theta <= 1.0:
         raise ValueError(f"theta must be in (0, 1], got {theta}")
     a = theta * dt  # the implicit share of the step
@@ -85,6 +90,8 @@ def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: boo
         mu_ij = 4.0 * mui * muj / (mui + muj) if harmonic else mui + muj
         xdw = jnp.sum(p.xij * p.gw, axis=-1)
         k = -s.volume[p.j] * mu_ij * xdw / (s.rho[:, None] * (p.r**2 + ETA2 * h**2))
+        if scale != 1.0:
+            k = k * scale
         k = jnp.where(p.mask & fluid[:, None], k, 0.0)
         fluid_j = fluid[p.j]
         k_ff = jnp.where(fluid_j, k, 0.0)
