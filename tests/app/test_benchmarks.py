@@ -199,6 +199,7 @@ def test_density_jump_cg_sizes_quick(tmp_path):
     assert all(r["status"] == "ok" and r["cg_not_converged"] == 0 for r in rows)
 
 
+@pytest.mark.slow  # over 20 s with its module fixture (the fast tier's rule)
 def test_pair_layout_quick(tmp_path):
     """The compacted pair layout (a user Replace of the neighbour refresh) computes the
     run the default does: it only drops pairs outside the kernel support, whose terms

@@ -75,6 +75,7 @@ def tgv_re10():
             for v in ("explicit", "implicit", "crank-nicolson")}
 
 
+@pytest.mark.slow  # over 20 s with its module fixture (the fast tier's rule)
 def test_implicit_viscosity_lifts_the_viscous_limit_in_tgv(tgv_re10):
     ex = tgv_re10["explicit"]
     for name in ("implicit", "crank-nicolson"):

@@ -62,6 +62,7 @@ def test_layered_couette_reaches_the_exact_profile(couette_20):
         assert m["cg_not_converged"] == 0
 
 
+@pytest.mark.slow  # over 20 s with its module fixture (the fast tier's rule)
 def test_layered_couette_interface_measures(couette_20):
     carried, free, default = couette_20["carried"], couette_20["free"], couette_20["default"]
     # without the correction Φ is carried: no particle changes phase and Φ's zero level

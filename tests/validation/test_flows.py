@@ -34,6 +34,7 @@ def test_umax_rms_error_samples_ten_times_of_the_run():
     assert abs(umax_rms_error(umax, dt=dt, nu=nu) - 0.02 * np.sqrt(0.5)) < 1e-12
 
 
+@pytest.mark.slow  # over 20 s with its module fixture (the fast tier's rule)
 def test_tgv_without_shifting_degrades(tgv_runs):
     # clumping along the stretching directions: the error grows several-fold
     assert tgv_runs["none"]["vel_l1_error"] > 2 * tgv_runs["xu"]["vel_l1_error"]

@@ -28,6 +28,7 @@ def test_without_shifting_the_reversal_returns_the_initial_state(tg_runs):
     assert m["neighbor_rebuilds"] == 0  # no neighbour list is built at all
 
 
+@pytest.mark.slow  # over 20 s with its module fixture (the fast tier's rule)
 def test_xu_shifting_misplaces_and_phi_correction_repairs(tg_runs):
     xu, phi = tg_runs["xu"], tg_runs["phi"]
     # measured at this size: 87 (20 deep) without, 16 (5 deep) with the correction; with
