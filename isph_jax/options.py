@@ -244,14 +244,15 @@ class Implicit(Options):
 
 def shifting_setting():
     """A ``shifting`` setting (the flows', a scene's): Xu by default, or by name."""
-    return setting(default_factory=Xu, doc="Xu() (4.1), Fickian() or None", types=(Xu, Fickian, type(None)),
+    return setting(default_factory=Xu, doc="Xu() (4.1), Fickian() or None",
+                   types=(Xu, Fickian, type(None)),
                    names={"none": None, "xu": Xu, "fickian": Fickian})
 
 
 def interface_setting():
     """An ``interface`` setting: the Taylor correction of Phi, or None (true/false)."""
-    return setting(default_factory=TaylorPhi, doc="TaylorPhi() (5.3) or None", types=(TaylorPhi, type(None)),
-                   names={"true": TaylorPhi, "false": None})
+    return setting(default_factory=TaylorPhi, doc="TaylorPhi() (5.3) or None",
+                   types=(TaylorPhi, type(None)), names={"true": TaylorPhi, "false": None})
 
 
 @options

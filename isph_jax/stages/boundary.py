@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from ..operators import correction_matrix, fluid_pairs, gradient
 from ..state import State
 from ..walls import BoxWalls, WallMotion
 from .chain import Stage, remakeable
@@ -49,7 +50,8 @@ def wall_velocity(*, motion: WallMotion, dt: float, taylor: bool = False, gravit
     + a y + c y^2 / 2`` (``y`` the height above the wall surface): ``a`` from the Shepard
     means of ``v``, ``y`` and ``y^2`` over the fluid neighbours, the curvature ``c`` of the
     tangential components from the momentum balance at the wall, ``nu c = (grad p /
-    rho - g)_t`` (``gravity``; ``grad p`` by least squares over the fluid neighbours),
+    rho - g)_t`` (``gravity``; ``grad p`` the renormalised (2.6) over the fluid
+    neighbours),
     and the wall particle at depth ``d`` takes ``v(-d)``: exact for a quadratic profile
     (needs ``motion.depth`` and ``motion.normal``).  Needs ``state.pairs``."""
     if taylor and (motion.depth is None or motion.normal is None):
@@ -64,15 +66,15 @@ def wall_velocity(*, motion: WallMotion, dt: float, taylor: bool = False, gravit
         w = jnp.where(p.mask & s.fluid[p.j], p.w, 0.0)
         wsum = jnp.sum(w, axis=1)
         vt = jnp.einsum("nk,nkd->nd", w, s.v[p.j]) / jnp.where(wsum > 0, wsum, 1.0)[:, None]
-        inv = 1.0 / jnp.where(wsum > 0, wsum, 1.0)
-        mirrored = 2.0 * prescribed - vt if not taylor else _taylor(s, w, inv, vt, prescribed)
+        mirrored = 2.0 * prescribed - vt if not taylor else _taylor(s, w, wsum, vt, prescribed)
         if motion.mirror is not None:
             mirrored = jnp.where(jnp.asarray(motion.mirror) > 0, mirrored, vt)
         vw = jnp.where((wsum > 0)[:, None], mirrored, prescribed)
         return s.replace(v=jnp.where(s.fluid[:, None], s.v, vw.astype(s.v.dtype))), carry
 
-    def _taylor(s, w, inv, vt, prescribed):
+    def _taylor(s, w, wsum, vt, prescribed):
         p = s.pairs
+        inv = 1.0 / jnp.where(wsum > 0, wsum, 1.0)
         dtype = s.v.dtype
         n = jnp.asarray(motion.normal, dtype)
         d = jnp.asarray(motion.depth, dtype)
@@ -82,7 +84,10 @@ def wall_velocity(*, motion: WallMotion, dt: float, taylor: bool = False, gravit
         y2bar = jnp.sum(w * y * y, axis=1) * inv
         nu = jnp.sum(w * (s.mu / s.rho)[p.j], axis=1) * inv
         rho = jnp.sum(w * s.rho[p.j], axis=1) * inv
-        force = _pressure_gradient(s, w) / jnp.where(rho > 0, rho, 1.0)[:, None]
+        fp = fluid_pairs(p, s.fluid)  # the renormalised (2.6) over fluid neighbours
+        grad_p = gradient(s.p, fp, volume=s.volume,
+                          correction=correction_matrix(fp, volume=s.volume))
+        force = grad_p / jnp.where(rho > 0, rho, 1.0)[:, None]
         if gravity is not None:
             force = force - jnp.asarray(gravity, dtype)
         force = force - jnp.sum(force * n, axis=1, keepdims=True) * n  # tangential part
@@ -93,18 +98,3 @@ def wall_velocity(*, motion: WallMotion, dt: float, taylor: bool = False, gravit
 
     return Stage(name=name, apply=apply)
 
-
-def _pressure_gradient(s: State, w):
-    """Least-squares ``grad p`` at every particle from its fluid neighbours (weights
-    ``w`` (N, K)): the ``(p_0, grad p)`` that fit ``p_j ~ p_0 + grad p . (x_j - x_i)``.
-    (N, d)."""
-    p = s.pairs
-    r = -p.xij  # x_j - x_i
-    one = jnp.ones(r.shape[:-1] + (1,), r.dtype)
-    b = jnp.concatenate([one, r], axis=-1)  # (N, K, 1 + d)
-    m = jnp.einsum("nk,nka,nkb->nab", w, b, b)
-    rhs = jnp.einsum("nk,nka,nk->na", w, b, s.p[p.j])
-    scale = jnp.trace(m, axis1=1, axis2=2)[:, None, None] + 1e-300
-    eye = jnp.eye(m.shape[-1], dtype=m.dtype)
-    coef = jnp.linalg.solve(m + 1e-10 * scale * eye, rhs[..., None])[..., 0]
-    return coef[:, 1:]
