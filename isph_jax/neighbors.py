@@ -16,8 +16,10 @@ from __future__ import annotations
 import dataclasses
 import functools
 
+import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 
 from . import compilation
 from .domain import Domain
@@ -132,8 +134,62 @@ class Neighbors:
                                    max_occupancy=cap)
 
     def update(self, nbrs: partition.NeighborList, x) -> partition.NeighborList:
-        """Update ``nbrs`` for positions ``x`` (jit-able; rebuilds only past the skin)."""
-        return nbrs.update(self._rel(x))
+        """Update ``nbrs`` for positions ``x`` (jit-able; rebuilds only past the skin).
+
+        The same list as jax-md's ``nbrs.update`` (index for index, the same overflow
+        bits), rebuilt by :meth:`rebuild` where jax-md uses a cell list for a dense list;
+        otherwise (small boxes) by jax-md's own update."""
+        rel = self._rel(x)
+        if nbrs.cell_list_fn is None or nbrs.format is not partition.Dense:
+            return nbrs.update(rel)
+        moved = jnp.any(self._dist_sq(rel, nbrs.reference_position) > self._threshold_sq)
+        return lax.cond(moved, lambda n: self.rebuild(n, rel), lambda n: n, nbrs)
+
+    @property
+    def _threshold_sq(self):
+        # jax-md's rebuild threshold, (dr_threshold / 2)^2, evaluated as jax-md does (in
+        # float32) so that both rebuild on the same step
+        return np.float32(np.float32(self.skin) / np.float32(2)) ** 2
+
+    def _dist_sq(self, a, b):
+        # jax-md's metric (its displacement maps single points): vmapped, as it maps it
+        a, b = jnp.broadcast_arrays(a, b)
+        d = jax.vmap(self.domain.displacement)(a.reshape(-1, a.shape[-1]), b.reshape(-1, b.shape[-1]))
+        return jnp.sum(d**2, axis=-1).reshape(a.shape[:-1])
+
+    def rebuild(self, nbrs: partition.NeighborList, rel) -> partition.NeighborList:
+        """Rebuild a dense cell-list ``nbrs`` at positions ``rel`` (relative to ``lo``).
+
+        jax-md's cell list and candidates (every particle of the 3^d cells around a
+        particle's own, closer than ``cutoff + skin``, itself excluded, in jax-md's
+        order), compacted into the list's K slots by one flat scatter of the candidates
+        that fit, instead of jax-md's scatter of every candidate into a row as wide as
+        the candidates and its second distance pass (the cost: ``benchmarks/RESULTS.md``,
+        "Per step and scaling").  Overflow bits as jax-md's: the cell list's, and
+        ``NEIGHBOR_LIST_OVERFLOW`` where a particle has more than K neighbours."""
+        n, dim = rel.shape
+        k_slots = nbrs.max_occupancy
+        cl = nbrs.cell_list_fn.update(rel, nbrs.cell_list_capacity)
+        err = nbrs.error.update(partition.PEC.CELL_LIST_OVERFLOW, cl.did_buffer_overflow)
+        cap = cl.id_buffer.shape[dim]
+        grid = cl.id_buffer.shape[:dim]
+        shifts = jnp.asarray(np.moveaxis(np.indices((3,) * dim) - 1, 0, -1).reshape(-1, dim),
+                             jnp.int32)
+        cells = jnp.mod(cl.particle_cell_id[:, None, :] + shifts[None],
+                        jnp.asarray(grid[::-1], jnp.int32))
+        mult = np.cumprod([1] + [grid[dim - i] for i in range(1, dim)]).astype(np.int32)
+        flat_cells = jnp.sum(cells * jnp.asarray(mult), axis=2).reshape(-1)
+        cand = cl.id_buffer.reshape(-1, cap)[flat_cells].reshape(n, -1)
+        pos = cl.position_buffer.reshape(-1, cap, dim)[flat_cells].reshape(n, cand.shape[1], dim)
+        near = self._dist_sq(rel[:, None, :], pos) < (self.cutoff + self.skin) ** 2
+        keep = near & (cand < n) & (cand != jnp.arange(n, dtype=cand.dtype)[:, None])
+        count = jnp.cumsum(keep, axis=1, dtype=jnp.int32)
+        slot = jnp.where(keep & (count <= k_slots),
+                         jnp.arange(n, dtype=jnp.int32)[:, None] * k_slots + count - 1, n * k_slots)
+        idx = jnp.full((n * k_slots,), n, jnp.int32).at[slot.reshape(-1)].set(
+            cand.reshape(-1).astype(jnp.int32), mode="drop").reshape(n, k_slots)
+        err = err.update(partition.PEC.NEIGHBOR_LIST_OVERFLOW, jnp.max(count[:, -1]) > k_slots)
+        return dataclasses.replace(nbrs, idx=idx, reference_position=rel, error=err)
 
     def grow(self, nbrs: partition.NeighborList, x_start, x_seen) -> partition.NeighborList:
         """After an overflow: a list built at ``x_start`` with room for the configuration

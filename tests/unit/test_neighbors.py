@@ -88,3 +88,50 @@ def test_a_collapsed_configuration_is_a_clump_not_a_bigger_list():
     assert "block of cells" in str(err.value)
     with pytest.raises(Clumped):
         nb.grow(nbrs, x, x * jnp.nan)
+
+
+def _same_list(a, b) -> bool:
+    import jax
+
+    la, lb = jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)
+    return len(la) == len(lb) and all(bool(jnp.all(u == v)) for u, v in zip(la, lb))
+
+
+@pytest.mark.parametrize("dim,periodic,dtype", [(2, True, "float64"), (2, False, "float64"),
+                                                (2, True, "float32"), (3, True, "float64")])
+def test_update_is_jax_mds_update_index_for_index(dim, periodic, dtype):
+    """``Neighbors.update`` rebuilds with its own compaction (``Neighbors.rebuild``); the
+    list must be jax-md's ``nbrs.update`` leaf for leaf (indices in the same order,
+    reference positions, error bits) whether the skin is exceeded or not, and set the
+    same overflow bits when a compression needs more slots or more room per cell."""
+    import jax
+
+    from isph_jax import compilation
+
+    nx = 12 if dim == 3 else 24
+    dx = 1.0 / nx
+    dom = Domain((0.0,) * dim, (1.0,) * dim, periodic=periodic)
+    nb = Neighbors(domain=dom, cutoff=2.0 * dx, skin=0.5 * dx, capacity_multiplier=1.25)
+    rng = np.random.default_rng(3)
+    x0 = lattice((0.0,) * dim, (1.0,) * dim, dx) + 0.2 * dx * rng.uniform(-1, 1, (nx**dim, dim))
+    x0 = jnp.asarray(np.clip(x0 % 1.0 if periodic else x0, 0.0, 1.0 - 1e-9), dtype)
+    nbrs = nb.allocate(x0)
+    assert nbrs.cell_list_fn is not None  # the path under test
+    ours = compilation.jit(nb.update)
+    theirs = compilation.jit(lambda n, x: n.update(nb._rel(x)))
+
+    def moved(scale, squeeze=1.0):
+        d = jnp.asarray(rng.normal(scale=scale * dx, size=x0.shape), dtype)
+        x = 0.5 + squeeze * (x0 - 0.5) + d
+        return jnp.clip(x % 1.0 if periodic else x, 0.0, 1.0 - 1e-9).astype(dtype)
+
+    for x, rebuilt in ((moved(0.01), False), (moved(0.15), True), (moved(0.15), True)):
+        a, b = ours(nbrs, x), theirs(nbrs, x)
+        assert _same_list(a, b)
+        assert bool(jnp.any(a.reference_position != nbrs.reference_position)) == rebuilt
+        assert not bool(a.did_buffer_overflow)
+    # squeezed to 60 %: more neighbours than slots, and more particles per cell
+    x = moved(0.05, squeeze=0.6)
+    a, b = ours(nbrs, x), theirs(nbrs, x)
+    assert bool(a.did_buffer_overflow) and int(a.error.code) == int(b.error.code)
+    assert jax.tree_util.tree_structure(a) == jax.tree_util.tree_structure(b)
