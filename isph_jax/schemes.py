@@ -57,7 +57,8 @@ def shifting_stages(shifting: Xu | Fickian | None, *, interface, phi: bool, dt: 
                          classes=sweep_classes(n, shifting.classes), band=band, form=form,
                          soft_v_max=shifting.soft_v_max)
     stages = [refresh, shift, confinement]
-    stages += [taylor_correct(field) for field in carried]
+    if carried:
+        stages.append(taylor_correct(tuple(carried)))
     if interface is not None:
         limit = None if interface.limit_radius is None else interface.limit_radius * dx
         stages.append(correct_phi(limit_radius=limit, renormalise=interface.renormalise,

@@ -222,10 +222,11 @@ def shift_xu(*, c: float, dt: float, domain: Domain, constrain: Callable | None 
     return Stage(name=name, apply=apply, init=init)
 
 
-def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float | None = None,
-                   order: int = 1, soft_limiter: float = 0.0, shift: str = "shift",
+def taylor_correct(field: str | tuple[str, ...], *, renormalise: bool = True,
+                   limit_radius: float | None = None, order: int = 1,
+                   soft_limiter: float = 0.0, shift: str = "shift",
                    name: str | None = None) -> Stage:
-    """First-order Taylor correction of a carried field after a shift (4.3):
+    """First-order Taylor correction of carried fields after a shift (4.3):
     ``f_i' = f_i + dx_i . grad(f)_i``, with the gradient (2.6) at the pre-shift positions
     (``state.pairs``) and ``dx_i`` the displacement in the carry of the link named
     ``shift``.  ``renormalise`` applies the kernel-gradient correction (exact for linear
@@ -235,25 +236,43 @@ def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float 
     the sum runs over fluid neighbours only and the renormalisation makes up for the
     truncated support next to a wall.
 
+    ``field``: the name of a State field of shape (N,) or (N, m), or several names
+    (``("v", "p")``), corrected together: one gradient over their stacked columns and
+    one renormalisation matrix, the same values as one stage each.  The stage is named
+    ``correct_<field>`` (``correct_v_p``) unless ``name`` is given.
+
     ``limit_radius``: if set, clip the corrected value to the range of the particle's own
     value and those of its fluid neighbours closer than this (see :func:`correct_phi`);
     ``soft_limiter > 0``: the clip takes the derivative of a soft clip of that relative
-    width (values unchanged; :func:`_limit`).
-
-    ``order = 2`` (scalar fields) adds ``dx_i^T H_i dx_i / 2`` with the SPH Hessian
-    ``H_i``: the same gradient applied to ``grad(f)`` and symmetrised.
-
-    ``field``: the name of a State field of shape (N,) or (N, m); the stage is named
-    ``correct_<field>`` unless ``name`` is given."""
+    width (values unchanged; :func:`_limit`).  ``order = 2`` (scalar fields) adds
+    ``dx_i^T H_i dx_i / 2`` with the SPH Hessian ``H_i``: the same gradient applied to
+    ``grad(f)`` and symmetrised.  Both for one field only."""
+    fields = (field,) if isinstance(field, str) else tuple(field)
     if order not in (1, 2):
         raise ValueError(f"order must be 1 or 2, got {order}")
+    if len(fields) > 1 and (order != 1 or limit_radius is not None):
+        raise ValueError("taylor_correct: order 2 and limit_radius take one field, "
+                         f"got {fields}")
 
     def apply(state: State, carry, links):
-        f = getattr(state, field)
         dx_shift = links[shift]
         p = state.pairs
         p = fluid_pairs(p, state.fluid)
         corr = correction_matrix(p, volume=state.volume) if renormalise else None
+        if len(fields) > 1:
+            cols = [getattr(state, f).reshape(state.n, -1) for f in fields]
+            g = gradient(jnp.concatenate(cols, axis=1), p, volume=state.volume,
+                         correction=corr)
+            fc = jnp.concatenate(cols, axis=1) + jnp.einsum("nmd,nd->nm", g, dx_shift)
+            out, start = {}, 0
+            for name_, c in zip(fields, cols):
+                f = getattr(state, name_)
+                new = fc[:, start:start + c.shape[1]].reshape(f.shape)
+                start += c.shape[1]
+                fluid = state.fluid.reshape((-1,) + (1,) * (f.ndim - 1))
+                out[name_] = jnp.where(fluid, new, f)
+            return state.replace(**out), carry
+        f = getattr(state, fields[0])
         g = gradient(f, p, volume=state.volume, correction=corr)
         df = jnp.einsum("n...d,nd->n...", g, dx_shift)
         if order == 2:
@@ -269,6 +288,6 @@ def taylor_correct(field: str, *, renormalise: bool = True, limit_radius: float 
             hi = jnp.maximum(f, jnp.max(jnp.where(near, fj, -jnp.inf), axis=1))
             fc = _limit(fc, lo, hi, soft_limiter)
         fluid = state.fluid.reshape((-1,) + (1,) * (f.ndim - 1))
-        return state.replace(**{field: jnp.where(fluid, fc, f)}), carry
+        return state.replace(**{fields[0]: jnp.where(fluid, fc, f)}), carry
 
-    return Stage(name=name or f"correct_{field}", apply=apply)
+    return Stage(name=name or "correct_" + "_".join(fields), apply=apply)

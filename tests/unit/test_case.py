@@ -105,7 +105,7 @@ def test_settings_by_path_round_trip_and_what_can_be_traced():
 def test_the_chain_holds_only_what_the_case_needs_and_links_are_found_by_name():
     tgv, _ = ij.build_scene("tgv", nx=16)
     assert tgv.chain.names == ("begin_step", "neighbors", "viscous", "project",
-                              "update_positions", "shift", "correct_v", "correct_p",
+                              "update_positions", "shift", "correct_v_p",
                               "clock")  # no Φ, no walls; tgv's default (4.3) corrections
     plain, _ = ij.build_scene("tgv", nx=16, velocity_correction=False)
     assert plain.chain.names == ("begin_step", "neighbors", "viscous", "project",
