@@ -8,7 +8,9 @@ both see the same machine.  In each process the case is built once and run ``--r
 times through ``simulate`` (the call both versions share); the measure is the fastest
 run's ``wall_s`` (execution after compilation).  The result is the median over rounds
 of the after/before ratio of each case.  Cases: ``tgv`` nx = 50 to t = 1 and
-``tg-transport`` nx = 100 (the paper's 800 steps), at their defaults.
+``tg-transport`` nx = 100 (the paper's 800 steps), at their defaults; with
+``--cases per-step``, ``tgv`` and ``two-phase-cavity`` at nx = 100 to t = 0.25 (200 and
+100 steps of 10^4 particles; the result also gives microseconds per particle-step).
 Writes ``benchmarks/results/ab_timing.json``.
 """
 from __future__ import annotations
@@ -28,6 +30,9 @@ CASES = {"tgv nx=50 t=1": ("tgv", dict(nx=50, t_end=1.0)),
          "tg-transport nx=100": ("tg-transport", dict(nx=100))}
 QUICK = {"tgv nx=50 t=1": ("tgv", dict(nx=20, t_end=0.2)),
          "tg-transport nx=100": ("tg-transport", dict(nx=30, steps=40, dt=0.005))}
+# the per-step cases of the performance targets: 10^4 particles, 200 and 100 steps
+PER_STEP = {"tgv nx=100 t=0.25": ("tgv", dict(nx=100, t_end=0.25)),
+            "two-phase-cavity nx=100 t=0.25": ("two-phase-cavity", dict(nx=100, t_end=0.25))}
 RUN = """
 import json, sys
 from isph_jax import build_scene, simulate
@@ -39,7 +44,7 @@ for _ in range(int(sys.argv[3])):
                  observe=setup.observe, save_every=setup.n_steps)
     walls.append(r.wall_s)
 print(json.dumps({"wall_s": min(walls), "runs": walls, "compile_s": r.compile_s,
-                  "steps_total": int(r.state.step)}))
+                  "steps_total": int(r.state.step), "n": int(r.state.x.shape[0])}))
 """
 
 
@@ -51,7 +56,7 @@ def one(path, scene, prm, runs):
 
 
 def run(a):
-    cases = QUICK if a.quick else CASES
+    cases = QUICK if a.quick else PER_STEP if a.cases == "per-step" else CASES
     with tempfile.TemporaryDirectory() as tmp:
         before = os.path.join(tmp, "before")
         subprocess.run(["git", "worktree", "add", "--detach", before, a.before], cwd=ROOT,
@@ -76,17 +81,23 @@ def run(a):
                      "steps": rr["after"][0]["steps_total"],
                      "median_ratio_after_over_before": float(np.median(f / b)),
                      "ratio_of_medians": float(np.median(f) / np.median(b)),
-                     "ratio_of_minima": float(f.min() / b.min())})
+                     "ratio_of_minima": float(f.min() / b.min()),
+                     "us_per_particle_step": {
+                         w: float(1e6 * np.median(v) / (rr["after"][0]["steps_total"]
+                                                        * rr["after"][0].get("n", 1)))
+                         for w, v in (("before", b), ("after", f))}})
         print(rows[-1], flush=True)
-    write_json("ab_timing.json", {"before": a.before, "rounds": a.rounds, "runs": a.runs,
-                                  "quick": a.quick,
-                                  "rows": rows}, a.out)
+    write_json(a.name, {"before": a.before, "rounds": a.rounds, "runs": a.runs,
+                        "quick": a.quick, "cases": a.cases,
+                        "rows": rows}, a.out)
 
 
 def _options(ap):
     ap.add_argument("--before", required=True, help="the commit to compare against")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--runs", type=int, default=3, help="runs per process (the fastest counts)")
+    ap.add_argument("--cases", choices=("default", "per-step"), default="default")
+    ap.add_argument("--name", default="ab_timing.json", help="the results file's name")
 
 
 def main(argv=None):

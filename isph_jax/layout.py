@@ -272,7 +272,7 @@ def wall_motion(case: Case, lay: Layout, dtype) -> WallMotion | None:
         depth, normal = wall_geometry(lay.x, lay.wall_rows, lay.box_walls,
                                       tuple(s.region for s in case.solids))
     return WallMotion(steady=steady, moving=tuple(moving), mirror=mirror, depth=depth,
-                      normal=normal)
+                      normal=normal, rows=np.flatnonzero(lay.kind == WALL))
 
 
 def check_wall_functions(case: Case, lay: Layout):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
 import jax.numpy as jnp
 
 from .domain import Domain
@@ -21,6 +22,7 @@ __all__ = [
     "gradient",
     "correction_matrix",
     "fluid_pairs",
+    "row_pairs",
     "divergence",
     "viscous_morris",
     "viscous_transpose",
@@ -75,6 +77,13 @@ def correction_matrix(pairs: Pairs, *, volume):
     return -jnp.einsum("nk,nka,nkb->nab", vj, pairs.gw, pairs.xij)
 
 
+def row_pairs(pairs: Pairs, rows) -> Pairs:
+    """The pairs of particles ``rows`` (M,) only (host indices): every field (M, K, ...).
+    :func:`correction_matrix`, :func:`fluid_pairs` and :func:`gradient` (with ``rows``)
+    take them."""
+    return jax.tree_util.tree_map(lambda a: a[rows], pairs)
+
+
 def fluid_pairs(pairs: Pairs, fluid) -> Pairs:
     """``pairs`` with the kernel gradients of wall neighbours set to 0, so that the sums
     (2.6) run over fluid neighbours only (a wall's carried Φ or μ is boundary data, not
@@ -83,15 +92,17 @@ def fluid_pairs(pairs: Pairs, fluid) -> Pairs:
     return dataclasses.replace(pairs, gw=jnp.where(fluid[pairs.j][..., None], pairs.gw, 0.0))
 
 
-def gradient(f, pairs: Pairs, *, volume, correction=None):
+def gradient(f, pairs: Pairs, *, volume, correction=None, rows=None):
     """Difference-form gradient (2.6): ``sum_j V_j (f_j - f_i) grad_i W_ij``.
 
     f: (N,) -> (N, d), or (N, m) -> (N, m, d).  ``correction``: optional (N, d, d) from
-    :func:`correction_matrix`.
+    :func:`correction_matrix`.  ``rows`` (M,): ``pairs`` are those rows'
+    (:func:`row_pairs`) and the result is (M, ...).
     """
     scalar = f.ndim == 1
     f2 = f[:, None] if scalar else f
-    df = f2[pairs.j] - f2[:, None, :]  # (N, K, m)
+    fi = f2 if rows is None else f2[rows]
+    df = f2[pairs.j] - fi[:, None, :]  # (N or M, K, m)
     vj = volume[pairs.j]
     g = jnp.einsum("nk,nkm,nka->nma", vj, df, pairs.gw)
     if correction is not None:

@@ -119,13 +119,16 @@ class WallMotion:
     (``2 u_w - v~``: no-slip, and the normal component of a free-slip wall), 0 where it
     copies it (``v~``: the tangential components of a free-slip wall).  ``depth`` (N,)
     and ``normal`` (N, d): each wall particle's distance to the wall surface and the unit
-    normal from it into the fluid (:func:`wall_geometry`; zero for fluid rows)."""
+    normal from it into the fluid (:func:`wall_geometry`; zero for fluid rows).  ``rows``
+    (M,) int, or None: the indices of every wall particle (the rows a wall-velocity stage
+    computes; None: all rows)."""
 
     steady: jax.Array
     moving: Sequence[tuple[np.ndarray, Callable]] = ()
     mirror: np.ndarray | None = None
     depth: np.ndarray | None = None
     normal: np.ndarray | None = None
+    rows: np.ndarray | None = None
 
     @property
     def depends_on_time(self) -> bool:

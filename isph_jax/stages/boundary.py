@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from ..operators import correction_matrix, fluid_pairs, gradient
+from ..operators import correction_matrix, fluid_pairs, gradient, row_pairs
 from ..state import State
 from ..walls import BoxWalls, WallMotion
 from .chain import Stage, remakeable
@@ -60,24 +60,29 @@ def wall_velocity(*, motion: WallMotion, dt: float, taylor: bool = False, gravit
         depth = np.asarray(motion.depth)
         floor = 0.5 * float(np.min(depth[depth > 0])) if (depth > 0).any() else 0.0
 
+    rows = None if motion.rows is None else np.asarray(motion.rows)
+    pick = (lambda a: a) if rows is None else (lambda a: None if a is None else a[rows])
+
     def apply(s: State, carry, links):
         prescribed = motion.at(s.t + dt, s.v.dtype) if motion.depends_on_time else motion.steady
-        p = s.pairs
+        prescribed = pick(prescribed)
+        p = s.pairs if rows is None else row_pairs(s.pairs, rows)
         w = jnp.where(p.mask & s.fluid[p.j], p.w, 0.0)
         wsum = jnp.sum(w, axis=1)
         vt = jnp.einsum("nk,nkd->nd", w, s.v[p.j]) / jnp.where(wsum > 0, wsum, 1.0)[:, None]
-        mirrored = 2.0 * prescribed - vt if not taylor else _taylor(s, w, wsum, vt, prescribed)
+        mirrored = 2.0 * prescribed - vt if not taylor else _taylor(s, p, w, wsum, vt, prescribed)
         if motion.mirror is not None:
-            mirrored = jnp.where(jnp.asarray(motion.mirror) > 0, mirrored, vt)
-        vw = jnp.where((wsum > 0)[:, None], mirrored, prescribed)
-        return s.replace(v=jnp.where(s.fluid[:, None], s.v, vw.astype(s.v.dtype))), carry
+            mirrored = jnp.where(jnp.asarray(pick(motion.mirror)) > 0, mirrored, vt)
+        vw = jnp.where((wsum > 0)[:, None], mirrored, prescribed).astype(s.v.dtype)
+        if rows is not None:  # the wall rows only: every other row is fluid
+            return s.replace(v=s.v.at[rows].set(vw)), carry
+        return s.replace(v=jnp.where(s.fluid[:, None], s.v, vw)), carry
 
-    def _taylor(s, w, wsum, vt, prescribed):
-        p = s.pairs
+    def _taylor(s, p, w, wsum, vt, prescribed):
         inv = 1.0 / jnp.where(wsum > 0, wsum, 1.0)
         dtype = s.v.dtype
-        n = jnp.asarray(motion.normal, dtype)
-        d = jnp.asarray(motion.depth, dtype)
+        n = jnp.asarray(pick(motion.normal), dtype)
+        d = jnp.asarray(pick(motion.depth), dtype)
         # heights of the fluid neighbours above the wall point nearest to particle i
         y = -jnp.einsum("nkd,nd->nk", p.xij, n) - d[:, None]
         ybar = jnp.sum(w * y, axis=1) * inv
@@ -86,7 +91,7 @@ def wall_velocity(*, motion: WallMotion, dt: float, taylor: bool = False, gravit
         rho = jnp.sum(w * s.rho[p.j], axis=1) * inv
         fp = fluid_pairs(p, s.fluid)  # the renormalised (2.6) over fluid neighbours
         grad_p = gradient(s.p, fp, volume=s.volume,
-                          correction=correction_matrix(fp, volume=s.volume))
+                          correction=correction_matrix(fp, volume=s.volume), rows=rows)
         force = grad_p / jnp.where(rho > 0, rho, 1.0)[:, None]
         if gravity is not None:
             force = force - jnp.asarray(gravity, dtype)

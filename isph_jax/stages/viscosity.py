@@ -108,7 +108,8 @@ def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: boo
         rhs = jnp.where(fluid[:, None], mass[:, None] * rhs, s.v)
 
         def matvec(v):
-            av = v * (1.0 + a * k_sum)[:, None] - a * jnp.einsum("nk,nkd->nd", k_ff, v[p.j])
+            # a broadcast sum, not einsum's batched dot (slower on XLA's CPU backend here)
+            av = v * (1.0 + a * k_sum)[:, None] - a * jnp.sum(k_ff[..., None] * v[p.j], axis=1)
             return jnp.where(fluid[:, None], mass[:, None] * av, v)
 
         diag = jnp.where(fluid, mass * (1.0 + a * k_sum), 1.0)
