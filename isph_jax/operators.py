@@ -23,6 +23,7 @@ __all__ = [
     "correction_matrix",
     "fluid_pairs",
     "row_pairs",
+    "pair_sum",
     "divergence",
     "viscous_morris",
     "viscous_transpose",
@@ -53,6 +54,16 @@ def pair_geometry(x, idx, *, domain: Domain, kernel: Kernel) -> Pairs:
     return Pairs(j=j, mask=mask, xij=xij, r=r, w=w, gw=gw)
 
 
+def pair_sum(coef, values):
+    """``sum_k coef[n, k] values[n, k, :]``: (N, K), (N, K, m) -> (N, m).
+
+    Written as a broadcast product and a sum over the slots, which XLA's CPU backend
+    fuses with the gather that makes ``values``; ``einsum("nk,nkm->nm")`` becomes a
+    batched dot that runs about 1.6x slower for these shapes (``benchmarks/RESULTS.md``,
+    "Per step and scaling")."""
+    return jnp.sum(coef[..., None] * values, axis=1)
+
+
 def _gather(f, pairs: Pairs):
     return f[pairs.j]
 
@@ -63,7 +74,7 @@ def interpolate(f, pairs: Pairs, *, volume, w0):
     f: (N,) or (N, m); ``w0 = W(0)`` of the kernel. Returns f's shape.
     """
     vf = (volume[:, None] * f.reshape(f.shape[0], -1))
-    s = jnp.einsum("nk,nkm->nm", pairs.w, vf[pairs.j]) + w0 * vf
+    s = pair_sum(pairs.w, vf[pairs.j]) + w0 * vf
     return s.reshape(f.shape)
 
 
@@ -159,7 +170,7 @@ def viscous_morris(v, pairs: Pairs, *, volume, rho, mu, h, harmonic: bool = Fals
     # m_j / rho_j = V_j
     coef = volume[pairs.j] * mu_ij * xdw * _inv_r2(pairs, h) / rho[:, None]
     vij = v[:, None, :] - v[pairs.j]
-    return jnp.einsum("nk,nkd->nd", coef, vij)
+    return pair_sum(coef, vij)
 
 
 def viscous_transpose(v, pairs: Pairs, *, volume, rho, mu, fluid):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from ..operators import correction_matrix, fluid_pairs, gradient, row_pairs
+from ..operators import correction_matrix, fluid_pairs, gradient, pair_sum, row_pairs
 from ..state import State
 from ..walls import BoxWalls, WallMotion
 from .chain import Stage, remakeable
@@ -69,7 +69,7 @@ def wall_velocity(*, motion: WallMotion, dt: float, taylor: bool = False, gravit
         p = s.pairs if rows is None else row_pairs(s.pairs, rows)
         w = jnp.where(p.mask & s.fluid[p.j], p.w, 0.0)
         wsum = jnp.sum(w, axis=1)
-        vt = jnp.einsum("nk,nkd->nd", w, s.v[p.j]) / jnp.where(wsum > 0, wsum, 1.0)[:, None]
+        vt = pair_sum(w, s.v[p.j]) / jnp.where(wsum > 0, wsum, 1.0)[:, None]
         mirrored = 2.0 * prescribed - vt if not taylor else _taylor(s, p, w, wsum, vt, prescribed)
         if motion.mirror is not None:
             mirrored = jnp.where(jnp.asarray(pick(motion.mirror)) > 0, mirrored, vt)

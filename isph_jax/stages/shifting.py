@@ -9,7 +9,7 @@ import numpy as np
 from typing import Callable
 
 from ..domain import Domain
-from ..operators import correction_matrix, fluid_pairs, gradient
+from ..operators import correction_matrix, fluid_pairs, gradient, pair_sum
 from ..state import State
 from ..surrogate import clip_with_soft_derivative, max_with_soft_derivative
 from .chain import Stage, remakeable
@@ -20,7 +20,7 @@ def _xu_sum(xij, r, mask):
     m = mask.astype(xij.dtype)
     count = jnp.maximum(jnp.sum(m, axis=1), 1.0)
     xbar = jnp.sum(m * r, axis=1) / count
-    return xbar[:, None] ** 2 * jnp.einsum("nk,nkd->nd", m / r**3, xij)
+    return xbar[:, None] ** 2 * pair_sum(m / r**3, xij)
 
 
 def _v_max(state: State, soft: float = 0.0):
@@ -66,7 +66,7 @@ def fickian_displacement(state: State, *, a: float, h: float, dt: float):
     ``C_i = sum_j V_j W_ij``, wall particles included) and ``D = A h |u_i| dt``.  Zero
     for wall particles.  Returns (N, d)."""
     p = state.pairs
-    grad_c = jnp.einsum("nk,nkd->nd", state.volume[p.j] * p.mask, p.gw)
+    grad_c = pair_sum(state.volume[p.j] * p.mask, p.gw)
     speed = jnp.sqrt(jnp.sum(state.v**2, axis=1) + 1e-300)
     return jnp.where(state.fluid[:, None], -(a * h * dt) * speed[:, None] * grad_c, 0.0)
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from ..linalg import solve_spd
-from ..operators import ETA2, viscous_morris, viscous_transpose
+from ..operators import ETA2, pair_sum, viscous_morris, viscous_transpose
 from ..state import State
 from .chain import Stage, remakeable
 
@@ -102,14 +102,13 @@ def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: boo
         if full_stress:
             rhs = rhs + dt * _transpose(s)
         if theta < 1.0:  # explicit share: (1 - theta) dt sum_j k_ij (v_j - v_i)
-            rhs = rhs + (dt - a) * jnp.einsum("nk,nkd->nd", k, s.v[p.j] - s.v[:, None, :])
+            rhs = rhs + (dt - a) * pair_sum(k, s.v[p.j] - s.v[:, None, :])
         wall_v = jnp.where(fluid_j[..., None], 0.0, s.v[p.j])
-        rhs = rhs + a * jnp.einsum("nk,nkd->nd", k, wall_v)
+        rhs = rhs + a * pair_sum(k, wall_v)
         rhs = jnp.where(fluid[:, None], mass[:, None] * rhs, s.v)
 
         def matvec(v):
-            # a broadcast sum, not einsum's batched dot (slower on XLA's CPU backend here)
-            av = v * (1.0 + a * k_sum)[:, None] - a * jnp.sum(k_ff[..., None] * v[p.j], axis=1)
+            av = v * (1.0 + a * k_sum)[:, None] - a * pair_sum(k_ff, v[p.j])
             return jnp.where(fluid[:, None], mass[:, None] * av, v)
 
         diag = jnp.where(fluid, mass * (1.0 + a * k_sum), 1.0)

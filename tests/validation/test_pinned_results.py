@@ -7,7 +7,11 @@ x, v, p, Φ).
 
 To the bit on the machine that wrote the reference (that is how the refactor was
 checked): every final state, every gradient and every metric except one, because the
-arithmetic of every stage is unchanged.  XLA's CPU code generation depends on the
+arithmetic of every stage was unchanged.  Since then the pair sums of the form
+``sum_k c_ik f_jk`` are broadcast sums instead of einsum's batched dot
+(:func:`isph_jax.operators.pair_sum`, for speed), which sums in another order: the runs
+now agree with the reference to round-off grown over the run (measured: 1.3e-11
+relative in tgv's ``ke_rel_error``), which the tolerances below bound.  XLA's CPU code generation depends on the
 host's vector instructions, so on another CPU the last bits differ even for the code of
 9bccad8 itself (measured on an AMD EPYC host, 2026-12-16: the old and the new code both
 differ from the reference by up to 3e-11 of a field's magnitude after these short runs);
@@ -112,16 +116,20 @@ def test_scene_reproduces_the_pre_case_api_run(key):
     same_state(fingerprint(state), REF["state"][key], tol, sizes)  # the final state
     for name, want in REF["metrics"][key].items():
         if name in ROUND_OFF.get(key, ()):
-            assert m[name] == pytest.approx(want, rel=1e-12, abs=1e-15), name
+            assert m[name] == pytest.approx(want, rel=CROSS_HOST, abs=1e-15), name
         elif name.startswith("cg_residual"):
-            # the residual at CG's exit is a difference of nearly equal numbers: round-off
-            # of 1e-16 moves it by 5e-5 relative across hosts (measured); still < tol
-            assert m[name] == pytest.approx(want, rel=1e-3), (name, m[name], want)
+            # the residual at CG's exit is a difference of nearly equal numbers, and
+            # sensitive to the state: round-off of 1e-16 moves it by 5e-5 relative across
+            # hosts, and round-off grown over the run (the pair sums' order changed) by
+            # 0.12 % (float64) and 0.58 % (float32; the exit residual, about 1e-6 |b|,
+            # is some ten float32 ulps of |b|), all measured; still below CG's tol
+            assert m[name] == pytest.approx(want, rel=2e-2), (name, m[name], want)
         elif isinstance(want, float):
-            # float32: the metrics are relative errors (|q / exact - 1|), moved by the
-            # solver's tolerance in q, so absolutely
-            assert m[name] == pytest.approx(want, rel=tol, abs=tol if f32 else 1e-300), \
-                (name, m[name], want)
+            # the metrics are relative errors (|q / exact - 1|): a move of q by round-off
+            # (float64) or by the solver's tolerance (float32) moves them absolutely
+            # (tgv's umax_rel_error 0.041 moved by 9e-11 when the pair sums' order
+            # changed: q by 9e-11 relative)
+            assert m[name] == pytest.approx(want, rel=tol, abs=tol), (name, m[name], want)
         else:
             assert m[name] == want, (name, m[name], want)
 
