@@ -165,7 +165,7 @@ class Neighbors:
         order), compacted into the list's K slots by one flat scatter of the candidates
         that fit, instead of jax-md's scatter of every candidate into a row as wide as
         the candidates and its second distance pass (the cost: ``benchmarks/RESULTS.md``,
-        "Per step and scaling").  Overflow bits as jax-md's: the cell list's, and
+        "Why the code is as it is").  Overflow bits as jax-md's: the cell list's, and
         ``NEIGHBOR_LIST_OVERFLOW`` where a particle has more than K neighbours."""
         n, dim = rel.shape
         k_slots = nbrs.max_occupancy

@@ -60,7 +60,7 @@ def pair_sum(coef, values):
     Written as a broadcast product and a sum over the slots, which XLA's CPU backend
     fuses with the gather that makes ``values``; ``einsum("nk,nkm->nm")`` becomes a
     batched dot that runs about 1.6x slower for these shapes (``benchmarks/RESULTS.md``,
-    "Per step and scaling")."""
+    "Why the code is as it is")."""
     return jnp.sum(coef[..., None] * values, axis=1)
 
 
