@@ -50,10 +50,9 @@ def case(o: RisingBubbleOptions) -> Case:
     ``|grad Phi|`` of 0.26-2.9 within the delta's band by t = 1 (nx = 40).  The viscous
     term is the full stress (``viscous_stress="full"``): with the Morris term alone the
     normal viscous stress across the viscosity jump is half what it should be, and the
-    bubble deforms too much (at Hysing's test 2, density ratio 1000, keep ``"morris"``:
-    the full stress is not stable there).  The benchmark quantities against Hysing's
-    test 1, with and without the Φ correction: ``benchmarks/RESULTS.md``, "Rising
-    bubble"."""
+    bubble deforms too much.  The benchmark quantities against Hysing's test 1, with
+    and without the Φ correction, and the full stress at test 2's density ratio 1000:
+    ``benchmarks/RESULTS.md``, "Rising bubble"."""
     nx, t_end, solver = o.nx, o.t_end, o.solver
     numerics, save_every = o.numerics, o.save_every
     dx = 1.0 / nx

@@ -31,7 +31,19 @@ def body_acceleration(gravity, s: State, dtype):
 
 
 def _transpose(s: State):
-    return viscous_transpose(s.v, s.pairs, volume=s.volume, rho=s.rho, mu=s.mu, fluid=s.fluid)
+    """:func:`~isph_jax.operators.viscous_transpose` over ``max(rho_i, <rho>_i)``, with
+    ``<rho>_i`` the Shepard mean of the fluid neighbours' densities: the viscosity step
+    that the term reads is spread over the kernel's support, and a light particle
+    within it would otherwise take the heavy phase's stress over its own density (at
+    density ratio 1000 that blew up at every time step tried, and at 1/100 of the
+    default step still ran five times too fast; ``benchmarks/RESULTS.md``, "Rising
+    bubble").  Inside a phase, and on the heavy side, it is ``rho_i``."""
+    p = s.pairs
+    w = jnp.where(p.mask & s.fluid[p.j], p.w, 0.0)
+    wsum = jnp.sum(w, axis=1)
+    mean = jnp.sum(w * s.rho[p.j], axis=1) / jnp.where(wsum > 0, wsum, 1.0)
+    return viscous_transpose(s.v, p, volume=s.volume, rho=jnp.maximum(s.rho, mean), mu=s.mu,
+                             fluid=s.fluid)
 
 
 @remakeable

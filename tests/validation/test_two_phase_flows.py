@@ -190,3 +190,25 @@ def test_rising_bubble_coarse_and_short():
     u = np.asarray(res.history["rise_velocity"])
     y = np.asarray(res.history["centroid_y"])
     assert 0.1 < u[-1] < 0.4 and np.all(np.diff(y) > -1e-3) and y[-1] > y[0] + 0.03
+
+
+def test_hysing_test2_stays_bounded_with_the_full_stress():
+    """Hysing et al.'s test case 2 (density 1000 / 1, viscosity 10 / 0.1, sigma 1.96) with
+    ``viscous_stress="full"`` at nx = 20, the default step, to t = 0.3 (96 steps): with
+    the transpose term over the particle's own density it went out of bounds at step 74
+    (umax 9.05); over the neighbourhood's density the largest speed stays near the Morris
+    term's (measured 0.32 against 0.34 at t = 0.3; a bound of 0.5 is half again the
+    Morris run's) and the bubble rises."""
+    import dataclasses
+
+    from isph_jax.scenes import rising_bubble
+
+    c = rising_bubble.SCENE(nx=20, t_end=0.3)
+    c = dataclasses.replace(c, phases=[dataclasses.replace(c.phases[0], rho=1000.0, mu=10.0),
+                                       dataclasses.replace(c.phases[1], rho=1.0, mu=0.1)],
+                            surface_tension=1.96)
+    assert c.solver.viscous_stress == "full"
+    res = ij.simulate(ij.build(c))
+    assert float(np.max(np.asarray(res.history["umax"]))) < 0.5
+    u = np.asarray(res.history["rise_velocity"])
+    assert 0.1 < u[-1] < 0.3
