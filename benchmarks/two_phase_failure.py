@@ -25,10 +25,12 @@ MAP_KEYS = ("steps_total", "dt", "volume_error_max", "cg_iters_mean", "cg_iters_
 def _hysing2(nx, t_end):
     """Hysing et al.'s test case 2 (density 1000 / 1, viscosity 10 / 0.1, sigma = 1.96):
     the ``rising-bubble`` case with its phases and sigma replaced, and the Morris viscous
-    term alone: with the full stress (the scene's default) it blew up at every time step
-    of the map (nx = 20: steps 330, 74, 12, 5; nx = 40, 0.5x and 1x: steps 893, 346;
-    benchmarks/RESULTS.md): the explicit transpose term ``(grad u)^T grad mu / rho``
-    gives a light particle (rho = 1) the heavy phase's viscosity jump."""
+    term alone, as the committed map was measured: with the full stress as it was then
+    (the transpose term ``(grad u)^T grad mu / rho_i`` over the particle's own density,
+    which gives a light particle (rho = 1) the heavy phase's viscosity jump) it blew up
+    at every time step of the map (nx = 20: steps 330, 74, 12, 5; nx = 40, 0.5x and 1x:
+    steps 893, 346); the transpose term now takes the neighbourhood's density
+    (benchmarks/RESULTS.md, "Rising bubble")."""
     import dataclasses
 
     from isph_jax.scenes import rising_bubble
