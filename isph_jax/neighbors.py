@@ -138,9 +138,10 @@ class Neighbors:
 
         The same list as jax-md's ``nbrs.update`` (index for index, the same overflow
         bits), rebuilt by :meth:`rebuild` where jax-md uses a cell list for a dense list;
-        otherwise (small boxes) by jax-md's own update."""
+        otherwise (small boxes, or a jax-md without the names it reads: ``OWN_REBUILD``)
+        by jax-md's own update."""
         rel = self._rel(x)
-        if nbrs.cell_list_fn is None or nbrs.format is not partition.Dense:
+        if not OWN_REBUILD or nbrs.cell_list_fn is None or nbrs.format is not partition.Dense:
             return nbrs.update(rel)
         moved = jnp.any(self._dist_sq(rel, nbrs.reference_position) > self._threshold_sq)
         return lax.cond(moved, lambda n: self.rebuild(n, rel), lambda n: n, nbrs)
@@ -235,6 +236,12 @@ class Neighbors:
 
 
 CLUMP_LIMIT = 4
+
+# the jax-md names :meth:`Neighbors.rebuild` reads; a release without them falls back to
+# jax-md's own update (the same list, slower)
+OWN_REBUILD = (hasattr(partition, "PEC") and hasattr(partition, "CellList")
+               and {"position_buffer", "id_buffer", "particle_cell_id", "did_buffer_overflow"}
+               <= {f.name for f in dataclasses.fields(partition.CellList)})
 
 
 @compilation.jit

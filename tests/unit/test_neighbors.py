@@ -116,7 +116,9 @@ def test_update_is_jax_mds_update_index_for_index(dim, periodic, dtype):
     x0 = lattice((0.0,) * dim, (1.0,) * dim, dx) + 0.2 * dx * rng.uniform(-1, 1, (nx**dim, dim))
     x0 = jnp.asarray(np.clip(x0 % 1.0 if periodic else x0, 0.0, 1.0 - 1e-9), dtype)
     nbrs = nb.allocate(x0)
-    assert nbrs.cell_list_fn is not None  # the path under test
+    from isph_jax import neighbors
+
+    assert neighbors.OWN_REBUILD and nbrs.cell_list_fn is not None  # the path under test
     ours = compilation.jit(nb.update)
     theirs = compilation.jit(lambda n, x: n.update(nb._rel(x)))
 
@@ -135,3 +137,20 @@ def test_update_is_jax_mds_update_index_for_index(dim, periodic, dtype):
     a, b = ours(nbrs, x), theirs(nbrs, x)
     assert bool(a.did_buffer_overflow) and int(a.error.code) == int(b.error.code)
     assert jax.tree_util.tree_structure(a) == jax.tree_util.tree_structure(b)
+
+
+def test_without_the_jax_md_names_the_update_is_jax_mds_own(monkeypatch):
+    """A jax-md release without the names ``Neighbors.rebuild`` reads
+    (``neighbors.OWN_REBUILD`` false) falls back to jax-md's own update: the same list."""
+    from isph_jax import compilation, neighbors
+
+    dx = 1.0 / 24
+    dom = Domain((0.0, 0.0), (1.0, 1.0), periodic=True)
+    nb = Neighbors(domain=dom, cutoff=2.0 * dx, skin=0.5 * dx)
+    x0 = jnp.asarray(lattice((0.0, 0.0), (1.0, 1.0), dx) % 1.0)
+    nbrs = nb.allocate(x0)
+    x = (x0 + 0.3 * dx) % 1.0
+    ours = compilation.jit(nb.update)(nbrs, x)
+    monkeypatch.setattr(neighbors, "OWN_REBUILD", False)
+    theirs = compilation.jit(lambda n, y: nb.update(n, y))(nbrs, x)
+    assert _same_list(ours, theirs)
