@@ -259,20 +259,10 @@ def taylor_correct(field: str | tuple[str, ...], *, renormalise: bool = True,
         p = state.pairs
         p = fluid_pairs(p, state.fluid)
         corr = correction_matrix(p, volume=state.volume) if renormalise else None
-        if len(fields) > 1:
-            cols = [getattr(state, f).reshape(state.n, -1) for f in fields]
-            g = gradient(jnp.concatenate(cols, axis=1), p, volume=state.volume,
-                         correction=corr)
-            fc = jnp.concatenate(cols, axis=1) + jnp.einsum("nmd,nd->nm", g, dx_shift)
-            out, start = {}, 0
-            for name_, c in zip(fields, cols):
-                f = getattr(state, name_)
-                new = fc[:, start:start + c.shape[1]].reshape(f.shape)
-                start += c.shape[1]
-                fluid = state.fluid.reshape((-1,) + (1,) * (f.ndim - 1))
-                out[name_] = jnp.where(fluid, new, f)
-            return state.replace(**out), carry
-        f = getattr(state, fields[0])
+        given = [getattr(state, name_) for name_ in fields]
+        # several fields: their columns side by side, one gradient for all
+        f = given[0] if len(given) == 1 else jnp.concatenate(
+            [a.reshape(state.n, -1) for a in given], axis=1)
         g = gradient(f, p, volume=state.volume, correction=corr)
         df = jnp.einsum("n...d,nd->n...", g, dx_shift)
         if order == 2:
@@ -287,7 +277,13 @@ def taylor_correct(field: str | tuple[str, ...], *, renormalise: bool = True,
             lo = jnp.minimum(f, jnp.min(jnp.where(near, fj, jnp.inf), axis=1))
             hi = jnp.maximum(f, jnp.max(jnp.where(near, fj, -jnp.inf), axis=1))
             fc = _limit(fc, lo, hi, soft_limiter)
-        fluid = state.fluid.reshape((-1,) + (1,) * (f.ndim - 1))
-        return state.replace(**{fields[0]: jnp.where(fluid, fc, f)}), carry
+        ends = np.cumsum([a.size // state.n for a in given])
+        parts = [fc] if len(given) == 1 else [
+            fc[:, e - a.size // state.n:e].reshape(a.shape) for a, e in zip(given, ends)]
+        out = {}
+        for name_, a, new in zip(fields, given, parts):
+            fluid = state.fluid.reshape((-1,) + (1,) * (a.ndim - 1))
+            out[name_] = jnp.where(fluid, new, a)
+        return state.replace(**out), carry
 
     return Stage(name=name or "correct_" + "_".join(fields), apply=apply)
