@@ -1,29 +1,24 @@
 """Surface tension: the static drop's Laplace jump, the CSF force's net push on the
 rising bubble, and an oscillating drop's period against theory, measured.
 
-    python benchmarks/capillary.py [--only droplet|capillary] [--quick]
+    python benchmarks/capillary.py [--only droplet|capillary|oscillation] [--quick]
 
 * ``droplet``: ``static-droplet`` (R = 0.25, sigma = 1) to t = 1 at nx = 20 and 40,
   density ratio 1 and 10, with and without the Φ correction: the Laplace jump against
   sigma / R and the spurious velocities.  ``droplet.json``.
-* ``capillary``: the surface-tension force in motion.  (a) The net force that the CSF
-  stage exerts on the rising bubble (nx = 40, its state at t = 0.5 and 1 with the plain
-  Taylor correction, no re-distancing), against its buoyancy, in the engine's form
-  ``delta(Phi) grad Phi`` and, from the same state, with the unit normal in place of
-  ``grad Phi``; (b) a drop oscillating in its second mode
-  (R = 0.25, ``r = R (1 + 0.08 cos 2 theta)`` at rest, sigma = 1, density 1 both sides,
-  nu = 0.01, periodic unit box) at nx = 32, 48, 64: the first zero crossing of
-  ``I_xx - I_yy`` of the drop's particles against the inviscid quarter period
-  ``(pi / 2) sqrt(R^3 (rho_1 + rho_2) / (6 sigma))`` and the opposite extreme reached
-  by 0.75 periods, over the start value.  ``capillary.json``.
+* ``capillary``: the net force that the CSF stage exerts on the rising bubble (nx = 40,
+  its state at t = 0.5 and 1 with the plain Taylor correction, no re-distancing),
+  against its buoyancy, in the engine's form ``delta(Phi) grad Phi`` and, from the same
+  state, with the unit normal in place of ``grad Phi``.  ``capillary.json``.
+* ``oscillation``: ``oscillating-drop`` (R = 0.25, sigma = 1, mu = 0.01 both sides,
+  eps = 0.05) at nx = 20, 40, 80, surface tension as the PPE's jump (the scene's
+  default) and as the CSF force: modes n = 2 and 3, density ratio 1 and 10 (mode 2; nx = 80 with the jump only);
+  the issue's eps = 0.1 at nx = 40; mu = 0.001 at nx = 40, 80.  Period and damping
+  rate against the viscous linear mode and Lamb's period.  ``oscillating_drop.json``.
 """
 from __future__ import annotations
 
-import time
-
-import numpy as np
-
-from common import cli, command, run_or_fail, write_json
+from common import cli, command, row_of, run_or_fail, write_json
 
 from isph_jax import build
 
@@ -84,63 +79,54 @@ def _net_csf_force(nx, t_end):
                                       float(jnp.max(jnp.where(near, gn, 0.0)))]}
 
 
-def _oscillating_drop(nx, *, eps=0.08, radius=0.25, sigma=1.0, nu=0.01):
-    import math
-
-    import jax.numpy as jnp
-
-    import isph_jax as ij
-
-    omega = math.sqrt(6.0 * sigma / (radius**3 * 2.0))
-    period = 2.0 * math.pi / omega
-
-    def region(x):
-        d = x - jnp.array([0.5, 0.5])
-        th = jnp.arctan2(d[:, 1], d[:, 0])
-        return jnp.linalg.norm(d, axis=1) - radius * (1.0 + eps * jnp.cos(2.0 * th))
-
-    def observe(s):
-        b = s.fluid & (s.phi < 0)
-        nb = jnp.maximum(jnp.sum(b), 1)
-        c = jnp.sum(jnp.where(b[:, None], s.x, 0.0), 0) / nb
-        d = s.x - c
-        return {"anisotropy": jnp.sum(jnp.where(b, d[:, 0]**2 - d[:, 1]**2, 0.0)) / nb}
-
-    case = ij.Case(name="oscillating-drop", dx=1.0 / nx,
-                   box=ij.Box(lo=(0.0, 0.0), hi=(1.0, 1.0), periodic=(True, True)),
-                   phases=[ij.Phase(rho=1.0, mu=nu), ij.Phase(rho=1.0, mu=nu, region=region)],
-                   surface_tension=sigma, t_end=0.75 * period,
-                   solver=ij.ISPH(density_relaxation=0.05, viscosity_mean="harmonic"),
-                   u_ref=4.0 * eps * radius * omega, observe=observe, frames=1)
-    t0 = time.perf_counter()
-    setup = build(case)
-    res = ij.simulate(setup)
-    a = np.asarray(res.history["anisotropy"])
-    t = setup.dt * np.arange(1, len(a) + 1)
-    i = int(np.argmax(a < 0))
-    quarter = float(t[i - 1] + setup.dt * a[i - 1] / (a[i - 1] - a[i])) if i > 0 else float("nan")
-    return {"nx": nx, "nu": nu, "quarter_period_theory": period / 4, "quarter_period": quarter,
-            "ratio": quarter / (period / 4), "opposite_extreme_over_start": float(a.min() / a[0]),
-            "steps": len(a), "wall_s": time.perf_counter() - t0}
-
-
 def capillary(out_dir, quick):
     force = [_net_csf_force(20 if quick else 40, t) for t in ((0.2,) if quick else (0.5, 1.0))]
     for r in force:
         print("capillary force", r, flush=True)
-    osc = []
-    for nx in ((24,) if quick else (32, 48, 64)):
-        osc.append(_oscillating_drop(nx))
-        print("capillary oscillation", osc[-1], flush=True)
-    write_json("capillary.json", {"net_force": force, "oscillating_drop": osc,
+    write_json("capillary.json", {"net_force": force,
                                   "command": command("capillary.py", "--only", "capillary")},
                out_dir)
-    return force, osc
+    return force
+
+
+OSC_KEYS = ("n_fluid", "steps_total", "dt", "period", "period_viscous", "period_lamb",
+            "period_error", "period_over_lamb", "damping", "damping_viscous", "damping_error",
+            "fit_residual", "volume_error_final", "wall_s")
+
+
+def _oscillation_rows(quick):
+    """(mode, density ratio, amplitude, viscosity, surface force, nx) of each run."""
+    if quick:
+        return [(2, 1.0, 0.05, 0.01, f, 20) for f in ("jump", "csf")]
+    rows = [(2, 1.0, 0.05, 0.01, f, nx) for f in ("jump", "csf") for nx in (20, 40, 80)]
+    rows += [(3, 1.0, 0.05, 0.01, f, nx) for f in ("jump", "csf") for nx in (20, 40, 80)]
+    rows += [(2, 10.0, 0.05, 0.01, f, nx) for f in ("jump", "csf") for nx in (20, 40)]
+    rows += [(2, 10.0, 0.05, 0.01, "jump", 80)]
+    rows += [(2, 1.0, 0.1, 0.01, f, 40) for f in ("jump", "csf")]  # the issue's amplitude
+    rows += [(2, 1.0, 0.05, 0.001, "jump", nx) for nx in (40, 80)]  # near Lamb's limit
+    return rows
+
+
+def oscillation(out_dir, quick):
+    rows = []
+    for mode, ratio, eps, mu, force, nx in _oscillation_rows(quick):
+        m, fail = run_or_fail("oscillating-drop", nx=nx, mode=mode, density_ratio=ratio,
+                              amplitude=eps, mu=mu, surface_force=force,
+                              periods=1.0 if quick else 2.5)
+        row = {"mode": mode, "density_ratio": ratio, "amplitude": eps, "mu": mu,
+               "surface_force": force, "nx": nx, **row_of(m, fail, OSC_KEYS)}
+        rows.append(row)
+        print("oscillation", row, flush=True)
+    write_json("oscillating_drop.json",
+               {"scene": "oscillating-drop", "rows": rows,
+                "command": command("capillary.py", "--only", "oscillation")}, out_dir)
+    return rows
 
 
 def main(argv=None):
     return cli(__doc__, {"droplet": lambda a: droplet(a.out, a.quick),
-                         "capillary": lambda a: capillary(a.out, a.quick)}, argv)
+                         "capillary": lambda a: capillary(a.out, a.quick),
+                         "oscillation": lambda a: oscillation(a.out, a.quick)}, argv)
 
 
 if __name__ == "__main__":

@@ -103,17 +103,20 @@ def fluid_pairs(pairs: Pairs, fluid) -> Pairs:
     return dataclasses.replace(pairs, gw=jnp.where(fluid[pairs.j][..., None], pairs.gw, 0.0))
 
 
-def gradient(f, pairs: Pairs, *, volume, correction=None, rows=None):
+def gradient(f, pairs: Pairs, *, volume, correction=None, rows=None, offset=None):
     """Difference-form gradient (2.6): ``sum_j V_j (f_j - f_i) grad_i W_ij``.
 
     f: (N,) -> (N, d), or (N, m) -> (N, m, d).  ``correction``: optional (N, d, d) from
     :func:`correction_matrix`.  ``rows`` (M,): ``pairs`` are those rows'
-    (:func:`row_pairs`) and the result is (M, ...).
+    (:func:`row_pairs`) and the result is (M, ...).  ``offset`` (N, K), scalar ``f``
+    only: added to each pair's ``f_j - f_i`` (a jump across the pair).
     """
     scalar = f.ndim == 1
     f2 = f[:, None] if scalar else f
     fi = f2 if rows is None else f2[rows]
     df = f2[pairs.j] - fi[:, None, :]  # (N or M, K, m)
+    if offset is not None:
+        df = df + offset[..., None]
     vj = volume[pairs.j]
     g = jnp.einsum("nk,nkm,nka->nma", vj, df, pairs.gw)
     if correction is not None:

@@ -291,7 +291,9 @@ class ISPH(Options):
     the phases' viscosities differ (``"full"``,
     :func:`isph_jax.operators.viscous_transpose`); ``csf_width``: the half-width of the smoothed
     delta of the surface-tension force (:mod:`isph_jax.stages.surface_tension`), in
-    units of ``dx``."""
+    units of ``dx``; ``surface_force``: surface tension as that force (``"csf"``), or
+    as the Laplace jump ``sigma kappa`` carried by the projection's pairs that
+    straddle the interface (``"jump"``, :func:`isph_jax.stages.surface_tension.pair_jump`)."""
 
     shifting: Any = shifting_setting()
     interface: Any = interface_setting()
@@ -323,11 +325,18 @@ class ISPH(Options):
                                  static=True)
     csf_width: float = setting(3.0, "half-width eps of the surface-tension delta, in dx",
                                low=0.5, high=5.0, kind=float, static=True)
+    surface_force: str = setting("csf", "surface tension: 'csf' (a force over the delta's "
+                                 "band) or 'jump' (the Laplace jump in the PPE)",
+                                 choices=("csf", "jump"), kind=str, static=True)
     free_surface: Any = setting(None, "FreeSurface() or None (the fluid fills the box)",
                                 types=(FreeSurface, type(None)),
                                 names={"false": None, "true": FreeSurface})
 
     def validate(self):
+        if self.surface_force == "jump" and self.pressure_gradient == "symmetric":
+            raise ParameterError("pressure_gradient: 'symmetric' cannot carry the pressure "
+                                 "jump of surface_force='jump'; use 'difference' or "
+                                 "'renormalised'")
         if (self.free_surface is not None and isinstance(self.shifting, Xu)
                 and self.shifting.classes != 1):
             raise ParameterError(f"Xu.classes: a free-surface run shifts all particles at "

@@ -86,7 +86,7 @@ def flow_chain(solver: ISPH, *, dt: float, dx: float, kernel: Kernel, domain: Do
                neighbors: Neighbors, boundaries: Boundaries | None, motion: WallMotion | None,
                gravity, n: int, coarse, w0: float, n0: float, phi: bool,
                materials: Stage | None, variable_density: bool = False,
-               surface_tension: Stage | None = None) -> Chain:
+               surface_tension: Stage | None = None, jump=None) -> Chain:
     """The ISPH step of the paper's §3: (3.1) ``begin_step``, the neighbour refresh, the
     wall velocities, the viscous predictor (3.2), the projection (3.3)-(3.4), (3.5)
     ``update_positions``, confinement in the box, then :func:`shifting_stages` and the
@@ -95,7 +95,8 @@ def flow_chain(solver: ISPH, *, dt: float, dx: float, kernel: Kernel, domain: Do
     ``variable_density``: its phases differ in density (the projection's pair-density
     gradient, :func:`~isph_jax.stages.projection.pressure_project`);
     ``surface_tension``: the CSF stage, after the viscous predictor (None: no surface
-    tension).  ``solver.free_surface``: a :func:`~isph_jax.stages.free_surface.detect_surface`
+    tension); ``jump``: the projection's pair pressure jump instead
+    (:func:`~isph_jax.stages.surface_tension.pair_jump`).  ``solver.free_surface``: a :func:`~isph_jax.stages.free_surface.detect_surface`
     after each refresh, its particles Dirichlet rows of the projection
     (:func:`~isph_jax.stages.free_surface.surface_pressure`) and the shift along the
     surface."""
@@ -138,7 +139,7 @@ def flow_chain(solver: ISPH, *, dt: float, dx: float, kernel: Kernel, domain: Do
                          gradient_form=solver.pressure_gradient, coarse=coarse,
                          variable_density=variable_density, gravity=gravity,
                          mirror=None if motion is None else motion.mirror,
-                         dirichlet=dirichlet),
+                         dirichlet=dirichlet, jump=jump),
         update_positions(dt=dt, domain=domain),
         confinement,
         *shifting_stages(solver.shifting, interface=solver.interface if phi else None, phi=phi,

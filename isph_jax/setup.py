@@ -20,6 +20,7 @@ shape) raises :class:`~isph_jax.params.ParameterError` here, before any compilat
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import math
 from typing import Callable
@@ -45,7 +46,7 @@ from .preconditioners import CoarseCorrection, CoarseGrid
 from .stages.chain import Chain
 from .stages.free_surface import default_threshold, surface_flags
 from .stages.interface import assign_materials
-from .stages.surface_tension import surface_tension
+from .stages.surface_tension import pair_jump, surface_tension
 from .stages.projection import pressure_operator
 from .state import FLUID, State
 from .timestep import time_step
@@ -242,18 +243,20 @@ def _scheme(case: Case, lay: Layout, *, dt: float, motion, coarse, consts) -> Ch
                   phi=len(case.phases) == 2)
     if not isinstance(solver, ISPH):
         return transport_chain(solver, **common)
-    materials, variable, tension = None, False, None
+    materials, variable, tension, jump = None, False, None, None
     if len(case.phases) == 2:
         ph0, ph1 = case.phases
         materials = assign_materials(rho=(ph1.rho, ph0.rho), mu=(ph1.mu, ph0.mu))
         variable = is_traced(ph0.rho) or is_traced(ph1.rho) or ph0.rho != ph1.rho
         sigma = case.surface_tension
-        if is_traced(sigma) or sigma > 0:
+        if (is_traced(sigma) or sigma > 0) and solver.surface_force == "jump":
+            jump = functools.partial(pair_jump, sigma=sigma)
+        elif is_traced(sigma) or sigma > 0:
             tension = surface_tension(sigma=sigma, dt=dt, width=solver.csf_width * case.dx,
                                       rho_mean=0.5 * (ph0.rho + ph1.rho))
     return flow_chain(solver, **common, motion=motion, gravity=case.body_force, coarse=coarse,
                       w0=consts[0], n0=consts[1], materials=materials,
-                      variable_density=variable, surface_tension=tension)
+                      variable_density=variable, surface_tension=tension, jump=jump)
 
 
 def _u_ref(case: Case, state: State, motion) -> float:

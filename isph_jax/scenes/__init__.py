@@ -16,6 +16,7 @@ from .elliptical_drop import SCENE as _elliptical_drop
 from .hydrostatic import SCENE as _hydrostatic
 from .hydrostatic_tank import SCENE as _hydrostatic_tank
 from .layered_couette import SCENE as _layered_couette
+from .oscillating_drop import SCENE as _oscillating_drop
 from .poiseuille import SCENE as _poiseuille
 from .rayleigh_taylor import SCENE as _rayleigh_taylor
 from .rising_bubble import SCENE as _rising_bubble
@@ -27,7 +28,7 @@ SCENES: dict[str, Scene] = {s.name: s for s in (_tg_transport, _single_vortex, _
                                                _poiseuille, _hydrostatic, _rayleigh_taylor,
                                                _droplet, _rising_bubble, _hydrostatic_tank,
                                                _dam_break, _elliptical_drop,
-                                               _standing_wave)}
+                                               _standing_wave, _oscillating_drop)}
 
 __all__ = ["SCENES", "Scene", "get_scene"]
 

@@ -143,7 +143,8 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
                      n0: float = 1.0, gradient_form: str = "difference",
                      coarse: CoarseCorrection | None = None, fail_factor: float = 100.0,
                      variable_density: bool = False, gravity=None, mirror=None,
-                     dirichlet: Callable | None = None, name: str = "project") -> Stage:
+                     dirichlet: Callable | None = None, jump: Callable | None = None,
+                     name: str = "project") -> Stage:
     """The projection (3.3)-(3.4): solve ``div((1/rho) grad p) = div(v*) / dt`` by
     matrix-free preconditioned CG warm-started from the previous ``p`` (Jacobi, or the
     multilevel ``coarse`` correction), then ``v = v* - dt (1/rho) grad p`` (2.6).
@@ -162,12 +163,19 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
     ``"renormalised"`` (2.6) with the correction matrix (exact for a linear ``p``);
     ``dirichlet(state) -> (fixed, values)``: rows held at known pressures (a free
     surface, :func:`~isph_jax.stages.free_surface.surface_pressure`): the mean is then
-    neither projected out nor pinned.  A ``coarse`` with ``refresh_every = k`` is
+    neither projected out nor pinned; ``jump(state) -> (N, K)``: a known pressure
+    jump across pairs (the Laplace jump of surface tension,
+    :func:`~isph_jax.stages.surface_tension.pair_jump`): neighbour j's pressure enters
+    row i's Laplacian and gradient as ``p_j + g_ij`` (a ghost-fluid value), its known
+    part moved to the right-hand side.  A ``coarse`` with ``refresh_every = k`` is
     re-assembled every ``k`` steps (its ``E^{-1}`` then in the carry).
     Why each is as it is: ``benchmarks/RESULTS.md``, "The projection's options"."""
     if gradient_form not in GRADIENT_FORMS:
         raise ValueError(f"gradient_form: must be one of {'|'.join(GRADIENT_FORMS)}, "
                          f"got {gradient_form!r}")
+    if jump is not None and gradient_form == "symmetric":
+        raise ValueError("gradient_form: 'symmetric' sums p_i + p_j and cannot carry a "
+                         "pressure jump; use 'difference' or 'renormalised'")
     relax = not is_zero(density_relaxation)
     refresh = coarse is not None and coarse.refresh_every > 0
 
@@ -201,6 +209,10 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
             rho_ij = 0.5 * (s.rho[:, None] + s.rho[s.pairs.j])
             gx = jnp.einsum("nkd,nd->nk", s.pairs.xij, g)
             b = jnp.where(fluid, b, jnp.sum(-offdiag * rho_ij * gx, axis=1))
+        g_ij = None
+        if jump is not None:  # sum_j -A_ij g_ij: an antisymmetric g keeps the mean of b
+            g_ij = jump(s)
+            b = b + jnp.where(fluid, jnp.sum(-offdiag * g_ij, axis=1), 0.0)
         if fixed is None:
             b = b - jnp.mean(b)
         else:
@@ -226,15 +238,18 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
             acc = jnp.einsum("nk,nk,nkd->nd", mj, q[:, None] + q[s.pairs.j], s.pairs.gw)
         elif gradient_form == "renormalised":
             acc = gradient(p, s.pairs, volume=s.volume,
-                           correction=correction_matrix(s.pairs, volume=s.volume))
+                           correction=correction_matrix(s.pairs, volume=s.volume),
+                           offset=g_ij)
             acc = acc / s.rho[:, None]
-        elif variable_density:
-            w = s.volume[s.pairs.j] * 2.0 / (s.rho[:, None] + s.rho[s.pairs.j])
-            acc = jnp.einsum("nk,nk,nkd->nd", w, p[s.pairs.j] - p[:, None], s.pairs.gw)
         else:
-            gp = jnp.einsum("nk,nk,nkd->nd", s.volume[s.pairs.j], p[s.pairs.j] - p[:, None],
-                            s.pairs.gw)
-            acc = gp / s.rho[:, None]
+            dp = p[s.pairs.j] - p[:, None]
+            dp = dp if g_ij is None else dp + g_ij
+            if variable_density:
+                w = s.volume[s.pairs.j] * 2.0 / (s.rho[:, None] + s.rho[s.pairs.j])
+                acc = jnp.einsum("nk,nk,nkd->nd", w, dp, s.pairs.gw)
+            else:
+                gp = jnp.einsum("nk,nk,nkd->nd", s.volume[s.pairs.j], dp, s.pairs.gw)
+                acc = gp / s.rho[:, None]
         v = jnp.where(fluid[:, None], s.v - dt * acc, s.v)
         return s.replace(v=v, p=p), (info, inverse, age + 1) if refresh else info
 

@@ -61,3 +61,19 @@ def surface_tension(*, sigma, dt: float, width: float, rho_mean,
         return s.replace(v=jnp.where(s.fluid[:, None], s.v + dt * a, s.v)), carry
 
     return Stage(name=name, apply=apply)
+
+
+def pair_jump(s: State, *, sigma):
+    """(N, K) ``g_ik``: what the pressure of neighbour ``j = j_ik`` needs added to
+    continue particle i's phase across the interface, ``(H_i - H_j) sigma (kappa_i +
+    kappa_j) / 2`` with ``H = 1`` in phase 1 (``Phi < 0``), 0 elsewhere: the Laplace
+    jump ``p_1 - p_2 = sigma kappa`` on the pairs that straddle ``Phi = 0``, between
+    fluid particles (the ghost-fluid jump of Liu, Fedkiw & Kang 2000, which the
+    projection's Laplacian and gradient use with ``surface_force="jump"``,
+    :func:`~isph_jax.stages.projection.pressure_project`).  Needs ``state.pairs``."""
+    p = s.pairs
+    _, _, kappa = interface_curvature(s)
+    inside = (s.phi < 0).astype(s.x.dtype)
+    both = p.mask & s.fluid[:, None] & s.fluid[p.j]
+    g = (inside[:, None] - inside[p.j]) * (0.5 * sigma) * (kappa[:, None] + kappa[p.j])
+    return jnp.where(both, g, 0.0)

@@ -30,6 +30,7 @@ TINY = {
     "poiseuille": dict(nx=16, t_end=0.05),  # nx = 8: the kernel wider than the 0.5 section
     "hydrostatic-tank": dict(nx=8, t_end=0.05), "dam-break": dict(nx=8, t_end=0.02),
     "elliptical-drop": dict(nx=8, t_end=0.0005), "standing-wave": dict(nx=8, periods=0.5),
+    "oscillating-drop": dict(nx=8, periods=0.5),
 }
 NASTY = [math.nan, math.inf, -math.inf, 1e308, -1e308, 1e-300, -1e-300, 0, -1, 0.0, -0.0,
          2**63, -(2**63), "", " ", "abc", "nan", "inf", "1e999", "0x10", "-0", None, [], {},
