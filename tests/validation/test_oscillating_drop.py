@@ -73,6 +73,7 @@ def test_the_jump_rejects_the_symmetric_gradient_before_compiling():
         ij.ISPH(surface_force="jump", pressure_gradient="symmetric")
 
 
+@pytest.mark.slow  # two runs (about 20 s): the fast tier measured 7.7 minutes with it
 def test_the_jump_holds_a_static_drop_with_far_smaller_spurious_currents():
     # static-droplet nx = 20 to t = 0.5 (measured): the CSF force's spurious speeds
     # 1.8e-2 / 2.0e-2 (density ratio 1 / 10), the jump's 3.0e-4 / 8.0e-5; the Laplace
