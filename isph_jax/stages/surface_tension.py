@@ -8,8 +8,12 @@ vanishes a kernel width away).  With ``n = grad Phi / |grad Phi|`` (outward from
 :func:`isph_jax.operators.correction_matrix`), a particle at distance Φ from the
 interface sees the curvature of the level set through it; the interface's own is
 ``kappa = k / (1 - Phi k)`` in 2D (for a circle of radius R, ``k = 1 / (R + Phi)`` and
-``kappa = 1 / R`` exactly).  (Issue 16 writes ``kappa = -div n`` with the normal into
-phase 1; the curvature here is the same number, positive for a convex phase 1.)
+``kappa = 1 / R`` exactly).  (With the normal into phase 1 it reads ``kappa = -div n``:
+the same number, positive for a convex phase 1.)
+
+Two forms of the same surface tension: the force of :func:`surface_tension`, spread
+over the smoothed delta's band, or the Laplace jump ``sigma kappa`` that
+:func:`pair_jump` hands the projection for the pairs that straddle ``Phi = 0``.
 """
 from __future__ import annotations
 
