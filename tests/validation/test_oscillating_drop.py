@@ -100,3 +100,23 @@ def test_the_oscillating_drop_keeps_the_viscous_period_and_damping():
     assert 0.0 < m["period_error"] < 0.05
     assert abs(m["damping_error"]) < 0.4
     assert m["period_over_lamb"] > 1.06
+
+
+@pytest.mark.slow
+def test_the_jump_is_differentiable_in_sigma():
+    # d(sum of u^2 after 10 steps) / d(sigma), nx = 16: reverse mode against central
+    # differences (relative step 1e-4), measured 3.2e-6 apart
+    import jax.numpy as jnp
+
+    fn, theta0 = ij.scene_function("oscillating-drop", wrt=("surface_tension",), n_steps=10,
+                                   nx=16)
+
+    def f(t):
+        st, _ = fn(t)
+        return jnp.sum(jnp.where(st.fluid, st.v[:, 0] ** 2, 0.0))
+
+    g = float(jax.grad(f)(theta0)["surface_tension"])
+    s0, e = theta0["surface_tension"], 1e-4
+    fd = float(f({"surface_tension": s0 * (1 + e)}) - f({"surface_tension": s0 * (1 - e)}))
+    fd /= 2 * e * float(s0)
+    assert g == pytest.approx(fd, rel=1e-4)
