@@ -18,6 +18,7 @@ rate against both references.
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -78,6 +79,7 @@ def _mode_matrix(s, n, R, sigma, rho, mu):
     return M
 
 
+@functools.cache  # summarize and figures both ask for it
 def viscous_mode(*, n: int, radius: float, sigma: float, rho_in: float, rho_out: float,
                  mu_in: float, mu_out: float) -> complex:
     """The complex rate ``s = -gamma + i omega`` of the least damped oscillation of mode
@@ -109,8 +111,6 @@ def fit_damped(t, a, *, omega: float, gamma: float):
         return c + amp * np.exp(-g * t) * np.cos(w * t + ph)
 
     p, _ = curve_fit(f, t, a, p0=[0.0, a[0], gamma, omega, 0.0], maxfev=20000)
-    if p[1] < 0:
-        p[1] = -p[1]
     resid = float(np.sqrt(np.mean((f(t, *p) - a) ** 2)) / np.max(np.abs(a)))
     return float(abs(p[3])), float(p[2]), resid
 
