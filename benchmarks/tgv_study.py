@@ -1,7 +1,8 @@
 """The Taylor–Green vortex (Re = 100, to t = 1) as the solver's validation: the scene's
 defaults and the choices behind them.
 
-    python benchmarks/tgv_study.py [--only tgv|tgv-spread|shift-sweep|lattice-start] [--quick]
+    python benchmarks/tgv_study.py [--only tgv|tgv-spread|shift-sweep|lattice-start|shift-c]
+        [--quick]
 
 * ``tgv``: nx in {25, 50, 100} at the defaults, with and without Xu shifting, and the
   paper's plain ISPH at nx = 50; convergence order; error against time; per-step split
@@ -13,6 +14,10 @@ defaults and the choices behind them.
 * ``lattice-start``: candidate defaults for a lattice start (displacements, sweep
   classes, the Fickian shift, the (4.3) corrections) at nx = 25, 50 and 100.
   ``lattice_start.json``.
+* ``shift-c``: Xu's C (the scene's 0.04 and larger, within (4.1)'s published range
+  [0.01, 0.1]) against the error it leaves: nx in {25, 50, 100} to t = 1, and nx = 50
+  to t = 4 with the Morris term as written and lattice-normalised
+  (``viscous_norm``); each row's L1 history at eleven times.  ``shift_c.json/.png``.
 """
 from __future__ import annotations
 
@@ -214,11 +219,64 @@ def shift_sweep(out_dir, quick):
     write_json("shift_sweep.json", {"re": 100.0, "t_end": t_end, "rows": rows}, out_dir)
 
 
+SHIFT_C = (0.04, 0.07, 0.1)
+
+
+def shift_c(out_dir, quick):
+    """The tgv error against Xu's C at the scene's other defaults: which part of the
+    error the shift sets (the lattice start's transient near t = 0.1) and what a larger
+    C costs over a longer run."""
+    if quick:
+        plan = [(0.1, 16, c, "paper") for c in (0.04, 0.1)]
+    else:
+        plan = ([(1.0, nx, c, "paper") for nx in (25, 50, 100) for c in SHIFT_C]
+                + [(4.0, 50, c, "paper") for c in SHIFT_C]
+                + [(4.0, 50, c, "lattice") for c in (0.04, 0.1)])
+    rows = []
+    for t_end, nx, c, norm in plan:
+        setup, _ = build_scene("tgv", nx=nx, t_end=t_end, shift_c=c, viscous_norm=norm)
+        res = simulate(setup, save_every=max(1, setup.n_steps // 10))
+        m = summarize(res, setup)
+        l1 = np.asarray(res.history["vel_l1"])
+        k = np.round(np.linspace(0, l1.size - 1, 11)).astype(int)
+        row = {"t_end": t_end, "nx": nx, "shift_c": c, "viscous_norm": norm,
+               "t": [float(i * setup.dt) for i in k], "vel_l1": [float(l1[i]) for i in k],
+               "vel_l1_max": float(l1.max()), "t_of_max": float(np.argmax(l1) * setup.dt),
+               **{key: m[key] for key in ("vel_l1_error", "ke_rel_error", "umax_rms_error",
+                                          "steps_total", "wall_s")}}
+        rows.append(row)
+        print("shift-c", {k_: v for k_, v in row.items() if k_ not in ("t", "vel_l1")},
+              flush=True)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    short = [r for r in rows if r["t_end"] == min(t for t, *_ in plan)]
+    for nx in sorted({r["nx"] for r in short}):
+        rs = [r for r in short if r["nx"] == nx]
+        a1.plot([r["shift_c"] for r in rs], [r["vel_l1_error"] for r in rs], "o-",
+                label=f"nx={nx}")
+    a1.set_yscale("log")
+    a1.set_xlabel("Xu's C")
+    a1.set_ylabel(f"L1 velocity error at t = {short[0]['t_end']:g}")
+    a1.legend(fontsize=7)
+    for r in rows:
+        if r["t_end"] == max(t for t, *_ in plan) and r["nx"] == (16 if quick else 50):
+            a2.plot(r["t"], r["vel_l1"], "-" if r["viscous_norm"] == "paper" else "--",
+                    label=f"C={r['shift_c']:g}, {r['viscous_norm']}")
+    a2.set_yscale("log")
+    a2.set_xlabel("t")
+    a2.set_ylabel("L1 velocity error")
+    a2.legend(fontsize=7)
+    fig.suptitle("tgv Re = 100: Xu's C")
+    fig.savefig(os.path.join(out_dir, "shift_c.png"), dpi=130)
+    plt.close(fig)
+    write_json("shift_c.json", {"re": 100.0, "rows": rows}, out_dir)
+
+
 def main(argv=None):
     return cli(__doc__, {"tgv": lambda a: tgv(a.out, a.quick),
                          "tgv-spread": lambda a: tgv_spread(a.out, a.quick),
                          "shift-sweep": lambda a: shift_sweep(a.out, a.quick),
-                         "lattice-start": lambda a: lattice_start(a.out, a.quick)}, argv)
+                         "lattice-start": lambda a: lattice_start(a.out, a.quick),
+                         "shift-c": lambda a: shift_c(a.out, a.quick)}, argv)
 
 
 if __name__ == "__main__":

@@ -107,6 +107,20 @@ def test_stability_map_quick(tmp_path):
 
 
 @pytest.mark.slow
+def test_shift_c_quick(tmp_path):
+    _script("tgv_study").main(["--quick", "--only", "shift-c", "--out", str(tmp_path)])
+    d = _load(tmp_path / "shift_c.json")
+    assert (tmp_path / "shift_c.png").stat().st_size > 0
+    rows = {r["shift_c"]: r for r in d["rows"]}
+    assert set(rows) == {0.04, 0.1}
+    for r in rows.values():
+        assert len(r["t"]) == len(r["vel_l1"]) == 11 and r["vel_l1"][0] < 1e-12, r
+    # nx = 16 to t = 0.1, the lattice start's transient: the larger C cuts it (measured
+    # 3.67 % against 4.04 %; the full study: 0.30 % against 1.00 % at nx = 50, t = 1)
+    assert rows[0.1]["vel_l1_error"] < rows[0.04]["vel_l1_error"]
+
+
+@pytest.mark.slow
 def test_shift_sweep_quick(tmp_path):
     _script("tgv_study").main(["--quick", "--only", "shift-sweep", "--out", str(tmp_path)])
     d = _load(tmp_path / "shift_sweep.json")
