@@ -294,9 +294,10 @@ class ISPH(Options):
     harmonic ``4 mu_i mu_j / (mu_i + mu_j)``; ``viscous_stress``: the Morris term alone
     (``"morris"``, the paper's (2.7)), or with the transpose part of the stress where
     the phases' viscosities differ (``"full"``,
-    :func:`isph_jax.operators.viscous_transpose`; explicit also with ``Implicit()``, so
-    stable only near the explicit viscous step: ``benchmarks/RESULTS.md``, "Rising
-    bubble"); ``csf_width``: the half-width of the smoothed
+    :func:`isph_jax.operators.viscous_transpose`; explicit also with ``Implicit()``; at
+    a viscosity step of 200 its discrete operator makes energy and the run blows up:
+    ``benchmarks/RESULTS.md``, "Density jumps, gravity and surface tension");
+    ``csf_width``: the half-width of the smoothed
     delta of the surface-tension force (:mod:`isph_jax.stages.surface_tension`), in
     units of ``dx``; ``surface_force``: surface tension as that force (``"csf"``), or
     as the Laplace jump ``sigma kappa`` carried by the projection's pairs that

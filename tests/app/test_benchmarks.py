@@ -106,6 +106,18 @@ def test_stability_map_quick(tmp_path):
             assert r["failed_step"] > 0 and r["failed_quantity"]
 
 
+def test_viscous_spectrum_quick(tmp_path):
+    _script("viscous_spectrum").main(["--quick", "--out", str(tmp_path)])
+    rows = {r["form"]: r for r in _load(tmp_path / "viscous_spectrum.json")["rows"]}
+    assert set(rows) == set(_script("viscous_spectrum").FORMS)
+    # by construction: the Morris term's M J is symmetric negative definite, the adjoint
+    # form's symmetric negative semi-definite; neither amplifies a mode (round-off aside)
+    for form in ("morris", "adjoint full"):
+        r = rows[form]
+        assert r["growth_modes"] == 0 and r["energy_max_eigenvalue"] < 1e-9, r
+        assert r["asymmetry"] < 1e-12, r
+
+
 @pytest.mark.slow
 def test_shift_c_quick(tmp_path):
     _script("tgv_study").main(["--quick", "--only", "shift-c", "--out", str(tmp_path)])
