@@ -27,6 +27,9 @@ __all__ = [
     "divergence",
     "viscous_morris",
     "viscous_transpose",
+    "viscous_pairwise",
+    "central_sum",
+    "pair_directions",
     "laplacian_cleary",
     "ETA2",
     "laplacian_coefficients",
@@ -188,6 +191,35 @@ def viscous_morris(v, pairs: Pairs, *, volume, rho, mu, h, harmonic: bool = Fals
     coef = volume[pairs.j] * mu_ij * xdw * _inv_r2(pairs, h) / rho[:, None]
     vij = v[:, None, :] - v[pairs.j]
     return pair_sum(coef, vij)
+
+
+def pair_directions(pairs: Pairs):
+    """(N, K, d) unit vectors ``e_ij = x_ij / r_ij`` (0 on empty slots)."""
+    return jnp.where(pairs.mask[..., None], pairs.xij / jnp.where(pairs.r > 0, pairs.r, 1.0)[..., None],
+                     0.0)
+
+
+def central_sum(coef, e, values):
+    """``(d + 2) sum_k coef_ik e_ik (e_ik . values_ik)``: coef (N, K), e and values
+    (N, K, d) -> (N, d); the pair tensor of :func:`viscous_pairwise`."""
+    along = jnp.sum(e * values, axis=-1)
+    return (e.shape[-1] + 2) * jnp.sum((coef * along)[..., None] * e, axis=1)
+
+
+def viscous_pairwise(v, pairs: Pairs, *, volume, rho, mu, h, harmonic: bool = False):
+    """The full viscous stress in pairwise form: the Morris weights of (2.7) on the pair
+    tensor ``(d + 2) e_ij e_ij^T`` instead of the identity,
+    ``sum_j m_j mu_ij (x_ij . grad_i W_ij) / (rho_i rho_j (r_ij^2 + eta^2)) (d + 2) e_ij
+    (e_ij . v_ij)``.  Its continuum limit is ``div(mu (grad v + grad v^T + I div v)) /
+    rho``: the full stress for a solenoidal ``v``, also where ``mu`` varies; like the
+    Morris term, and unlike :func:`viscous_transpose`, it dissipates kinetic energy for
+    any ``mu`` (``benchmarks/RESULTS.md``, "Density jumps, gravity and surface tension").
+    v: (N, d); rho, mu: (N,).  Returns (N, d)."""
+    mui, muj = mu[:, None], mu[pairs.j]
+    mu_ij = 4.0 * mui * muj / (mui + muj) if harmonic else mui + muj
+    xdw = jnp.sum(pairs.xij * pairs.gw, axis=-1)
+    coef = volume[pairs.j] * mu_ij * xdw * _inv_r2(pairs, h) / rho[:, None]
+    return central_sum(coef, pair_directions(pairs), v[:, None, :] - v[pairs.j])
 
 
 def viscous_transpose(v, pairs: Pairs, *, volume, rho, mu, fluid):

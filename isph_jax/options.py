@@ -296,7 +296,9 @@ class ISPH(Options):
     the phases' viscosities differ (``"full"``,
     :func:`isph_jax.operators.viscous_transpose`; explicit also with ``Implicit()``; at
     a viscosity step of 200 its discrete operator makes energy and the run blows up:
-    ``benchmarks/RESULTS.md``, "Density jumps, gravity and surface tension");
+    ``benchmarks/RESULTS.md``, "Density jumps, gravity and surface tension"), or the
+    full stress in pairwise form (``"pairwise"``,
+    :func:`isph_jax.operators.viscous_pairwise`, implicit with ``Implicit()``);
     ``csf_width``: the half-width of the smoothed
     delta of the surface-tension force (:mod:`isph_jax.stages.surface_tension`), in
     units of ``dx``; ``surface_force``: surface tension as that force (``"csf"``), or
@@ -313,9 +315,10 @@ class ISPH(Options):
     viscosity_mean: str = setting("arithmetic",
                                   "mu_ij across pairs: 'arithmetic' or 'harmonic'",
                                   choices=("arithmetic", "harmonic"), kind=str, static=True)
-    viscous_stress: str = setting("morris", "'morris' (2.7) or 'full' (adds div(mu grad u^T) "
-                                  "/ rho; two phases)",
-                                  choices=("morris", "full"), kind=str, static=True)
+    viscous_stress: str = setting("morris", "'morris' (2.7), 'full' (adds div(mu grad u^T) "
+                                  "/ rho; two phases) or 'pairwise' (the full stress on "
+                                  "the pairs, dissipative)",
+                                  choices=("morris", "full", "pairwise"), kind=str, static=True)
     pressure_gradient: str = setting("difference", "the pressure gradient of (3.4): "
                                      "'difference' (2.6), 'symmetric' or 'renormalised'",
                                      choices=("difference", "symmetric", "renormalised"),

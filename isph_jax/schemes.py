@@ -96,7 +96,7 @@ def flow_chain(solver: ISPH, *, dt: float, dx: float, kernel: Kernel, domain: Do
     ``variable_density``: its phases differ in density (the projection's pair-density
     gradient, :func:`~isph_jax.stages.projection.pressure_project`);
     ``viscosity_jump``: its phases differ in viscosity (without it
-    ``viscous_stress="full"`` is left out: its transpose term is identically zero);
+    ``viscous_stress`` is the Morris term: the transpose term is identically zero);
     ``surface_tension``: the CSF stage, after the viscous predictor (None: no surface
     tension); ``jump``: the projection's pair pressure jump instead
     (:func:`~isph_jax.stages.surface_tension.pair_jump`).  ``solver.free_surface``: a :func:`~isph_jax.stages.free_surface.detect_surface`
@@ -116,17 +116,18 @@ def flow_chain(solver: ISPH, *, dt: float, dx: float, kernel: Kernel, domain: Do
         wall_velocity(motion=motion, dt=dt, taylor=solver.wall_velocity == "taylor",
                       gravity=gravity)]
     harmonic = solver.viscosity_mean == "harmonic"
-    # one phase, or two of one viscosity: mu uniform, the transpose term 0
-    full = phi and viscosity_jump and solver.viscous_stress == "full"
+    # one phase, or two of one viscosity: mu uniform, the transpose term 0 (and the
+    # pairwise form the Morris term on a solenoidal field)
+    stress = solver.viscous_stress if phi and viscosity_jump else "morris"
     v = solver.viscous
     scale = (1.0 if solver.viscous_norm == "paper" else
              1.0 / kernel.laplacian_lattice_factor(dx, ETA2))
     viscous = (viscous_predict(dt=dt, h=h, gravity=gravity, harmonic=harmonic,
-                               full_stress=full, scale=scale)
+                               stress=stress, scale=scale)
                if isinstance(v, Explicit) else
                implicit_viscous_predict(dt=dt, h=h, gravity=gravity, harmonic=harmonic,
                                         theta=v.theta, tol=v.tol, maxiter=v.maxiter,
-                                        full_stress=full, scale=scale))
+                                        stress=stress, scale=scale))
     box = None if boundaries is None else boundaries.box
     confinement = None if box is None else confine(walls=box)
     cg = solver.cg

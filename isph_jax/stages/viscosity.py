@@ -15,7 +15,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from ..linalg import solve_spd
-from ..operators import ETA2, pair_sum, viscous_morris, viscous_transpose
+from ..operators import (ETA2, central_sum, pair_directions, pair_sum, viscous_morris,
+                         viscous_pairwise, viscous_transpose)
 from ..state import State
 from .chain import Stage, remakeable
 
@@ -46,22 +47,34 @@ def _transpose(s: State):
                              fluid=s.fluid)
 
 
+STRESSES = ("morris", "full", "pairwise")
+
+
+def _check_stress(stress):
+    if stress not in STRESSES:
+        raise ValueError(f"stress: must be one of {'|'.join(STRESSES)}, got {stress!r}")
+
+
 @remakeable
 def viscous_predict(*, dt: float, h: float, gravity=None, harmonic: bool = False,
-                    full_stress: bool = False, scale: float = 1.0,
+                    stress: str = "morris", scale: float = 1.0,
                     name: str = "viscous") -> Stage:
-    """Explicit ``v* = v^n + dt (visc(v^n) + g)`` (3.2), Morris term on the pairs of
-    ``x*``; ``harmonic`` selects the harmonic viscosity mean; ``full_stress`` adds
-    :func:`~isph_jax.operators.viscous_transpose`, the rest of ``div(mu (grad v +
-    grad v^T)) / rho`` where the viscosity varies.  Fluid only.
-    ``gravity``: see :func:`body_acceleration`; ``scale``: a factor on the Morris term
-    (``1 / Kernel.laplacian_lattice_factor``: exact on the lattice)."""
+    """Explicit ``v* = v^n + dt (visc(v^n) + g)`` (3.2) on the pairs of ``x*``: ``stress``
+    ``"morris"`` the Morris term (2.7), ``"full"`` with
+    :func:`~isph_jax.operators.viscous_transpose` added (the rest of ``div(mu (grad v +
+    grad v^T)) / rho`` where the viscosity varies), ``"pairwise"``
+    :func:`~isph_jax.operators.viscous_pairwise` (the full stress on the pairs);
+    ``harmonic`` selects the harmonic viscosity mean.  Fluid only.
+    ``gravity``: see :func:`body_acceleration`; ``scale``: a factor on the pair term
+    (``1 / Kernel.laplacian_lattice_factor``: the Morris term exact on the lattice)."""
+    _check_stress(stress)
+    pair_term = viscous_pairwise if stress == "pairwise" else viscous_morris
 
     def apply(s: State, carry, links):
         mu = s.mu if scale == 1.0 else s.mu * scale
-        acc = viscous_morris(s.v, s.pairs, volume=s.volume, rho=s.rho, mu=mu, h=h,
-                             harmonic=harmonic)
-        if full_stress:
+        acc = pair_term(s.v, s.pairs, volume=s.volume, rho=s.rho, mu=mu, h=h,
+                        harmonic=harmonic)
+        if stress == "full":
             acc = acc + _transpose(s)
         g = body_acceleration(gravity, s, acc.dtype)
         if g is not None:
@@ -74,7 +87,7 @@ def viscous_predict(*, dt: float, h: float, gravity=None, harmonic: bool = False
 @remakeable
 def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: bool = False,
                              theta: float = 1.0, tol: float = 1e-8, maxiter: int = 1000,
-                             full_stress: bool = False, scale: float = 1.0,
+                             stress: str = "morris", scale: float = 1.0,
                              name: str = "viscous") -> Stage:
     """Theta-method viscous step ``(I - theta dt visc) v* = v^n + (1 - theta) dt visc(v^n)
     + dt g`` on fluid particles (``theta`` in (0, 1]: 1 backward Euler, 1/2 Crank–Nicolson).
@@ -88,11 +101,14 @@ def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: boo
     uses the same weights, wall neighbours included);
     both velocity components are solved together (block-diagonal system), warm-started
     from ``v^n``; its iteration count is the carry, observed as ``visc_iters``.
-    ``full_stress``: :func:`~isph_jax.operators.viscous_transpose` of ``v^n`` joins the
-    right-hand side explicitly (``dt`` times it).  ``scale``: as for
-    :func:`viscous_predict`."""
+    ``stress``: as for :func:`viscous_predict`; ``"full"``: the transpose term of ``v^n``
+    joins the right-hand side explicitly (``dt`` times it); ``"pairwise"``: each pair's
+    ``k_ij`` acts through the tensor ``(d + 2) e_ij e_ij^T``
+    (:func:`~isph_jax.operators.viscous_pairwise`), implicitly, and the system stays
+    symmetric positive definite.  ``scale``: as for :func:`viscous_predict`."""
     if not 0.0 < theta <= 1.0:
         raise ValueError(f"theta must be in (0, 1], got {theta}")
+    _check_stress(stress)
     a = theta * dt  # the implicit share of the step
 
     def apply(s: State, carry, links):
@@ -107,25 +123,37 @@ def implicit_viscous_predict(*, dt: float, h: float, gravity=None, harmonic: boo
         k = jnp.where(p.mask & fluid[:, None], k, 0.0)
         fluid_j = fluid[p.j]
         k_ff = jnp.where(fluid_j, k, 0.0)
-        k_sum = jnp.sum(k, axis=1)
+        if stress == "pairwise":
+            e = pair_directions(p)
+
+            def pairs_of(coef, values):  # sum_j coef_ij (d + 2) e_ij (e_ij . values_ij)
+                return central_sum(coef, e, values)
+            k_diag = (s.v.shape[1] + 2) * jnp.sum(k[..., None] * e * e, axis=1)
+        else:
+            pairs_of = pair_sum
+            k_diag = jnp.sum(k, axis=1)[:, None]
         mass = s.rho * s.volume
         g = body_acceleration(gravity, s, s.v.dtype)
         rhs = s.v if g is None else s.v + dt * g
-        if full_stress:
+        if stress == "full":
             rhs = rhs + dt * _transpose(s)
         if theta < 1.0:  # explicit share: (1 - theta) dt sum_j k_ij (v_j - v_i)
-            rhs = rhs + (dt - a) * pair_sum(k, s.v[p.j] - s.v[:, None, :])
+            rhs = rhs + (dt - a) * pairs_of(k, s.v[p.j] - s.v[:, None, :])
         wall_v = jnp.where(fluid_j[..., None], 0.0, s.v[p.j])
-        rhs = rhs + a * pair_sum(k, wall_v)
+        rhs = rhs + a * pairs_of(k, wall_v)
         rhs = jnp.where(fluid[:, None], mass[:, None] * rhs, s.v)
 
         def matvec(v):
-            av = v * (1.0 + a * k_sum)[:, None] - a * pair_sum(k_ff, v[p.j])
+            if stress == "pairwise":  # (v_i - v_j) over fluid j, v_i alone over walls
+                own = v[:, None, :] - jnp.where(fluid_j[..., None], v[p.j], 0.0)
+                av = v + a * pairs_of(k, own)
+            else:
+                av = v * (1.0 + a * k_diag) - a * pair_sum(k_ff, v[p.j])
             return jnp.where(fluid[:, None], mass[:, None] * av, v)
 
-        diag = jnp.where(fluid, mass * (1.0 + a * k_sum), 1.0)
+        diag = jnp.where(fluid[:, None], mass[:, None] * (1.0 + a * k_diag), 1.0)
         v, info = solve_spd(matvec, rhs, x0=s.v, tol=tol, maxiter=maxiter,
-                            precond=lambda r: r / diag[:, None])
+                            precond=lambda r: r / diag)
         return s.replace(v=jnp.where(fluid[:, None], v, s.v)), info.iterations
 
     return Stage(name=name, apply=apply, init=lambda s: jnp.asarray(0),

@@ -118,3 +118,75 @@ def test_the_transpose_stress_is_the_viscosity_jump_times_the_shear_across_it():
     uniform = op.viscous_transpose(v, s.pairs, volume=s.volume, rho=one, mu=3.0 * one,
                                    fluid=s.fluid)
     assert float(jnp.max(jnp.abs(uniform))) == 0.0
+
+
+def test_the_pairwise_stress_on_the_lattice():
+    """``viscous_pairwise`` (``viscous_stress="pairwise"``) tends to ``div(mu (grad v +
+    grad v^T + I div v)) / rho``: for a uniform viscosity ``mu lap v + 2 mu grad div v``,
+    so a shear wave's eigenvalue is the Morris term's and a compression wave's three
+    times it.  On the square lattice at h = dx the quintic kernel's fourth moments are
+    not isotropic: measured 0.834 and 3.166 times the Morris eigenvalue at nx = 32 (the
+    lattice's quarter-turn symmetry makes their sum exactly (d + 2) = 4 times it).  Both
+    waves are eigenvectors, and one backward-Euler and one explicit step apply their
+    factors."""
+    s, dx, lam = _shear_wave()
+    x = s.x
+    waves = {"shear": s.v,
+             "compression": jnp.stack([jnp.sin(2 * jnp.pi * x[:, 0]), jnp.zeros(s.n)], axis=1)}
+    got = {}
+    for name, v in waves.items():
+        a = op.viscous_pairwise(v, s.pairs, volume=s.volume, rho=s.rho, mu=s.mu, h=dx)
+        got[name] = lam_p = -float(jnp.sum(a * v) / jnp.sum(v * v))
+        np.testing.assert_allclose(np.asarray(a), -lam_p * np.asarray(v), atol=1e-10 * lam_p)
+        dt = 3.0 / lam_p
+        out, _ = implicit_viscous_predict(dt=dt, h=dx, tol=1e-12, stress="pairwise")(
+            s.replace(v=v))
+        np.testing.assert_allclose(np.asarray(out.v), np.asarray(v) / 4.0, atol=1e-9)
+        out, _ = viscous_predict(dt=0.5 / lam_p, h=dx, stress="pairwise")(s.replace(v=v))
+        np.testing.assert_allclose(np.asarray(out.v), 0.5 * np.asarray(v), atol=1e-9)
+    assert got["shear"] / lam == pytest.approx(0.834, abs=0.005)
+    assert got["compression"] / lam == pytest.approx(3.166, abs=0.005)
+    assert (got["shear"] + got["compression"]) / lam == pytest.approx(4.0, rel=1e-12)
+
+
+def test_the_pairwise_stress_dissipates_across_a_viscosity_jump():
+    """Across layered-couette's viscosity step (0.1 / 20), ``M D`` of the pairwise form
+    is symmetric and negative definite (``M`` the masses; random fields), where the
+    Morris term plus ``viscous_transpose`` makes energy
+    (``benchmarks/viscous_spectrum.py``); and its excess over the Morris term carries
+    the transpose stress: ``sum_i V_i a_x cos(2 pi x_i)`` over the band ``|y - 0.5| <
+    0.25`` for ``v = (0, sin 2 pi x)`` is ``pi Delta mu`` to the lattice's anisotropy
+    (measured -18.8 % at nx = 20)."""
+    from isph_jax.api import build_scene  # float64: tests/conftest.py
+
+    setup, _ = build_scene("layered-couette", nx=20)
+    s = setup.state
+    s = s.replace(pairs=op.pair_geometry(s.x, s.nbrs.idx, domain=setup.domain,
+                                         kernel=setup.kernel))
+    h = setup.kernel.h
+    mass = np.asarray(s.rho * s.volume)[:, None]
+
+    def d(v):
+        return np.asarray(op.viscous_pairwise(jnp.asarray(v), s.pairs, volume=s.volume,
+                                              rho=s.rho, mu=s.mu, h=h))
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        v1, v2 = rng.normal(size=(2, s.n, 2))
+        e12, e21 = np.sum(mass * v1 * d(v2)), np.sum(mass * v2 * d(v1))
+        assert e12 == pytest.approx(e21, rel=1e-12)
+        assert np.sum(mass * v1 * d(v1)) < 0.0
+    v = jnp.stack([jnp.zeros(s.n), jnp.sin(2 * np.pi * s.x[:, 0])], axis=1)
+    one = jnp.ones_like(s.mu)
+    extra = np.asarray(op.viscous_pairwise(v, s.pairs, volume=s.volume, rho=one, mu=s.mu, h=h)
+                       - op.viscous_morris(v, s.pairs, volume=s.volume, rho=one, mu=s.mu, h=h))
+    x, fluid = np.asarray(s.x), np.asarray(s.fluid)
+    band = fluid & (np.abs(x[:, 1] - 0.5) < 0.25)
+    got = np.sum(np.asarray(s.volume)[band] * extra[band, 0] * np.cos(2 * np.pi * x[band, 0]))
+    assert got == pytest.approx(np.pi * (20.0 - 0.1), rel=0.25)
+
+
+def test_an_unknown_stress_is_refused():
+    with pytest.raises(ValueError, match="stress: must be one of morris|full|pairwise"):
+        viscous_predict(dt=0.1, h=0.1, stress="bogus")
+    with pytest.raises(ValueError, match="stress"):
+        implicit_viscous_predict(dt=0.1, h=0.1, stress="bogus")
