@@ -17,7 +17,7 @@ defaults and the choices behind them.
 * ``shift-c``: Xu's C (the scene's 0.04 and larger, within (4.1)'s published range
   [0.01, 0.1]) against the error it leaves: nx in {25, 50, 100} to t = 1, and nx = 50
   to t = 4 with the Morris term as written and lattice-normalised
-  (``viscous_norm``); each row's L1 history at eleven times.  ``shift_c.json/.png``.
+  (``viscous_norm``); each row's L1 history at 41 times.  ``shift_c.json/.png``.
 """
 from __future__ import annotations
 
@@ -238,7 +238,7 @@ def shift_c(out_dir, quick):
         res = simulate(setup, save_every=max(1, setup.n_steps // 10))
         m = summarize(res, setup)
         l1 = np.asarray(res.history["vel_l1"])
-        k = np.round(np.linspace(0, l1.size - 1, 11)).astype(int)
+        k = np.round(np.linspace(0, l1.size - 1, 41)).astype(int)
         row = {"t_end": t_end, "nx": nx, "shift_c": c, "viscous_norm": norm,
                "t": [float(i * setup.dt) for i in k], "vel_l1": [float(l1[i]) for i in k],
                "vel_l1_max": float(l1.max()), "t_of_max": float(np.argmax(l1) * setup.dt),

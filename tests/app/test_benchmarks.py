@@ -126,7 +126,7 @@ def test_shift_c_quick(tmp_path):
     rows = {r["shift_c"]: r for r in d["rows"]}
     assert set(rows) == {0.04, 0.1}
     for r in rows.values():
-        assert len(r["t"]) == len(r["vel_l1"]) == 11 and r["vel_l1"][0] < 1e-12, r
+        assert len(r["t"]) == len(r["vel_l1"]) == 41 and r["vel_l1"][0] < 1e-12, r
     # nx = 16 to t = 0.1, the lattice start's transient: the larger C cuts it (measured
     # 3.67 % against 4.04 %; the full study: 0.30 % against 1.00 % at nx = 50, t = 1)
     assert rows[0.1]["vel_l1_error"] < rows[0.04]["vel_l1_error"]
