@@ -169,7 +169,7 @@ TEST2_VARIANTS = {"explicit": {}, "implicit": {"viscous": "implicit"}}
 
 def test2(out_dir, quick, nxs=None, variants=None, phi=None):
     """Hysing test 2 at each nx and viscous variant, with and without the Φ correction
-    (``phi``: a subset of ``("on", "off")``)."""
+    (``phi``: a subset of ``("on", "off")``; ``quick``: with it only)."""
     from isph_jax.scenes.rising_bubble import REFERENCES
 
     t_end = 0.5 if quick else 3.0
@@ -180,7 +180,7 @@ def test2(out_dir, quick, nxs=None, variants=None, phi=None):
     hists = {}
     for nx in nxs:
         for name in variants:
-            for pc in [p == "on" for p in (phi or ("on", "off"))]:
+            for pc in [p == "on" for p in (phi or (("on",) if quick else ("on", "off")))]:
                 extra = {"test": 2, **TEST2_VARIANTS[name]}
                 row, hist = run_row(nx, t_end, pc, out_dir, extra=extra, tag=f"test2_{name}_",
                                     keep_figures=pc and nx == nxs[-1])

@@ -74,7 +74,7 @@ def run(a):
     nx, t_end = (16, 0.5) if a.quick else (32, 2.0)
     cfls = (0.5, 2.0) if a.quick else (0.5, 1.0, 2.0, 3.0, 4.0)
     rows = []
-    for re in (100.0, 1000.0):
+    for re in ((100.0,) if a.quick else (100.0, 1000.0)):
         for sh in ("none", "xu"):
             for cfl in cfls:
                 row = {"re": re, "shifting": sh, "cfl": cfl, "nx": nx, "t_end": t_end}
@@ -116,8 +116,10 @@ def plot(rows, path):
     methods = [m for m in LABELS if any(r["shifting"] == m for r in rows)]
     nx, t_end = rows[0]["nx"], rows[0]["t_end"]
     code = {"ok": 0, "clumped": 1, "blew up": 2}
-    fig, axes = plt.subplots(1, 2, figsize=(11, 1.6 + 1.0 * len(methods)), constrained_layout=True)
-    for ax, re in zip(axes, (100.0, 1000.0)):
+    res = sorted({r["re"] for r in rows})
+    fig, axes = plt.subplots(1, len(res), figsize=(5.5 * len(res), 1.6 + 1.0 * len(methods)),
+                             constrained_layout=True, squeeze=False)
+    for ax, re in zip(axes[0], res):
         grid = np.array([[code[next(r["status"] for r in rows if r["re"] == re and r["shifting"] == sh
                                     and r["cfl"] == c)] for c in cfls] for sh in methods])
         ax.imshow(grid, cmap=matplotlib.colors.ListedColormap(["#4caf50", "#ffc107", "#e53935"]),

@@ -37,8 +37,9 @@ def failure_map(out_dir, quick):
     nxs, cfls = ((16,), (1.0, 4.0)) if quick else ((20, 40), (0.5, 1.0, 2.0, 4.0))
     ratios = (1000.0,) if quick else (1.8, 10.0, 100.0, 1000.0)
     t_rt, t_bub = (0.3, 0.2) if quick else (2.0, 1.5)
-    scenes = [("rayleigh-taylor", r) for r in ratios] + [("rising-bubble test 1", 10.0),
-                                                         ("rising-bubble test 2", 1000.0)]
+    # --quick leaves test 2 out: rising_bubble.py's quick run and the suite cover it
+    scenes = [("rayleigh-taylor", r) for r in ratios] + [("rising-bubble test 1", 10.0)] + (
+        [] if quick else [("rising-bubble test 2", 1000.0)])
     jobs = [(scene, r, nx, c) for nx in nxs for scene, r in scenes for c in cfls]
     path = os.path.join(out_dir, "two_phase_failure.json")
     rows = [] if quick or not os.path.exists(path) else json.load(open(path))["rows"]

@@ -100,7 +100,7 @@ def test_stability_map_quick(tmp_path):
     d = _load(tmp_path / "stability_map.json")
     assert (tmp_path / "stability_map.png").stat().st_size > 0
     statuses = {(r["re"], r["shifting"], r["cfl"]): r["status"] for r in d["rows"]}
-    assert len(statuses) == 8
+    assert len(statuses) == 4  # --quick: Re = 100, with and without shifting, two steps
     for r in d["rows"]:
         if r["status"] == "blew up":  # stopped with the step and the quantity named
             assert r["failed_step"] > 0 and r["failed_quantity"]
@@ -163,7 +163,7 @@ def test_two_phase_failure_map_quick(tmp_path):
     _script("two_phase_failure").main(["--quick", "--out", str(tmp_path)])
     rows = _load(tmp_path / "two_phase_failure.json")["rows"]
     assert (tmp_path / "two_phase_failure.png").stat().st_size > 0
-    assert len(rows) == 6  # RT at ratio 1000 and the two bubbles, each at cfl 1 and 4
+    assert len(rows) == 4  # RT at ratio 1000 and Hysing's test 1, each at cfl 1 and 4
     for r in rows:
         if r["status"] != "ok":  # a stop names its step and quantity
             assert r["step"] >= 0 and r["quantity"], r
@@ -254,13 +254,14 @@ def test_capillary_oscillation_quick(tmp_path):
 
 @pytest.mark.slow
 def test_rising_bubble_test2_quick(tmp_path):
-    """Hysing test 2 (``test=2``) at nx = 16 to t = 0.5, with and without the Φ
-    correction: both run, the bubble rises, it is still one piece (break-up comes
-    after t = 2 in the published runs), and the reference is test 2's."""
+    """Hysing test 2 (``test=2``) at nx = 16 to t = 0.5 with the Φ correction (the run
+    without it is the full benchmark's): it runs, the bubble rises, it is still one
+    piece (break-up comes after t = 2 in the published runs), and the reference is
+    test 2's."""
     _script("rising_bubble").main(["--only", "test2", "--quick", "--out", str(tmp_path)])
     d = _load(tmp_path / "rising_bubble_test2.json")
     assert d["reference"]["centroid_y_t3"] == 1.1380 and d["test"] == 2
-    assert [r["phi_correction"] for r in d["rows"]] == [True, False]
+    assert [r["phi_correction"] for r in d["rows"]] == [True]
     for r in d["rows"]:
         assert r["status"] == "ok" and r["test"] == 2, r
         # measured 0.236 at t = 0.5 (the published curve passes 0.23 there)
