@@ -177,6 +177,15 @@ def _inv_r2(pairs: Pairs, h):
     return 1.0 / (pairs.r**2 + ETA2 * h**2)
 
 
+def _morris_coef(pairs: Pairs, *, volume, rho, mu, h, harmonic):
+    """(N, K) ``V_j mu_ij (x_ij . grad_i W_ij) / (rho_i (r_ij^2 + eta^2))`` (``m_j / rho_j =
+    V_j``), ``mu_ij = mu_i + mu_j`` or harmonic: the weights of (2.7)."""
+    mui, muj = mu[:, None], mu[pairs.j]
+    mu_ij = 4.0 * mui * muj / (mui + muj) if harmonic else mui + muj
+    xdw = jnp.sum(pairs.xij * pairs.gw, axis=-1)
+    return volume[pairs.j] * mu_ij * xdw * _inv_r2(pairs, h) / rho[:, None]
+
+
 def viscous_morris(v, pairs: Pairs, *, volume, rho, mu, h, harmonic: bool = False):
     """Morris viscous term (2.7), dimensionally corrected (the paper's formula omits ``1/rho_i``).
 
@@ -184,19 +193,15 @@ def viscous_morris(v, pairs: Pairs, *, volume, rho, mu, h, harmonic: bool = Fals
     ``mu_ij = mu_i + mu_j`` or, if ``harmonic``, ``4 mu_i mu_j / (mu_i + mu_j)``.
     v: (N, d); rho, mu: (N,). Returns (N, d): ``(1/rho) div(mu grad v)``.
     """
-    mui, muj = mu[:, None], mu[pairs.j]
-    mu_ij = 4.0 * mui * muj / (mui + muj) if harmonic else mui + muj
-    xdw = jnp.sum(pairs.xij * pairs.gw, axis=-1)
-    # m_j / rho_j = V_j
-    coef = volume[pairs.j] * mu_ij * xdw * _inv_r2(pairs, h) / rho[:, None]
     vij = v[:, None, :] - v[pairs.j]
-    return pair_sum(coef, vij)
+    return pair_sum(_morris_coef(pairs, volume=volume, rho=rho, mu=mu, h=h, harmonic=harmonic),
+                    vij)
 
 
 def pair_directions(pairs: Pairs):
     """(N, K, d) unit vectors ``e_ij = x_ij / r_ij`` (0 on empty slots)."""
-    return jnp.where(pairs.mask[..., None], pairs.xij / jnp.where(pairs.r > 0, pairs.r, 1.0)[..., None],
-                     0.0)
+    r = jnp.where(pairs.r > 0, pairs.r, 1.0)[..., None]
+    return jnp.where(pairs.mask[..., None], pairs.xij / r, 0.0)
 
 
 def central_sum(coef, e, values):
@@ -215,10 +220,7 @@ def viscous_pairwise(v, pairs: Pairs, *, volume, rho, mu, h, harmonic: bool = Fa
     Morris term, and unlike :func:`viscous_transpose`, it dissipates kinetic energy for
     any ``mu`` (``benchmarks/RESULTS.md``, "Density jumps, gravity and surface tension").
     v: (N, d); rho, mu: (N,).  Returns (N, d)."""
-    mui, muj = mu[:, None], mu[pairs.j]
-    mu_ij = 4.0 * mui * muj / (mui + muj) if harmonic else mui + muj
-    xdw = jnp.sum(pairs.xij * pairs.gw, axis=-1)
-    coef = volume[pairs.j] * mu_ij * xdw * _inv_r2(pairs, h) / rho[:, None]
+    coef = _morris_coef(pairs, volume=volume, rho=rho, mu=mu, h=h, harmonic=harmonic)
     return central_sum(coef, pair_directions(pairs), v[:, None, :] - v[pairs.j])
 
 
