@@ -82,29 +82,34 @@ class CoarseGrid:
     def size(self) -> int:
         return int(np.prod(self.counts))
 
-    def index(self, x):
+    def index(self, x, active=None):
         """Block of each point: x (N, d) -> (N,) int32 in ``[0, size)`` (row-major);
-        points outside the box are clamped into the edge blocks."""
+        points outside the box are clamped into the edge blocks.  ``active`` (N,) bool:
+        the others get ``size``, in no block (they take no coarse correction)."""
         lo = jnp.asarray(self.lo, dtype=x.dtype)
         cell = jnp.floor((x - lo) / jnp.asarray(self.edges, dtype=x.dtype)).astype(jnp.int32)
         cell = jnp.clip(cell, 0, jnp.asarray(self.counts, jnp.int32) - 1)
         strides = np.cumprod((1,) + tuple(self.counts[::-1]))[:-1][::-1]
-        return jnp.sum(cell * jnp.asarray(strides, jnp.int32), axis=1)
+        block = jnp.sum(cell * jnp.asarray(strides, jnp.int32), axis=1)
+        return block if active is None else jnp.where(active, block, self.size)
 
 
 def galerkin(*, diag, offdiag, cols, agg, n_coarse: int, rank_one=0.0):
     """The coarse operator ``E = Z^T A Z``, ``E_IJ = sum_{i in I, j in J} A_ij``.
 
     diag: (N,) ``d_i`` (without the rank-one term); offdiag: (N, K) ``a_ik``; cols:
-    (N, K) ``j_ik``; agg: (N,) block of each particle; n_coarse: number of blocks
-    (static); rank_one: ``rho1``.  One segment sum over the pair slots; empty blocks get
-    a unit diagonal (they are never read).  Returns (n_c, n_c), symmetric positive
-    definite for a symmetric positive semi-definite ``A`` with ``rank_one > 0`` pinning
-    its constant null space."""
+    (N, K) ``j_ik``; agg: (N,) block of each particle (``n_coarse``: in none, the row
+    and column left out); n_coarse: number of blocks (static); rank_one: ``rho1``.  One
+    segment sum over the pair slots; empty blocks get a unit diagonal (they are never
+    read).  Returns (n_c, n_c), symmetric positive definite for a symmetric positive
+    semi-definite ``A`` with ``rank_one > 0`` pinning its constant null space."""
     n, nc = diag.shape[0], n_coarse
-    flat_pairs = (agg[:, None] * nc + agg[cols]).ravel()
+    inside = agg < nc
+    both = inside[:, None] & inside[cols]
+    flat_pairs = jnp.where(both, agg[:, None] * nc + agg[cols], nc * nc).ravel()
     e = jax.ops.segment_sum(offdiag.ravel(), flat_pairs, num_segments=nc * nc)
-    e = e + jax.ops.segment_sum(diag, agg * nc + agg, num_segments=nc * nc)
+    e = e + jax.ops.segment_sum(diag, jnp.where(inside, agg * nc + agg, nc * nc),
+                                num_segments=nc * nc)
     count = jax.ops.segment_sum(jnp.ones((n,), diag.dtype), agg, num_segments=nc)
     e = e.reshape(nc, nc) + rank_one * jnp.outer(count, count)
     return 0.5 * (e + e.T) + jnp.diag(count == 0).astype(diag.dtype)
@@ -154,32 +159,36 @@ class CoarseCorrection:
 
 
     @classmethod
-    def of(cls, grid: CoarseGrid, *, x, diag, offdiag, cols, rank_one,
+    def of(cls, grid: CoarseGrid, *, x, diag, offdiag, cols, rank_one, active=None,
            max_dense: int = MAX_BLOCKS) -> "CoarseCorrection":
         """Assemble ``E`` at positions x (N, d) for the operator given as in
         :func:`galerkin` and invert it (float64 on the host, stored in x's dtype); with
-        more than ``max_dense`` blocks, the stencil hierarchy down to at most that."""
+        more than ``max_dense`` blocks, the stencil hierarchy down to at most that.
+        ``active`` (N,) bool: the rows in the coarse space (:func:`two_level`)."""
         if grid.size <= max_dense:
-            def assemble(x, diag, offdiag, cols, rank_one):
-                return galerkin(diag=diag, offdiag=offdiag, cols=cols, agg=grid.index(x),
-                                n_coarse=grid.size, rank_one=rank_one)
+            def assemble(x, diag, offdiag, cols, rank_one, active):
+                return galerkin(diag=diag, offdiag=offdiag, cols=cols,
+                                agg=grid.index(x, active), n_coarse=grid.size,
+                                rank_one=rank_one)
 
-            e = compilation.jit(assemble)(x, diag, offdiag, cols, rank_one)  # one program
+            e = compilation.jit(assemble)(x, diag, offdiag, cols, rank_one, active)
             inv = np.linalg.inv(np.asarray(e, np.float64))
             return cls(grid=grid, inverse=compilation.to_device(0.5 * (inv + inv.T), x.dtype))
         agg = np.asarray(compilation.jit(grid.index)(x))
+        on = np.ones(agg.shape, bool) if active is None else np.asarray(active, bool)
         rho1 = float(rank_one)
         cols, offdiag = np.asarray(cols), np.asarray(offdiag, np.float64)
         counts = np.asarray(grid.counts)
         coords = np.stack(np.unravel_index(np.arange(grid.size), grid.counts), axis=1)
-        keep = offdiag != 0  # padded slots point anywhere, with weight 0
+        # padded slots point anywhere, with weight 0; inactive rows are in no block
+        keep = (offdiag != 0) & on[:, None] & on[cols]
         rows = np.broadcast_to(agg[:, None], cols.shape)[keep]
         delta = _wrap(coords[agg[cols[keep]]] - coords[rows], counts, grid.periodic)
         vals, reach = _stencil(rows, delta, offdiag[keep], grid.size, counts.size)
         centre = (vals.shape[1] - 1) // 2
-        vals[:, centre] += np.bincount(agg, weights=np.asarray(diag, np.float64),
+        vals[:, centre] += np.bincount(agg[on], weights=np.asarray(diag, np.float64)[on],
                                        minlength=grid.size)
-        weight = np.bincount(agg, minlength=grid.size).astype(np.float64)
+        weight = np.bincount(agg[on], minlength=grid.size).astype(np.float64)
         levels = []
         while counts.prod() > max_dense:
             nbr = _neighbours(coords, counts, grid.periodic, reach)
@@ -221,10 +230,10 @@ class CoarseCorrection:
         return cls(grid=grid, inverse=compilation.to_device(0.5 * (inv + inv.T), dt),
                    levels=tuple(out), rank_one=rho1)
 
-    def assemble(self, *, x, diag, offdiag, cols, rank_one=0.0):
+    def assemble(self, *, x, diag, offdiag, cols, rank_one=0.0, active=None):
         """``E^{-1}`` of the operator at positions ``x`` (traced: one dense Galerkin
-        assembly and inverse, without derivative)."""
-        e = galerkin(diag=diag, offdiag=offdiag, cols=cols, agg=self.grid.index(x),
+        assembly and inverse, without derivative); ``active`` as in :func:`two_level`."""
+        e = galerkin(diag=diag, offdiag=offdiag, cols=cols, agg=self.grid.index(x, active),
                      n_coarse=self.grid.size, rank_one=rank_one)
         inv = jnp.linalg.inv(jax.lax.stop_gradient(e))
         return 0.5 * (inv + inv.T)
@@ -283,19 +292,26 @@ def _neighbours(coords, counts, periodic, reach: int):
     return np.where(inside, flat, len(coords))
 
 
-def two_level(diag, coarse: CoarseCorrection, x):
+def two_level(diag, coarse: CoarseCorrection, x, active=None):
     """Additive two-level preconditioner ``z = D^{-1} r + Z E^{-1} Z^T r``.
 
     diag: (N,) the operator's diagonal; coarse: the blocks and ``E^{-1}``; x: (N, d)
-    the positions that assign particles to blocks (``Z``).  Linear, symmetric positive
-    definite.  Cost per application: one scatter of N values into the blocks, one
-    dense ``n_c x n_c`` product, one gather of N values."""
-    agg = coarse.grid.index(x)
+    the positions that assign particles to blocks (``Z``); active: (N,) bool or None
+    (all), the rows in the coarse space: rows decoupled from the rest (Dirichlet rows,
+    left-out walls), which Jacobi solves exactly, are left out of the blocks so that a
+    block's constant vanishes there as the error does (``E`` assembled with the same
+    ``active``).  Linear, symmetric positive definite.  Cost per application: one
+    scatter of N values into the blocks, one dense ``n_c x n_c`` product, one gather
+    of N values."""
+    agg = coarse.grid.index(x, active)
     nc = coarse.grid.size
     d_inv = 1.0 / diag
 
     def apply(r):
         rc = jax.ops.segment_sum(r, agg, num_segments=nc)
-        return d_inv * r + coarse.solve(rc)[agg]
+        zc = coarse.solve(rc)
+        if active is not None:
+            zc = jnp.concatenate([zc, jnp.zeros((1,), zc.dtype)])
+        return d_inv * r + zc[agg]
 
     return apply

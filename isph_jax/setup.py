@@ -47,7 +47,7 @@ from .stages.chain import Chain
 from .stages.free_surface import default_threshold, surface_flags
 from .stages.interface import assign_materials
 from .stages.surface_tension import pair_jump, surface_tension
-from .stages.projection import pressure_operator
+from .stages.projection import pressure_operator, wet
 from .state import FLUID, State
 from .timestep import time_step
 from .walls import Boundaries, BoxWalls, WallMotion
@@ -226,11 +226,12 @@ def coarse_correction(case: Case, state: State, *, domain: Domain, kernel: Kerne
     def operator(st):
         s = st.replace(pairs=pair_geometry(st.x, st.nbrs.idx, domain=domain, kernel=kernel))
         op = pressure_operator(s, h=kernel.h, fixed=s.surface)
-        return op.diag_pairs, op.offdiag, op.cols, op.rank_one
+        active = None if s.surface is None else wet(s) & ~s.surface
+        return op.diag_pairs, op.offdiag, op.cols, op.rank_one, active
 
-    diag, offdiag, cols, rank_one = compilation.jit(operator)(state)
+    diag, offdiag, cols, rank_one, active = compilation.jit(operator)(state)
     coarse = CoarseCorrection.of(grid, x=state.x, diag=diag, offdiag=offdiag, cols=cols,
-                                 rank_one=rank_one)
+                                 rank_one=rank_one, active=active)
     return dataclasses.replace(coarse, refresh_every=every) if every else coarse
 
 

@@ -194,12 +194,13 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
         if relax:
             n_i = interpolate(jnp.ones_like(s.volume), s.pairs, volume=s.volume, w0=w0)
             b = b + density_relaxation * (n_i / n0 - 1.0) / dt**2
-        fixed = None
+        fixed = active = None
         if dirichlet is None:
             op = pressure_operator(s, h=h)
             offdiag = op.offdiag
         else:
             fixed, values = dirichlet(s)
+            active = wet(s) & ~fixed  # the rows coupled to others
             wet_coef = wet_coefficients(s, h=h)
             op = pressure_operator(s, h=h, fixed=fixed, coef=wet_coef)
             offdiag = -wet_coef
@@ -222,10 +223,10 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
             inverse = jax.lax.cond(
                 age % coarse.refresh_every == 0,
                 lambda: coarse.assemble(x=s.x, diag=op.diag_pairs, offdiag=op.offdiag,
-                                        cols=op.cols, rank_one=op.rank_one),
+                                        cols=op.cols, rank_one=op.rank_one, active=active),
                 lambda: inverse)
             cc = dataclasses.replace(coarse, inverse=inverse)
-        precond = jacobi(op.diag) if cc is None else two_level(op.diag, cc, s.x)
+        precond = jacobi(op.diag) if cc is None else two_level(op.diag, cc, s.x, active)
         p, info = solve_spd(op.matvec, b, x0=s.p, tol=tol, maxiter=maxiter, precond=precond)
         if fixed is None:
             p = p - jnp.mean(p)

@@ -14,8 +14,10 @@ from isph_jax.params import ParameterError  # noqa: E402
 from isph_jax.scenes import get_scene  # noqa: E402
 from isph_jax.stages.free_surface import (along_surface, surface_band,  # noqa: E402
                                           surface_normal)
+from isph_jax.linalg import cg  # noqa: E402
+from isph_jax.preconditioners import CoarseCorrection, CoarseGrid, two_level  # noqa: E402
 from isph_jax.stages.projection import (dirichlet_rhs, pressure_operator,  # noqa: E402
-                                        wet_coefficients)
+                                        wet, wet_coefficients)
 from isph_jax.stages.shifting import xu_displacement  # noqa: E402
 
 
@@ -58,6 +60,37 @@ def test_the_dirichlet_operator_is_spd_and_its_solution_keeps_the_values():
     p = np.linalg.solve(a.T, np.asarray(rhs))
     np.testing.assert_allclose(p[np.asarray(fixed)], np.asarray(values)[np.asarray(fixed)],
                                rtol=1e-10)
+
+
+def test_the_coarse_space_leaves_the_dirichlet_rows_out():
+    # a block's constant that spans a surface row cannot vanish there as the error does:
+    # left out, the two-level preconditioner stays symmetric positive definite and CG
+    # takes fewer iterations (the first solve of the nx = 20 tank: 52 -> 26, as the same
+    # tank filled to a lid, 24; benchmarks/RESULTS.md, "Free surfaces")
+    setup, s = _tank(nx=16)
+    fixed = s.surface
+    op = pressure_operator(s, h=setup.kernel.h, fixed=fixed)
+    active = wet(s) & ~fixed
+    assert 0 < int(jnp.sum(~active & s.fluid)) == int(jnp.sum(fixed))
+    grid = CoarseGrid.over(lo=setup.domain.lo, hi=setup.domain.hi, block=4 * setup.dx,
+                           max_blocks=256)
+    rng = np.random.default_rng(4)
+    b = jnp.where(s.fluid & ~fixed, jnp.asarray(rng.normal(size=s.n)), 0.0)
+    iters = {}
+    for name, act in (("all", None), ("active", active)):
+        coarse = CoarseCorrection.of(grid, x=s.x, diag=op.diag_pairs, offdiag=op.offdiag,
+                                     cols=op.cols, rank_one=op.rank_one, active=act)
+        m = two_level(op.diag, coarse, s.x, act)
+        u, w = jnp.asarray(rng.normal(size=s.n)), jnp.asarray(rng.normal(size=s.n))
+        assert abs(float(u @ m(w)) - float(m(u) @ w)) <= 1e-12 * abs(float(u @ m(w)))
+        assert float(u @ m(u)) > 0
+        p, info = cg(op.matvec, b, tol=1e-6, maxiter=500, precond=m)
+        assert float(info.residual) <= 1e-6
+        # the Dirichlet rows keep their value (0) to the CG tolerance
+        np.testing.assert_allclose(np.asarray(p)[np.asarray(fixed)], 0.0,
+                                   atol=1e-6 * float(jnp.max(jnp.abs(p))))
+        iters[name] = int(info.iterations)
+    assert iters["active"] < 0.75 * iters["all"], iters
 
 
 def test_the_shift_keeps_no_component_along_the_surface_normal():
