@@ -26,6 +26,10 @@ in the dense-slot form of the neighbour list::
   Galerkin product, stored as a stencil over neighbouring blocks; damped Jacobi
   smoothing, the coarsest level of at most ``MAX_BLOCKS`` blocks dense), so the coarse
   space, and with it the iteration count, does not coarsen as the particles grow.
+
+  With a free surface, rows decoupled from the rest (Dirichlet surface rows, dry walls)
+  are in no block, and the blocks are refitted to the coupled rows' bounding box at
+  each re-assembly (``benchmarks/RESULTS.md``, "Free surfaces").
 """
 from __future__ import annotations
 
@@ -82,16 +86,41 @@ class CoarseGrid:
     def size(self) -> int:
         return int(np.prod(self.counts))
 
-    def index(self, x, active=None):
+    def index(self, x, active=None, frame=None):
         """Block of each point: x (N, d) -> (N,) int32 in ``[0, size)`` (row-major);
         points outside the box are clamped into the edge blocks.  ``active`` (N,) bool:
-        the others get ``size``, in no block (they take no coarse correction)."""
-        lo = jnp.asarray(self.lo, dtype=x.dtype)
-        cell = jnp.floor((x - lo) / jnp.asarray(self.edges, dtype=x.dtype)).astype(jnp.int32)
-        cell = jnp.clip(cell, 0, jnp.asarray(self.counts, jnp.int32) - 1)
-        strides = np.cumprod((1,) + tuple(self.counts[::-1]))[:-1][::-1]
-        block = jnp.sum(cell * jnp.asarray(strides, jnp.int32), axis=1)
+        the others get ``size``, in no block (they take no coarse correction).
+        ``frame``: ``(lo, edges, counts)`` arrays from :meth:`fit` in place of the
+        grid's own (traced; ``prod(counts) <= size``)."""
+        if frame is None:
+            lo, edges = (jnp.asarray(v, dtype=x.dtype) for v in (self.lo, self.edges))
+            counts = jnp.asarray(self.counts, jnp.int32)
+        else:
+            lo, edges, counts = frame
+        cell = jnp.floor((x - lo) / edges).astype(jnp.int32)
+        cell = jnp.clip(cell, 0, counts - 1)
+        strides = jnp.concatenate([jnp.cumprod(counts[::-1])[:-1][::-1],
+                                   jnp.ones((1,), jnp.int32)])
+        block = jnp.sum(cell * strides, axis=1)
         return block if active is None else jnp.where(active, block, self.size)
+
+    def fit(self, x, active, *, min_edge: float):
+        """A frame for :meth:`index`: square blocks of edge at least ``min_edge`` over
+        the bounding box of the ``active`` points, as many as fit in ``size``."""
+        dim = x.shape[1]
+        big = jnp.asarray(jnp.finfo(x.dtype).max, x.dtype)
+        lo = jnp.min(jnp.where(active[:, None], x, big), axis=0)
+        hi = jnp.max(jnp.where(active[:, None], x, -big), axis=0)
+        side = jnp.maximum(hi - lo, min_edge) * (1.0 + 1e-9)
+        e0 = jnp.maximum((jnp.prod(side) / self.size) ** (1.0 / dim), min_edge)
+        factors = jnp.asarray([1.0 + 0.05 * k for k in range(21)], x.dtype)
+        edge = e0 * factors  # (F,) the first whose blocks fit
+        counts = jnp.ceil(side[None, :] / edge[:, None] - 1e-9).astype(jnp.int32)
+        fits = jnp.prod(counts, axis=1) <= self.size
+        k = jnp.where(jnp.any(fits), jnp.argmax(fits), len(factors) - 1)
+        edge_k = jnp.where(jnp.any(fits), edge[k], jnp.max(side))
+        counts_k = jnp.maximum(1, jnp.ceil(side / edge_k - 1e-9).astype(jnp.int32))
+        return lo, jnp.full((dim,), edge_k, x.dtype), counts_k
 
 
 def galerkin(*, diag, offdiag, cols, agg, n_coarse: int, rank_one=0.0):
@@ -147,33 +176,44 @@ class CoarseCorrection:
 
     ``refresh_every = k > 0`` (dense only): the solver re-assembles and re-inverts ``E``
     every ``k`` steps (:meth:`assemble`), for flows whose particles move into blocks
-    that were empty (a free surface), where a fixed ``E`` becomes worse than none."""
+    that were empty (a free surface), where a fixed ``E`` becomes worse than none.
+    ``follow > 0`` (a free surface): at each assembly the blocks are refitted to the
+    bounding box of the active rows (:meth:`CoarseGrid.fit`, ``frame``), so that they
+    cover the water, not the box's air."""
 
     grid: CoarseGrid
     inverse: jax.Array  # (n_c, n_c), or of the coarsest level
     levels: tuple = ()
     rank_one: float = 0.0
     refresh_every: int = 0
+    follow: float = 0.0  # > 0: the blocks refitted to the active rows, edge >= follow
+    frame: tuple | None = None  # (lo, edges, counts) of the last fit
 
     SMOOTHING = 2.0 / 3.0  # damped Jacobi (Gershgorin: E is diagonally dominant)
 
 
     @classmethod
     def of(cls, grid: CoarseGrid, *, x, diag, offdiag, cols, rank_one, active=None,
-           max_dense: int = MAX_BLOCKS) -> "CoarseCorrection":
+           follow: float = 0.0, max_dense: int = MAX_BLOCKS) -> "CoarseCorrection":
         """Assemble ``E`` at positions x (N, d) for the operator given as in
         :func:`galerkin` and invert it (float64 on the host, stored in x's dtype); with
         more than ``max_dense`` blocks, the stencil hierarchy down to at most that.
-        ``active`` (N,) bool: the rows in the coarse space (:func:`two_level`)."""
+        ``active`` (N,) bool: the rows in the coarse space (:func:`two_level`);
+        ``follow > 0`` (dense, with ``active``): the blocks fitted to the active rows
+        (:meth:`CoarseGrid.fit`, edge at least ``follow``), refitted at each assembly."""
+        if follow and active is None:
+            raise ValueError("CoarseCorrection.of: follow needs the active rows")
         if grid.size <= max_dense:
             def assemble(x, diag, offdiag, cols, rank_one, active):
+                frame = grid.fit(x, active, min_edge=follow) if follow else None
                 return galerkin(diag=diag, offdiag=offdiag, cols=cols,
-                                agg=grid.index(x, active), n_coarse=grid.size,
-                                rank_one=rank_one)
+                                agg=grid.index(x, active, frame), n_coarse=grid.size,
+                                rank_one=rank_one), frame
 
-            e = compilation.jit(assemble)(x, diag, offdiag, cols, rank_one, active)
+            e, frame = compilation.jit(assemble)(x, diag, offdiag, cols, rank_one, active)
             inv = np.linalg.inv(np.asarray(e, np.float64))
-            return cls(grid=grid, inverse=compilation.to_device(0.5 * (inv + inv.T), x.dtype))
+            return cls(grid=grid, inverse=compilation.to_device(0.5 * (inv + inv.T), x.dtype),
+                       follow=float(follow), frame=frame)
         agg = np.asarray(compilation.jit(grid.index)(x))
         on = np.ones(agg.shape, bool) if active is None else np.asarray(active, bool)
         rho1 = float(rank_one)
@@ -231,12 +271,16 @@ class CoarseCorrection:
                    levels=tuple(out), rank_one=rho1)
 
     def assemble(self, *, x, diag, offdiag, cols, rank_one=0.0, active=None):
-        """``E^{-1}`` of the operator at positions ``x`` (traced: one dense Galerkin
-        assembly and inverse, without derivative); ``active`` as in :func:`two_level`."""
-        e = galerkin(diag=diag, offdiag=offdiag, cols=cols, agg=self.grid.index(x, active),
-                     n_coarse=self.grid.size, rank_one=rank_one)
+        """``(E^{-1}, frame)`` of the operator at positions ``x`` (traced: one dense
+        Galerkin assembly and inverse, without derivative); ``active`` as in
+        :func:`two_level`; ``frame`` the blocks refitted (``follow``), else None."""
+        frame = (self.grid.fit(jax.lax.stop_gradient(x), active, min_edge=self.follow)
+                 if self.follow else None)
+        e = galerkin(diag=diag, offdiag=offdiag, cols=cols,
+                     agg=self.grid.index(x, active, frame), n_coarse=self.grid.size,
+                     rank_one=rank_one)
         inv = jnp.linalg.inv(jax.lax.stop_gradient(e))
-        return 0.5 * (inv + inv.T)
+        return 0.5 * (inv + inv.T), frame
 
     def solve(self, b):
         """``~E^{-1} b`` on the blocks: exact (dense) or the W-cycle (symmetric positive
@@ -303,7 +347,7 @@ def two_level(diag, coarse: CoarseCorrection, x, active=None):
     ``active``).  Linear, symmetric positive definite.  Cost per application: one
     scatter of N values into the blocks, one dense ``n_c x n_c`` product, one gather
     of N values."""
-    agg = coarse.grid.index(x, active)
+    agg = coarse.grid.index(x, active, coarse.frame)
     nc = coarse.grid.size
     d_inv = 1.0 / diag
 

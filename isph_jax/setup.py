@@ -230,8 +230,9 @@ def coarse_correction(case: Case, state: State, *, domain: Domain, kernel: Kerne
         return op.diag_pairs, op.offdiag, op.cols, op.rank_one, active
 
     diag, offdiag, cols, rank_one, active = compilation.jit(operator)(state)
+    follow = case.dx if active is not None and every else 0.0  # blocks fitted to the water
     coarse = CoarseCorrection.of(grid, x=state.x, diag=diag, offdiag=offdiag, cols=cols,
-                                 rank_one=rank_one, active=active)
+                                 rank_one=rank_one, active=active, follow=follow)
     return dataclasses.replace(coarse, refresh_every=every) if every else coarse
 
 

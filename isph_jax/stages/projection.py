@@ -220,12 +220,12 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
             b = dirichlet_rhs(s, op, b, coef=-offdiag, fixed=fixed, values=values)
         cc = coarse
         if refresh:
-            inverse = jax.lax.cond(
+            inverse = jax.lax.cond(  # (E^{-1}, the blocks' frame) of the last assembly
                 age % coarse.refresh_every == 0,
                 lambda: coarse.assemble(x=s.x, diag=op.diag_pairs, offdiag=op.offdiag,
                                         cols=op.cols, rank_one=op.rank_one, active=active),
                 lambda: inverse)
-            cc = dataclasses.replace(coarse, inverse=inverse)
+            cc = dataclasses.replace(coarse, inverse=inverse[0], frame=inverse[1])
         precond = jacobi(op.diag) if cc is None else two_level(op.diag, cc, s.x, active)
         p, info = solve_spd(op.matvec, b, x0=s.p, tol=tol, maxiter=maxiter, precond=precond)
         if fixed is None:
@@ -257,7 +257,7 @@ def pressure_project(*, dt: float, h: float, tol: float = 1e-6, maxiter: int = 5
     def init(s: State):
         info = CGInfo(iterations=jnp.asarray(0), residual=jnp.asarray(0.0, s.x.dtype))
         if refresh:  # the build's E^{-1} (of the initial state), refreshed every k steps
-            return info, coarse.inverse, jnp.asarray(1, jnp.int32)
+            return info, (coarse.inverse, coarse.frame), jnp.asarray(1, jnp.int32)
         return info
 
     def observe(info) -> dict:

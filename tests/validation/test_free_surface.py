@@ -66,7 +66,9 @@ def test_the_coarse_space_leaves_the_dirichlet_rows_out():
     # a block's constant that spans a surface row cannot vanish there as the error does:
     # left out, the two-level preconditioner stays symmetric positive definite and CG
     # takes fewer iterations (the first solve of the nx = 20 tank: 52 -> 26, as the same
-    # tank filled to a lid, 24; benchmarks/RESULTS.md, "Free surfaces")
+    # tank filled to a lid, 24); blocks fitted to the water's bounding box take no more
+    # (the dam break, whose water fills a sixth of the box at first: fewer again;
+    # benchmarks/RESULTS.md, "Free surfaces")
     setup, s = _tank(nx=16)
     fixed = s.surface
     op = pressure_operator(s, h=setup.kernel.h, fixed=fixed)
@@ -77,9 +79,11 @@ def test_the_coarse_space_leaves_the_dirichlet_rows_out():
     rng = np.random.default_rng(4)
     b = jnp.where(s.fluid & ~fixed, jnp.asarray(rng.normal(size=s.n)), 0.0)
     iters = {}
-    for name, act in (("all", None), ("active", active)):
+    for name, act, follow in (("all", None, 0.0), ("active", active, 0.0),
+                              ("fitted", active, setup.dx)):
         coarse = CoarseCorrection.of(grid, x=s.x, diag=op.diag_pairs, offdiag=op.offdiag,
-                                     cols=op.cols, rank_one=op.rank_one, active=act)
+                                     cols=op.cols, rank_one=op.rank_one, active=act,
+                                     follow=follow)
         m = two_level(op.diag, coarse, s.x, act)
         u, w = jnp.asarray(rng.normal(size=s.n)), jnp.asarray(rng.normal(size=s.n))
         assert abs(float(u @ m(w)) - float(m(u) @ w)) <= 1e-12 * abs(float(u @ m(w)))
@@ -91,6 +95,7 @@ def test_the_coarse_space_leaves_the_dirichlet_rows_out():
                                    atol=1e-6 * float(jnp.max(jnp.abs(p))))
         iters[name] = int(info.iterations)
     assert iters["active"] < 0.75 * iters["all"], iters
+    assert iters["fitted"] <= iters["active"], iters  # 23 / 26 / 48 measured
 
 
 def test_the_shift_keeps_no_component_along_the_surface_normal():
