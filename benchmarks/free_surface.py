@@ -130,6 +130,13 @@ def dam_break(a):
         _peer([py, os.path.join(PEERS, "pysph_dam_break.py"), "--dx", "0.05", "--tf", "0.01"],
               timeout=3600)
     rows = []
+    if not have_peer and not a.quick:  # PySPH's rows of the last run that had it, kept
+        old = read_json("free_surface.json", a.out) or {}
+        made = old.get("provenance", {})
+        rows = [{**r, "kept_from": r.get("kept_from") or
+                 f"{made.get('commit')} ({made.get('date')})"}
+                for r in old.get("dam-break", {}).get("rows", [])
+                if r.get("code", "").startswith("PySPH")]
     for nx in nxs:
         rows.append({"code": "isph-jax", **one("dam-break", DAM, nx=nx, t_end=t_end)})
         print(json.dumps({k: v for k, v in rows[-1].items() if k not in ("t", "front")}),
