@@ -10,7 +10,9 @@ run's ``wall_s`` (execution after compilation).  The result is the median over r
 of the after/before ratio of each case.  Cases: ``tgv`` nx = 50 to t = 1 and
 ``tg-transport`` nx = 100 (the paper's 800 steps), at their defaults; with
 ``--cases per-step``, ``tgv`` and ``two-phase-cavity`` at nx = 100 to t = 0.25 (200 and
-100 steps of 10^4 particles; the result also gives microseconds per particle-step).
+100 steps of 10^4 particles; the result also gives microseconds per particle-step);
+with ``--cases free-surface``, ``dam-break`` nx = 40 to t = 0.35 and
+``elliptical-drop`` nx = 40.
 Writes ``benchmarks/results/ab_timing.json``.
 """
 from __future__ import annotations
@@ -33,6 +35,9 @@ QUICK = {"tgv nx=50 t=1": ("tgv", dict(nx=20, t_end=0.2)),
 # the per-step cases of the performance targets: 10^4 particles, 200 and 100 steps
 PER_STEP = {"tgv nx=100 t=0.25": ("tgv", dict(nx=100, t_end=0.25)),
             "two-phase-cavity nx=100 t=0.25": ("two-phase-cavity", dict(nx=100, t_end=0.25))}
+# free surfaces: the dam break (its water a sixth of the box at first) and the drop
+FREE_SURFACE = {"dam-break nx=40 t=0.35": ("dam-break", dict(nx=40, t_end=0.35)),
+                "elliptical-drop nx=40": ("elliptical-drop", dict(nx=40))}
 RUN = """
 import json, sys
 from isph_jax import build_scene, simulate
@@ -43,8 +48,10 @@ for _ in range(int(sys.argv[3])):
     r = simulate(setup.state, chain, n_steps=setup.n_steps, neighbors=setup.neighbors,
                  observe=setup.observe, save_every=setup.n_steps)
     walls.append(r.wall_s)
+cg = r.history.get("cg_iters") if hasattr(r.history, "get") else None
 print(json.dumps({"wall_s": min(walls), "runs": walls, "compile_s": r.compile_s,
-                  "steps_total": int(r.state.step), "n": int(r.state.x.shape[0])}))
+                  "steps_total": int(r.state.step), "n": int(r.state.x.shape[0]),
+                  "cg_iters_mean": None if cg is None else float(sum(cg) / len(cg))}))
 """
 
 
@@ -56,7 +63,8 @@ def one(path, scene, prm, runs):
 
 
 def run(a):
-    cases = QUICK if a.quick else PER_STEP if a.cases == "per-step" else CASES
+    cases = (QUICK if a.quick else
+             {"per-step": PER_STEP, "free-surface": FREE_SURFACE}.get(a.cases, CASES))
     with tempfile.TemporaryDirectory() as tmp:
         before = os.path.join(tmp, "before")
         subprocess.run(["git", "worktree", "add", "--detach", before, a.before], cwd=ROOT,
@@ -82,6 +90,8 @@ def run(a):
                      "median_ratio_after_over_before": float(np.median(f / b)),
                      "ratio_of_medians": float(np.median(f) / np.median(b)),
                      "ratio_of_minima": float(f.min() / b.min()),
+                     "cg_iters_mean": {w: rr[w][0].get("cg_iters_mean")
+                                       for w in ("before", "after")},
                      "us_per_particle_step": {
                          w: float(1e6 * np.median(v) / (rr["after"][0]["steps_total"]
                                                         * rr["after"][0].get("n", 1)))
@@ -96,7 +106,8 @@ def _options(ap):
     ap.add_argument("--before", required=True, help="the commit to compare against")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--runs", type=int, default=3, help="runs per process (the fastest counts)")
-    ap.add_argument("--cases", choices=("default", "per-step"), default="default")
+    ap.add_argument("--cases", choices=("default", "per-step", "free-surface"),
+                    default="default")
     ap.add_argument("--name", default="ab_timing.json", help="the results file's name")
 
 

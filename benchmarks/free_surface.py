@@ -142,8 +142,14 @@ def dam_break(a):
         print(json.dumps({k: v for k, v in rows[-1].items() if k not in ("t", "front")}),
               flush=True)
         if have_peer and nx in peer_nx:
-            r = _peer([py, os.path.join(PEERS, "pysph_dam_break.py"), "--dx", repr(1.0 / nx),
-                       "--tf", repr(t_end)], timeout=7200)
+            try:
+                r = _peer([py, os.path.join(PEERS, "pysph_dam_break.py"), "--dx",
+                           repr(1.0 / nx), "--tf", repr(t_end)], timeout=7200)
+            except RuntimeError as err:  # its crash is a result (a segmentation fault at dx 0.025)
+                rows.append({"code": "PySPH 1.0b2 wcsph", "nx": nx, "status": "failed",
+                             "error": str(err)[:300]})
+                print(json.dumps(rows[-1]), flush=True)
+                continue
             r.update({"code": "PySPH 1.0b2 wcsph", "nx": nx, "t": r["t"], "front": r["Z"],
                       **{f"front_rms_{k.split('_a')[0]}": front_rms(r["t"], r["Z"], a=1.0,
                                                                       length=4.0, name=k)

@@ -205,7 +205,8 @@ class Jacobi(Options):
 class TwoLevel(Options):
     """Jacobi plus a coarse-grid correction on Cartesian blocks of ``block`` dx
     (:func:`isph_jax.preconditioners.two_level`), its coarse operator re-assembled every
-    ``refresh`` steps (then dense, on at most 256 blocks)."""
+    ``refresh`` steps (then dense, on at most 256 blocks; with a free surface, as many
+    blocks as ``block`` gives over the box, refitted to the water at each re-assembly)."""
 
     block: float = setting(4.0, "edge of the coarse blocks in units of dx", low=1.0,
                            high=1000.0, kind=float, static=True)
