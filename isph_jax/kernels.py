@@ -85,20 +85,34 @@ class Kernel:
         r = np.sqrt(sum(c**2 for c in np.meshgrid(*([g] * self.dim), indexing="ij")))
         return float(np.sum(self.w(r))) * dx**self.dim
 
-    def laplacian_lattice_factor(self, dx: float, eta2: float) -> float:
-        """The Morris Laplacian (2.7) of ``y^2 / 2`` (exactly 1) on a square lattice of
-        spacing ``dx``, with the regularisation ``eta^2 = eta2 h^2``: the factor by which
-        the discrete viscous term is off on an undisturbed lattice (0.994 for the quintic
-        kernel at h = dx, eta2 = 0.01)."""
+    def laplacian_lattice_factor(self, dx: float, eta2: float, *, sheared: bool = False) -> float:
+        """The Morris Laplacian (2.7) of ``y^2 / 2`` (exactly 1; ``y`` the last axis) on a
+        square lattice of spacing ``dx``, with the regularisation ``eta^2 = eta2 h^2``: the
+        factor by which the discrete viscous term is off on an undisturbed lattice (0.994
+        for the quintic kernel at h = dx, eta2 = 0.01).
+
+        ``sheared``: the same averaged over the rows sliding past each other along the
+        first axis, as in a shear flow ``u(y)``: the lattice sum along that axis becomes
+        its integral (0.9932 for the quintic kernel at h = dx, eta2 = 0.01; the rows of
+        the particle's own height add nothing, their ``y`` being 0)."""
         m = int(math.ceil(self.support / dx))
         g = np.arange(-m, m + 1) * dx
-        pts = np.stack(np.meshgrid(*([g] * self.dim), indexing="ij"), -1).reshape(-1, self.dim)
+        if sheared:  # composite Simpson along the first axis, weights summing to 2 m dx
+            along = np.linspace(-m * dx, m * dx, 2 * 4096 * m + 1)
+            wts = np.ones_like(along)
+            wts[1:-1:2], wts[2:-1:2] = 4.0, 2.0
+            wts *= (along[1] - along[0]) / 3.0
+        else:
+            along, wts = g, np.full(g.shape, dx)
+        axes = [along] + [g] * (self.dim - 1)
+        pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, self.dim)
+        wt = np.broadcast_to(wts.reshape((-1,) + (1,) * (self.dim - 1)),
+                             [len(a) for a in axes]).reshape(-1) * dx ** (self.dim - 1)
         r = np.linalg.norm(pts, axis=1)
         keep = (r > 0) & (r < self.support)
-        pts, r = pts[keep], r[keep]
+        pts, r, wt = pts[keep], r[keep], wt[keep]
         xdw = -r * np.asarray(self.dw_dr(r))  # (x_i - x_j) . grad_i W with x_i = 0
-        return float(np.sum(dx**self.dim * 2.0 * xdw / (r**2 + eta2 * self.h**2)
-                            * 0.5 * pts[:, -1] ** 2))
+        return float(np.sum(wt * 2.0 * xdw / (r**2 + eta2 * self.h**2) * 0.5 * pts[:, -1] ** 2))
 
     def grad_w(self, rij, r):
         """``grad_i W_ij = dW/dr * rij / r`` with ``rij = x_i - x_j``.

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -120,8 +121,13 @@ class Neighbors:
             partition.Dense, cut,
             partition.cell_list(compilation.to_device(box), cut, self.capacity_multiplier)
             if use_cells else None, self._fns.update)
-        # the reference half a box away: the update rebuilds at once
-        built = _rebuild(template, rel)
+        # the reference half a box away: the update rebuilds at once.  jax-md's dense
+        # prune scatters int64 indices into its int32 list under x64, which JAX warns
+        # will become an error; the values fit (they are < n), so the warning is not ours
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "scatter inputs have incompatible types",
+                                    FutureWarning)
+            built = _rebuild(template, rel)
         if bool(built.did_buffer_overflow):
             return None
         idx = np.asarray(built.idx)

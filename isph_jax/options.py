@@ -330,8 +330,10 @@ class ISPH(Options):
     velocity_correction: bool = setting(False, "Taylor-correct v and p after shifting (4.3)",
                                         kind=bool, static=True)
     cg: Any = setting(default_factory=CG, doc="the pressure solve, CG(...)", types=(CG,))
-    viscous_norm: str = setting("paper", "(2.7) as written, or 'lattice': exact on the "
-                                "lattice", choices=("paper", "lattice"), static=True)
+    viscous_norm: str = setting("paper", "(2.7) as written, 'lattice': exact on the "
+                                "lattice, or 'sheared': on a lattice whose rows slide "
+                                "past each other", choices=("paper", "lattice", "sheared"),
+                                static=True)
     wall_velocity: str = setting("shepard", "walls: 'shepard' (Adami et al. 2012) or "
                                  "'taylor' (second order)", choices=("shepard", "taylor"),
                                  static=True)

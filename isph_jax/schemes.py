@@ -121,7 +121,8 @@ def flow_chain(solver: ISPH, *, dt: float, dx: float, kernel: Kernel, domain: Do
     stress = solver.viscous_stress if phi and viscosity_jump else "morris"
     v = solver.viscous
     scale = (1.0 if solver.viscous_norm == "paper" else
-             1.0 / kernel.laplacian_lattice_factor(dx, ETA2))
+             1.0 / kernel.laplacian_lattice_factor(dx, ETA2,
+                                                   sheared=solver.viscous_norm == "sheared"))
     viscous = (viscous_predict(dt=dt, h=h, gravity=gravity, harmonic=harmonic,
                                stress=stress, scale=scale)
                if isinstance(v, Explicit) else

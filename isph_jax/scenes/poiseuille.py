@@ -12,10 +12,11 @@ the fluid particles, relative to ``g / (8 nu)``; summarised at the end and as th
 largest over the run (the transient).  A test of the walls and of the viscous term.
 
 Its solver: the wall particles' velocity extrapolated to second order
-(``wall_velocity="taylor"``), the Morris term normalised on the lattice
-(``viscous_norm="lattice"``), and no shifting (the particles of a laminar channel flow
-stay on their rows); the library's defaults (``"shepard"``, ``"paper"``, Xu shifting)
-converge to a floor near 0.5 % (``benchmarks/RESULTS.md``, "Walls").
+(``wall_velocity="taylor"``), the Morris term normalised for rows that slide past each
+other (``viscous_norm="sheared"``: the rows of a channel flow do), Crank–Nicolson
+viscous steps (``Implicit(theta=0.5)``), and no shifting (the particles of a laminar
+channel flow stay on their rows); the library's defaults (``"shepard"``, ``"paper"``,
+Xu shifting) converge to a floor near 0.5 % (``benchmarks/RESULTS.md``, "Walls").
 """
 from __future__ import annotations
 
@@ -49,8 +50,8 @@ class PoiseuilleOptions(Options):
     g: float = setting(1.0, "body force along x", low=0.0, high=100.0, low_open=True)
     length: float = setting(0.5, "length of the periodic channel section", low=0.1, high=10.0)
     t_end: float = t_end_setting(8.0)
-    solver: ISPH = solver_setting(ISPH(viscous=Implicit(), shifting=None,
-                                       viscous_norm="lattice", wall_velocity="taylor"))
+    solver: ISPH = solver_setting(ISPH(viscous=Implicit(theta=0.5), shifting=None,
+                                       viscous_norm="sheared", wall_velocity="taylor"))
     numerics: Numerics = numerics_setting()
     save_every: int | None = save_every_setting(None)
 

@@ -1,4 +1,4 @@
-"""Second-order walls and the lattice-normalised viscous term, at reduced size
+"""Second-order walls and the normalised viscous term, at reduced size
 (``benchmarks/walls.py`` runs Poiseuille flow at nx = 20, 40, 80)."""
 import jax
 import jax.numpy as jnp
@@ -42,6 +42,31 @@ def test_the_morris_term_is_0_6_percent_weak_on_the_lattice_and_the_norm_fixes_i
     np.testing.assert_allclose(np.asarray(acc[:, 0])[inner], -G * lam, rtol=1e-10)
 
 
+def test_the_sheared_factor_is_the_lattice_sum_averaged_over_sliding_rows():
+    # the rows of a shear flow u(y) slide past each other along x: averaged over the
+    # rows' offsets, the Morris term of y^2 / 2 is the sum along x made an integral.
+    # Checked against 4000 random offsets of the six rows around a particle (its own
+    # row stays put; the per-sample spread is 3e-4, so the mean is good to 1e-5: bound
+    # 4e-5), and against the aligned lattice, 0.076 % stronger (the steady Poiseuille
+    # flow's 0.075 % with the lattice constant, benchmarks/RESULTS.md, "Walls").
+    kern = QuinticSpline(h=1.0, dim=2)
+    sheared = kern.laplacian_lattice_factor(1.0, ETA2, sheared=True)
+    rng = np.random.default_rng(7)
+    offsets = rng.uniform(0.0, 1.0, (4000, 7))
+    offsets[:, 3] = 0.0  # the particle's own row
+    col = np.arange(-4, 5, dtype=float)
+    px = (col[None, None, :] + offsets[:, :, None]).reshape(len(offsets), -1)
+    py = np.broadcast_to(np.arange(-3, 4, dtype=float)[None, :, None], (len(offsets), 7, 9)
+                         ).reshape(len(offsets), -1)
+    r = np.hypot(px, py)
+    keep = (r > 0) & (r < kern.support)
+    rs = np.where(keep, r, 1.0)
+    term = np.where(keep, -rs * np.asarray(kern.dw_dr(rs)) / (rs**2 + ETA2) * py**2, 0.0)
+    assert np.mean(term.sum(axis=1)) == pytest.approx(sheared, abs=4e-5)
+    assert kern.laplacian_lattice_factor(1.0, ETA2) / sheared == pytest.approx(1.000758,
+                                                                               abs=2e-6)
+
+
 def test_taylor_walls_extend_a_quadratic_profile_exactly():
     setup, s = _quadratic_state()  # the scene's defaults: wall_velocity = "taylor"
     out, _ = setup.chain["wall_velocity"].apply(s, None, None)
@@ -58,14 +83,28 @@ def test_taylor_walls_extend_a_quadratic_profile_exactly():
     assert np.max(np.abs(old[wall & seen] - exact[wall & seen])) > 0.05
 
 
+def test_poiseuille_start_up_converges_at_second_order():
+    # nx = 10 and 20 (a section 1 long) to t = 1, the scene's defaults (Taylor walls,
+    # the sheared norm, Crank-Nicolson).  Measured 2.85e-3 -> 7.2e-4 of the peak (ratio
+    # 3.97; 3.95 from nx = 12 to 24); backward Euler with the lattice constant (the
+    # scene's defaults before) 2.8 (its first-order time error).  Bounds: the ratio
+    # above 3.5 (the issue's target for second order), and backward Euler's below it.
+    def error(nx, **kw):
+        return ij.run_scene("poiseuille", nx=nx, t_end=1.0, length=1.0, figures=False,
+                            **kw)[1]["profile_l2_error"]
+
+    assert error(10) / error(20) > 3.5
+    assert error(10, viscous="implicit") / error(20, viscous="implicit") < 3.5
+
+
 def test_poiseuille_near_steady_state_second_order_walls_against_shepard():
     # nx = 16 to t = 4 (320 steps; the slowest mode is down to 2 %, the exact series
-    # keeps it).  Measured: the scene's defaults 8.5e-5 of the peak, Shepard walls with
+    # keeps it).  Measured: the scene's defaults 2.4e-4 of the peak, Shepard walls with
     # (2.7) as written 9.5e-3 (the first-order wall and the 0.6 % weak Morris term).
-    # Bounds: 10x over the first, half the second.
+    # Bounds: 4x over the first, half the second.
     _, new = ij.run_scene("poiseuille", nx=16, t_end=4.0, figures=False)
     _, old = ij.run_scene("poiseuille", nx=16, t_end=4.0, figures=False,
-                          wall_velocity="shepard", viscous_norm="paper")
+                          wall_velocity="shepard", viscous_norm="paper", viscous="implicit")
     assert new["profile_l2_error"] < 1e-3
     assert old["profile_l2_error"] > 5e-3
     assert old["mean_flow_error"] > 0.01  # too fast: the walls felt too weakly
