@@ -172,7 +172,10 @@ class Neighbors:
         order), compacted into the list's K slots by one flat scatter of the candidates
         that fit, instead of jax-md's scatter of every candidate into a row as wide as
         the candidates and its second distance pass (the cost: ``benchmarks/RESULTS.md``,
-        "Why the code is as it is").  Overflow bits as jax-md's: the cell list's, and
+        "Why the code is as it is"); a candidate's slot is the running count of kept
+        candidates within its cell plus the totals of the cells before it (the running
+        count over the whole row took more memory than the rest of a step: "Per step
+        and scaling").  Overflow bits as jax-md's: the cell list's, and
         ``NEIGHBOR_LIST_OVERFLOW`` where a particle has more than K neighbours."""
         n, dim = rel.shape
         k_slots = nbrs.max_occupancy
@@ -192,7 +195,12 @@ class Neighbors:
         keep = near & (cand < n) & (cand != jnp.arange(n, dtype=cand.dtype)[:, None])
         # the running count of kept candidates along each row: a log-depth scan, which
         # XLA's CPU backend runs 2.7x faster than cumsum's reduce-window at these widths
-        count = lax.associative_scan(jnp.add, keep.astype(jnp.int32), axis=1)
+        # (within each of the 3^d cells, then the cells' totals carried over: the scan's
+        # levels are a cell wide, not the candidates' whole row)
+        k3 = keep.astype(jnp.int32).reshape(n, -1, cap)
+        within = lax.associative_scan(jnp.add, k3, axis=2)
+        before = jnp.cumsum(within[:, :, -1], axis=1) - within[:, :, -1]
+        count = (within + before[:, :, None]).reshape(n, -1)
         slot = jnp.where(keep & (count <= k_slots),
                          jnp.arange(n, dtype=jnp.int32)[:, None] * k_slots + count - 1, n * k_slots)
         idx = jnp.full((n * k_slots,), n, jnp.int32).at[slot.reshape(-1)].set(
