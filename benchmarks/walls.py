@@ -25,14 +25,13 @@ RMS error against the same start-up series, and the simulation time after compil
 """
 from __future__ import annotations
 
-import json
 import os
-import subprocess
 import time
 
 import numpy as np
 
 from common import PEERS, cli, command, pyplot, save_figure, write_json
+from speed_chart import DEFAULT_PYSPH, _peer
 
 import isph_jax as ij
 from isph_jax.scenes import get_scene
@@ -65,9 +64,11 @@ def one(nx: int, params: dict, t_end: float) -> dict:
     wall = time.perf_counter() - t0
     m = ij.metrics.summarize(res, setup)
     l2 = np.asarray(res.history["l2_error"])
-    at = {f"l2_error_t{t:g}": float(l2[int(round(t / setup.dt)) - 1]) for t in TIMES
+    # the history's row k is the state after k steps (row 0: the start)
+    at = {f"l2_error_t{t:g}": float(l2[int(round(t / setup.dt))]) for t in TIMES
           if t <= t_end}
-    return {"nx": nx, "dt": setup.dt, "steps": setup.n_steps, "wall_s": wall,
+    return {"nx": nx, "dt": setup.dt, "steps": setup.n_steps, "n_fluid": setup.n_fluid,
+            "wall_s": wall, "sim_s": m["wall_s"], "compile_s": m["compile_s"],
             **{k: m[k] for k in ("profile_l2_error", "profile_max_error", "mean_flow_error")},
             **at}
 
@@ -112,39 +113,29 @@ def run(a):
     return figure(rows, a.out)
 
 
-def _peer(cmd, timeout=7200):
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=PEERS)
-    if out.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd[:3])}...: exit {out.returncode}: {out.stderr[-2000:]}")
-    return json.loads(out.stdout.strip().splitlines()[-1])
-
-
 def pysph(a):
     nxs = (16,) if a.quick else tuple(int(v) for v in a.nx.split(","))
     nu_t = (0.05, 0.1) if a.quick else (0.2, 0.8)  # viscous times nu t / width^2
     py = os.path.join(a.pysph_venv, "bin", "python")
     script = os.path.join(PEERS, "pysph_poiseuille.py")
     have_peer = os.path.exists(py) and not a.quick  # --quick: this engine's side only
-    if have_peer:
-        _peer([py, script, "--nx", "16", "--tf", "0.1", "--times", ""])  # its Cython build
+    if have_peer:  # its Cython build
+        _peer([py, script, "--nx", "16", "--tf", "0.1", "--times", ""], timeout=7200)
     rows = []
+    nu = 0.1  # the scene's (g = 1); PySPH's example: nu 0.01, fx 0.01 (Re 12.5 both)
     for nx in nxs:
-        nu, g = 0.1, 1.0  # the scene's; PySPH's example: nu 0.01, fx 0.01 (Re 12.5 both)
-        scene = get_scene("poiseuille")
-        setup = ij.build(scene.make_case(scene.resolve({"nx": nx, "t_end": nu_t[-1] / nu})))
-        res = ij.simulate(setup)
-        m = ij.metrics.summarize(res, setup)
-        l2 = np.asarray(res.history["l2_error"])
-        ours = {"code": "isph-jax", "nx": nx, "dt_nu": setup.dt * nu, "steps": setup.n_steps,
-                "n_fluid": setup.n_fluid, "sim_s": m["wall_s"], "compile_s": m["compile_s"],
-                **{f"l2_error_nu_t{v:g}": float(l2[int(round(v / nu / setup.dt)) - 1])
-                   for v in nu_t}}
+        r = one(nx, {}, nu_t[-1] / nu)  # the scene's defaults
+        ours = {"code": "isph-jax", "nx": nx, "dt_nu": r["dt"] * nu,
+                **{k: r[k] for k in ("steps", "n_fluid", "sim_s", "compile_s")},
+                f"l2_error_nu_t{nu_t[0]:g}": r[f"l2_error_t{nu_t[0] / nu:g}"],
+                f"l2_error_nu_t{nu_t[-1]:g}": r["profile_l2_error"]}
         rows.append(ours)
         print(ours, flush=True)
         if not have_peer:
             continue
         r = _peer([py, script, "--nx", str(nx), "--re", "12.5", "--length", "0.5",
-                   "--tf", repr(nu_t[-1] / 0.01), "--times", repr(nu_t[0] / 0.01)])
+                   "--tf", repr(nu_t[-1] / 0.01), "--times", repr(nu_t[0] / 0.01)],
+                  timeout=7200)
         peak = r["fx"] / (8 * r["nu"])
         theirs = {"code": "PySPH 1.0b2 TVF", "nx": nx, "dt_nu": r["dt"] * r["nu"],
                   "steps": int(round(r["tf"] / r["dt"])), "n_fluid": r["n_fluid"],
@@ -164,7 +155,7 @@ def pysph(a):
 
 def _options(ap):
     ap.add_argument("--nx", default="20,40,80")
-    ap.add_argument("--pysph-venv", default=os.path.expanduser("~/.cache/isph_jax_peers/pysph"))
+    ap.add_argument("--pysph-venv", default=DEFAULT_PYSPH)
 
 
 def main(argv=None):

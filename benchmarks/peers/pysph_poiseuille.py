@@ -6,14 +6,15 @@ Runs with the *peer's* interpreter (``install_pysph.sh``'s environment):
     PEER/bin/python benchmarks/peers/pysph_poiseuille.py --nx 20 --re 12.5 --tf 80 --times 20 --length 0.5
 
 The example (PySPH 1.0b2, transport-velocity formulation, quintic spline, h = dx, five
-rows of wall particles each side, a channel 1 wide and 0.4 long (``--length``), nu = 0.01, the body
-force set for the Reynolds number ``--re`` of the steady peak) fixes its spacing at
-1/60 in a module constant; this runner sets that constant (and the wall thickness and
-h with it, as the example derives them) to ``1 / nx`` before the application is made.
-Everything else is the example's own, its step included (the smallest of its CFL,
-viscous and force limits).  Printed: for each of ``--times`` and ``--tf``, the
-nearest output's ``t`` and the fluid's ``y`` and ``u``; ``nu``, ``fx``, the number of fluid particles, ``dt`` and ``wall_s`` (PySPH's "Run
-took", after its Cython build).
+rows of wall particles each side, a channel 1 wide and 0.4 long (``--length``),
+nu = 0.01, the body force set for the Reynolds number ``--re`` of the steady peak)
+fixes its spacing at 1/60 in a module constant; this runner sets that constant (and
+the wall thickness and h with it, as the example derives them) to ``1 / nx`` before
+the application is made.  Everything else is the example's own, its step included (the
+smallest of its CFL, viscous and force limits).  Printed: for each of ``--times`` and
+``--tf``, the nearest output's ``t`` and the fluid's ``y`` and ``u``; ``nu``, ``fx``,
+the number of fluid particles, ``dt`` and ``wall_s`` (PySPH's "Run took", after its
+Cython build).
 """
 import argparse
 import json
@@ -78,6 +79,7 @@ def main():
                           "dt": float(re.findall(r"dt = ([0-9.eE+-]+)", log)[0]),
                           "wall_s": float(re.findall(r"Run took: ([0-9.]+) secs", log)[-1]),
                           "setup_s": float(re.findall(r"Setup took: ([0-9.]+) secs", log)[-1])}))
+
 
 if __name__ == "__main__":
     main()

@@ -86,9 +86,10 @@ def test_taylor_walls_extend_a_quadratic_profile_exactly():
 def test_poiseuille_start_up_converges_at_second_order():
     # nx = 10 and 20 (a section 1 long) to t = 1, the scene's defaults (Taylor walls,
     # the sheared norm, Crank-Nicolson).  Measured 2.85e-3 -> 7.2e-4 of the peak (ratio
-    # 3.97; 3.95 from nx = 12 to 24); backward Euler with the lattice constant (the
-    # scene's defaults before) 2.8 (its first-order time error).  Bounds: the ratio
-    # above 3.5 (the target for second order), and backward Euler's below it.
+    # 3.97; 3.95 from nx = 12 to 24); backward Euler with the same norm 5.13e-3 ->
+    # 1.95e-3 (ratio 2.63: its first-order time error; with the lattice constant, the
+    # scene's defaults before, 2.76).  Bounds: the ratio above 3.5 (the target
+    # for second order), and backward Euler's below it.
     def error(nx, **kw):
         return ij.run_scene("poiseuille", nx=nx, t_end=1.0, length=1.0, figures=False,
                             **kw)[1]["profile_l2_error"]
