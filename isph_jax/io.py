@@ -9,18 +9,23 @@ Layout of a run's output folder::
                           the free surface), /t (1,), /step (1,), and
                           /history/<name> (the per-step observations since the
                           previous frame; the first frame holds step 0's)
+    frames/b00000.h5      a block of the index: virtual datasets that stack its
+                          ``BLOCK`` consecutive frames (block k: frames k B to
+                          k B + B - 1 in order), laid out as the index's
     trajectory.h5         the index: attributes (configuration, package version,
                           ``complete``), /kind, /volume, and virtual datasets that stack
-                          the frames: /x (F, N, d), /v, /p, /phi, /phase, /t (F,),
+                          the blocks: /x (F, N, d), /v, /p, /phi, /phase, /t (F,),
                           /step (F,), /history/<name> (steps,)
     trajectory.xdmf       the same frames for ParaView, VisIt or meshio: a temporal
                           collection of Polyvertex grids, every field an attribute
 
 Every frame file is written under a temporary name, flushed, synced and renamed, and
-the index and the XDMF are rewritten the same way after it: at any moment, a kill
-included, every file in the folder is complete, and a reader (this module, h5py,
+its block, the index and the XDMF are rewritten the same way after it: at any moment, a
+kill included, every file in the folder is complete, and a reader (this module, h5py,
 ParaView) can open the run while it is being written, with no file locking between
-them.  ``read_trajectory`` gives the frames back stacked.
+them.  The blocks bound a frame's write: it maps at most ``BLOCK`` frames and
+``F / BLOCK`` blocks, not all F frames (an index of one mapping per frame grows with
+every frame written; ``benchmarks/RESULTS.md``, "Durable output").  ``read_trajectory`` gives the frames back stacked.
 
 Integrity: every file is HDF5 with checksummed metadata (``libver="latest"``), every
 dataset a frame holds carries HDF5's Fletcher-32 checksum, and every attribute is
@@ -50,7 +55,9 @@ __all__ = ["TrajectoryWriter", "read_trajectory", "atomic_write", "FRAMES", "Tra
            "seal", "check_seal", "frame_steps"]
 
 FRAMES = "frames"
+BLOCK = 64  # frames per block file of the index
 _FRAME_RE = re.compile(r"f(\d{8})\.h5$")
+_BLOCK_RE = re.compile(r"b(\d{5})\.h5$")
 _FIELDS = ("x", "v", "p", "phi", "phase", "surface")
 
 
@@ -66,6 +73,17 @@ def frame_steps(out_dir) -> list[int]:
 
 def _frame_name(step: int) -> str:
     return f"f{step:08d}.h5"
+
+
+def _block_name(k: int) -> str:
+    return f"b{k:05d}.h5"
+
+
+def _block_files(out_dir) -> list[int]:
+    """The numbers of the index's block files in a run's folder."""
+    found = (_BLOCK_RE.search(os.path.basename(p))
+             for p in glob.glob(os.path.join(out_dir, FRAMES, "b*.h5")))
+    return sorted(int(m.group(1)) for m in found if m)
 
 
 class TrajectoryWriter:
@@ -91,6 +109,10 @@ class TrajectoryWriter:
                       **{k: attr_value(v) for k, v in (attrs or {}).items() if v is not None}}
         self.frames: dict[int, dict] = {}  # step -> {"t": time, "rows": {name: count}}
         self.meta: dict | None = None  # shapes and dtypes of the frame datasets
+        # block -> the steps its file on disk maps (None: a file of an earlier writer,
+        # made again, or removed, by the first index write)
+        self.blocks: dict[int, tuple | None] = {k: None for k in _block_files(self.dir)}
+        self._particles = None  # (kind, volume), copied into every index
         if resume_at is None:  # a new run in this folder: no frame of an earlier one stays
             for s in frame_steps(self.dir):
                 os.remove(os.path.join(self.dir, FRAMES, _frame_name(s)))
@@ -162,6 +184,7 @@ class TrajectoryWriter:
                     f.attrs["run_id"] = self.run_id
                 seal(f)
         atomic_write(particles, write_particles)
+        self._particles = (np.asarray(state.kind, np.int8), np.asarray(state.volume))
 
     def write_frame(self, state: State, rows: dict | None = None):
         """One frame: the state's fields, and ``rows`` (the per-step observations since
@@ -199,35 +222,80 @@ class TrajectoryWriter:
             k: int(np.atleast_1d(np.asarray(v)).shape[0]) for k, v in (rows or {}).items()}}
         self._write_index(complete=False)
 
+    def _write_stacks(self, f, steps, names):
+        """The virtual datasets of ``steps`` (frame files ``names``, relative to ``f``)
+        in the open file ``f``: one mapping per frame and dataset."""
+        meta, rows = self.meta, [self.frames[s]["rows"] for s in steps]
+        for k in (*_FIELDS, "t", "step"):
+            if k not in meta:
+                continue
+            shape, dtype = meta[k]
+            one = shape[1:] if k in ("t", "step") else shape
+            _stack(f, k, (len(steps), *one), dtype,
+                   [((i, *(0,) * len(one)), (1, *one), name, k, shape)
+                    for i, name in enumerate(names)])
+        hist = f.create_group("history")
+        for k, dtype in meta["history"].items():
+            counts = [r.get(k, 0) for r in rows]
+            starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
+            _stack(hist, k, (sum(counts),), dtype,
+                   [((int(at),), (c,), name, f"history/{k}", (c,))
+                    for name, c, at in zip(names, counts, starts) if c])
+
+    def _write_block(self, k: int, steps: list[int]):
+        """``frames/b<k>.h5``: the virtual datasets of block ``k``'s frames."""
+        def write(tmp):
+            with h5py.File(tmp, "w", libver="latest") as f:
+                if self.run_id is not None:
+                    f.attrs["run_id"] = self.run_id
+                f.attrs["frame_steps"] = json.dumps(steps)
+                self._write_stacks(f, steps, [_frame_name(s) for s in steps])
+                seal(f)
+        atomic_write(os.path.join(self.dir, FRAMES, _block_name(k)), write)
+        self.blocks[k] = tuple(steps)
+
+    def _particle_fields(self):
+        if self._particles is None:
+            with h5py.File(os.path.join(self.dir, FRAMES, "particles.h5"), "r") as pf:
+                self._particles = (pf["kind"][()], pf["volume"][()])
+        return self._particles
+
     def _write_index(self, *, complete: bool):
         steps, meta = self.steps, self.meta
         if meta is None:
             return
-        names = [f"{FRAMES}/{_frame_name(s)}" for s in steps]
-        n_frames = len(steps)
-        rows = [self.frames[s]["rows"] for s in steps]
+        blocks = [steps[i:i + BLOCK] for i in range(0, len(steps), BLOCK)]
+        for k, block in enumerate(blocks):  # the blocks whose frames changed
+            if self.blocks.get(k) != tuple(block):
+                self._write_block(k, block)
+        for k in [k for k in self.blocks if k >= len(blocks)]:
+            os.remove(os.path.join(self.dir, FRAMES, _block_name(k)))
+            del self.blocks[k]
+        kind, volume = self._particle_fields()
+        n_rows = {k: [sum(self.frames[s]["rows"].get(k, 0) for s in block) for block in blocks]
+                  for k in meta["history"]}
 
         def write(tmp):
             with h5py.File(tmp, "w", libver="latest") as f:
                 for k, v in self.attrs.items():
                     f.attrs[k] = v
                 f.attrs["complete"] = bool(complete)
-                f.attrs["frames"] = n_frames
+                f.attrs["frames"] = len(steps)
                 f.attrs["frame_steps"] = json.dumps(steps)
-                with h5py.File(os.path.join(self.dir, FRAMES, "particles.h5"), "r") as pf:
-                    put(f, "kind", pf["kind"][()])
-                    put(f, "volume", pf["volume"][()])
+                put(f, "kind", kind)
+                put(f, "volume", volume)
+                names = [f"{FRAMES}/{_block_name(k)}" for k in range(len(blocks))]
                 for k in (*_FIELDS, "t", "step"):
                     if k not in meta:
                         continue
-                    shape, dtype = meta[k]
-                    one = shape[1:] if k in ("t", "step") else shape
-                    _stack(f, k, (n_frames, *one), dtype,
-                           [((i, *(0,) * len(one)), (1, *one), name, k, shape)
-                            for i, name in enumerate(names)])
+                    one = meta[k][0][1:] if k in ("t", "step") else meta[k][0]
+                    starts = np.arange(len(blocks)) * BLOCK
+                    _stack(f, k, (len(steps), *one), meta[k][1],
+                           [((int(at), *(0,) * len(one)), (len(b), *one), name, k,
+                             (len(b), *one)) for name, b, at in zip(names, blocks, starts)])
                 hist = f.create_group("history")
                 for k, dtype in meta["history"].items():
-                    counts = [r.get(k, 0) for r in rows]
+                    counts = n_rows[k]
                     starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
                     _stack(hist, k, (sum(counts),), dtype,
                            [((int(at),), (c,), name, f"history/{k}", (c,))
@@ -235,6 +303,7 @@ class TrajectoryWriter:
                 seal(f)
 
         atomic_write(self.index_path, write)
+        names = [f"{FRAMES}/{_frame_name(s)}" for s in steps]
         xdmf = xdmf_text(self.meta, names, [self.frames[s]["t"] for s in steps], frames=FRAMES)
 
         def write_xdmf(tmp):

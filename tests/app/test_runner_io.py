@@ -78,6 +78,48 @@ def test_the_index_stacks_every_frame_for_plain_h5py(tmp_path):
         np.testing.assert_allclose(f["history"]["tt"][()], np.arange(8) * 0.5)
         assert f["history"]["odd"].dtype == bool
     np.testing.assert_array_equal(tr["step"], [0, 3, 6, 7])
+
+def _plain_h5py_matches(path, tr):
+    import h5py
+
+    with h5py.File(path / "trajectory.h5", "r") as f:
+        for k in ("x", "v", "phi", "phase", "t", "step"):
+            np.testing.assert_array_equal(f[k][()], tr[k], err_msg=k)
+        for k in tr["history"]:
+            np.testing.assert_array_equal(f["history"][k][()], tr["history"][k], err_msg=k)
+        return len(f["x"].virtual_sources())
+
+
+def test_the_index_maps_blocks_of_frames_and_a_resume_remakes_them(tmp_path, monkeypatch):
+    """With blocks of 2 frames (``io.BLOCK``), 8 frames make 4 block files and the index
+    maps those 4, not the 8 frames, and still reads as the frames (plain h5py); a writer
+    resuming at step 3 that writes 2 more frames keeps the index whole (blocks 0-2, the
+    fourth block file gone).  ``read_trajectory`` reads the frame files themselves."""
+    from isph_jax import io
+
+    monkeypatch.setattr(io, "BLOCK", 2)
+    path = tmp_path / "t"
+    with TrajectoryWriter(path, run_id="r1") as w:
+        res = simulate(_state(), chain(_poison_v_at(10**6), advance_clock(dt=0.5)), n_steps=7,
+                       save_every=1, on_frame=w.write_frame, observe=lambda st: {"tt": st.t})
+    tr = read_trajectory(path)
+    np.testing.assert_array_equal(tr["step"], np.arange(8))
+    assert _plain_h5py_matches(path, tr) == 4
+    assert sorted(p.name for p in (path / "frames").glob("b*.h5")) == [
+        f"b{k:05d}.h5" for k in range(4)]
+    w = TrajectoryWriter(path, run_id="r1", resume_at=3)
+    rows = {"tt": np.asarray([9.0])}
+    for step in (4, 5):
+        w.write_frame(res.state.replace(step=jnp.asarray(step), v=res.state.v * step), rows)
+    w.close(complete=True)
+    tr = read_trajectory(path)
+    np.testing.assert_array_equal(tr["step"], np.arange(6))
+    np.testing.assert_array_equal(tr["v"][5], np.asarray(res.state.v) * 5)
+    np.testing.assert_allclose(tr["history"]["tt"], [*np.arange(4) * 0.5, 9.0, 9.0])
+    assert _plain_h5py_matches(path, tr) == 3
+    assert not (path / "frames" / "b00003.h5").exists()
+
+
 def test_compiler_options_turn_off_ynn_fusions_on_cpu():
     """The engine compiles without YNNPACK fusions on CPU (isph_jax.compilation: they made
     jax-md's rebuild and the pair sums slower); the numbers are unchanged."""
