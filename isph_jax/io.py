@@ -9,23 +9,24 @@ Layout of a run's output folder::
                           the free surface), /t (1,), /step (1,), and
                           /history/<name> (the per-step observations since the
                           previous frame; the first frame holds step 0's)
-    frames/b00000.h5      a block of the index: virtual datasets that stack its
+    frames/b00000.h5      a full block of the index: virtual datasets that stack its
                           ``BLOCK`` consecutive frames (block k: frames k B to
                           k B + B - 1 in order), laid out as the index's
     trajectory.h5         the index: attributes (configuration, package version,
                           ``complete``), /kind, /volume, and virtual datasets that stack
-                          the blocks: /x (F, N, d), /v, /p, /phi, /phase, /t (F,),
+                          the full blocks, then the frames after them: /x (F, N, d), /v, /p, /phi, /phase, /t (F,),
                           /step (F,), /history/<name> (steps,)
     trajectory.xdmf       the same frames for ParaView, VisIt or meshio: a temporal
                           collection of Polyvertex grids, every field an attribute
 
 Every frame file is written under a temporary name, flushed, synced and renamed, and
-its block, the index and the XDMF are rewritten the same way after it: at any moment, a
-kill included, every file in the folder is complete, and a reader (this module, h5py,
-ParaView) can open the run while it is being written, with no file locking between
-them.  The blocks bound a frame's write: it maps at most ``BLOCK`` frames and
-``F / BLOCK`` blocks, not all F frames (an index of one mapping per frame grows with
-every frame written; ``benchmarks/RESULTS.md``, "Durable output").  ``read_trajectory`` gives the frames back stacked.
+the index and the XDMF are rewritten the same way after it (and a block file, when a
+block fills): at any moment, a kill included, every file in the folder is complete, and
+a reader (this module, h5py, ParaView) can open the run while it is being written, with
+no file locking between them.  The blocks bound a frame's write: the index maps
+``F / BLOCK`` blocks and fewer than ``BLOCK`` frames, not all F frames
+(``benchmarks/RESULTS.md``, "Durable output").  ``read_trajectory`` gives the frames
+back stacked.
 
 Integrity: every file is HDF5 with checksummed metadata (``libver="latest"``), every
 dataset a frame holds carries HDF5's Fletcher-32 checksum, and every attribute is
@@ -222,25 +223,29 @@ class TrajectoryWriter:
             k: int(np.atleast_1d(np.asarray(v)).shape[0]) for k, v in (rows or {}).items()}}
         self._write_index(complete=False)
 
-    def _write_stacks(self, f, steps, names):
-        """The virtual datasets of ``steps`` (frame files ``names``, relative to ``f``)
-        in the open file ``f``: one mapping per frame and dataset."""
-        meta, rows = self.meta, [self.frames[s]["rows"] for s in steps]
+    def _write_stacks(self, f, sources):
+        """The virtual datasets in the open file ``f`` that stack ``sources`` in order:
+        ``(file, steps, stacked)``, a frame file (``stacked`` False: one step) or a block
+        file (its datasets stacked over its ``steps``), named relative to ``f``."""
+        meta = self.meta
+        at = np.cumsum([0] + [len(steps) for _, steps, _ in sources])
         for k in (*_FIELDS, "t", "step"):
             if k not in meta:
                 continue
             shape, dtype = meta[k]
             one = shape[1:] if k in ("t", "step") else shape
-            _stack(f, k, (len(steps), *one), dtype,
-                   [((i, *(0,) * len(one)), (1, *one), name, k, shape)
-                    for i, name in enumerate(names)])
+            _stack(f, k, (int(at[-1]), *one), dtype,
+                   [((int(i), *(0,) * len(one)), (len(steps), *one), name, k,
+                     (len(steps), *one) if stacked else shape)
+                    for (name, steps, stacked), i in zip(sources, at)])
         hist = f.create_group("history")
         for k, dtype in meta["history"].items():
-            counts = [r.get(k, 0) for r in rows]
+            counts = [sum(self.frames[s]["rows"].get(k, 0) for s in steps)
+                      for _, steps, _ in sources]
             starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
             _stack(hist, k, (sum(counts),), dtype,
-                   [((int(at),), (c,), name, f"history/{k}", (c,))
-                    for name, c, at in zip(names, counts, starts) if c])
+                   [((int(i),), (c,), name, f"history/{k}", (c,))
+                    for (name, _, _), c, i in zip(sources, counts, starts) if c])
 
     def _write_block(self, k: int, steps: list[int]):
         """``frames/b<k>.h5``: the virtual datasets of block ``k``'s frames."""
@@ -249,7 +254,7 @@ class TrajectoryWriter:
                 if self.run_id is not None:
                     f.attrs["run_id"] = self.run_id
                 f.attrs["frame_steps"] = json.dumps(steps)
-                self._write_stacks(f, steps, [_frame_name(s) for s in steps])
+                self._write_stacks(f, [(_frame_name(s), [s], False) for s in steps])
                 seal(f)
         atomic_write(os.path.join(self.dir, FRAMES, _block_name(k)), write)
         self.blocks[k] = tuple(steps)
@@ -261,19 +266,22 @@ class TrajectoryWriter:
         return self._particles
 
     def _write_index(self, *, complete: bool):
+        """The index: full blocks of ``BLOCK`` frames through their block files (each
+        written once, when it fills), the frames after them directly; then the XDMF."""
         steps, meta = self.steps, self.meta
         if meta is None:
             return
-        blocks = [steps[i:i + BLOCK] for i in range(0, len(steps), BLOCK)]
-        for k, block in enumerate(blocks):  # the blocks whose frames changed
+        full = len(steps) // BLOCK
+        blocks = [steps[k * BLOCK:(k + 1) * BLOCK] for k in range(full)]
+        for k, block in enumerate(blocks):  # new blocks, and those a resume changed
             if self.blocks.get(k) != tuple(block):
                 self._write_block(k, block)
-        for k in [k for k in self.blocks if k >= len(blocks)]:
+        for k in [k for k in self.blocks if k >= full]:
             os.remove(os.path.join(self.dir, FRAMES, _block_name(k)))
             del self.blocks[k]
+        sources = ([(f"{FRAMES}/{_block_name(k)}", b, True) for k, b in enumerate(blocks)]
+                   + [(f"{FRAMES}/{_frame_name(s)}", [s], False) for s in steps[full * BLOCK:]])
         kind, volume = self._particle_fields()
-        n_rows = {k: [sum(self.frames[s]["rows"].get(k, 0) for s in block) for block in blocks]
-                  for k in meta["history"]}
 
         def write(tmp):
             with h5py.File(tmp, "w", libver="latest") as f:
@@ -284,22 +292,7 @@ class TrajectoryWriter:
                 f.attrs["frame_steps"] = json.dumps(steps)
                 put(f, "kind", kind)
                 put(f, "volume", volume)
-                names = [f"{FRAMES}/{_block_name(k)}" for k in range(len(blocks))]
-                for k in (*_FIELDS, "t", "step"):
-                    if k not in meta:
-                        continue
-                    one = meta[k][0][1:] if k in ("t", "step") else meta[k][0]
-                    starts = np.arange(len(blocks)) * BLOCK
-                    _stack(f, k, (len(steps), *one), meta[k][1],
-                           [((int(at), *(0,) * len(one)), (len(b), *one), name, k,
-                             (len(b), *one)) for name, b, at in zip(names, blocks, starts)])
-                hist = f.create_group("history")
-                for k, dtype in meta["history"].items():
-                    counts = n_rows[k]
-                    starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
-                    _stack(hist, k, (sum(counts),), dtype,
-                           [((int(at),), (c,), name, f"history/{k}", (c,))
-                            for name, c, at in zip(names, counts, starts) if c])
+                self._write_stacks(f, sources)
                 seal(f)
 
         atomic_write(self.index_path, write)

@@ -79,6 +79,7 @@ def test_the_index_stacks_every_frame_for_plain_h5py(tmp_path):
         assert f["history"]["odd"].dtype == bool
     np.testing.assert_array_equal(tr["step"], [0, 3, 6, 7])
 
+
 def _plain_h5py_matches(path, tr):
     import h5py
 
@@ -93,8 +94,9 @@ def _plain_h5py_matches(path, tr):
 def test_the_index_maps_blocks_of_frames_and_a_resume_remakes_them(tmp_path, monkeypatch):
     """With blocks of 2 frames (``io.BLOCK``), 8 frames make 4 block files and the index
     maps those 4, not the 8 frames, and still reads as the frames (plain h5py); a writer
-    resuming at step 3 that writes 2 more frames keeps the index whole (blocks 0-2, the
-    fourth block file gone).  ``read_trajectory`` reads the frame files themselves."""
+    resuming at step 3 that writes 3 more frames keeps the index whole (blocks 0-2 and
+    the seventh frame; the fourth block file, of the dropped frames, gone).
+    ``read_trajectory`` reads the frame files themselves."""
     from isph_jax import io
 
     monkeypatch.setattr(io, "BLOCK", 2)
@@ -109,14 +111,14 @@ def test_the_index_maps_blocks_of_frames_and_a_resume_remakes_them(tmp_path, mon
         f"b{k:05d}.h5" for k in range(4)]
     w = TrajectoryWriter(path, run_id="r1", resume_at=3)
     rows = {"tt": np.asarray([9.0])}
-    for step in (4, 5):
+    for step in (4, 5, 6):
         w.write_frame(res.state.replace(step=jnp.asarray(step), v=res.state.v * step), rows)
     w.close(complete=True)
     tr = read_trajectory(path)
-    np.testing.assert_array_equal(tr["step"], np.arange(6))
+    np.testing.assert_array_equal(tr["step"], np.arange(7))
     np.testing.assert_array_equal(tr["v"][5], np.asarray(res.state.v) * 5)
-    np.testing.assert_allclose(tr["history"]["tt"], [*np.arange(4) * 0.5, 9.0, 9.0])
-    assert _plain_h5py_matches(path, tr) == 3
+    np.testing.assert_allclose(tr["history"]["tt"], [*np.arange(4) * 0.5, 9.0, 9.0, 9.0])
+    assert _plain_h5py_matches(path, tr) == 4
     assert not (path / "frames" / "b00003.h5").exists()
 
 
