@@ -25,9 +25,7 @@ import tempfile
 
 import numpy as np
 
-from common import cli, write_json
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from common import ROOT, cli, worktree, write_json
 CASES = {"tgv nx=50 t=1": ("tgv", dict(nx=50, t_end=1.0)),
          "tg-transport nx=100": ("tg-transport", dict(nx=100))}
 QUICK = {"tgv nx=50 t=1": ("tgv", dict(nx=20, t_end=0.2)),
@@ -65,22 +63,15 @@ def one(path, scene, prm, runs):
 def run(a):
     cases = (QUICK if a.quick else
              {"per-step": PER_STEP, "free-surface": FREE_SURFACE}.get(a.cases, CASES))
-    with tempfile.TemporaryDirectory() as tmp:
-        before = os.path.join(tmp, "before")
-        subprocess.run(["git", "worktree", "add", "--detach", before, a.before], cwd=ROOT,
-                       check=True, capture_output=True)
-        try:
-            runs = {name: {"before": [], "after": []} for name in cases}
-            for r in range(a.rounds):
-                for name, (scene, prm) in cases.items():
-                    order = ("before", "after") if r % 2 == 0 else ("after", "before")
-                    for which in order:
-                        res = one(before if which == "before" else ROOT, scene, prm, a.runs)
-                        runs[name][which].append(res)
-                        print(r, name, which, res, flush=True)
-        finally:
-            subprocess.run(["git", "worktree", "remove", "--force", before], cwd=ROOT,
-                           capture_output=True)
+    with worktree(a.before) as before:
+        runs = {name: {"before": [], "after": []} for name in cases}
+        for r in range(a.rounds):
+            for name, (scene, prm) in cases.items():
+                order = ("before", "after") if r % 2 == 0 else ("after", "before")
+                for which in order:
+                    res = one(before if which == "before" else ROOT, scene, prm, a.runs)
+                    runs[name][which].append(res)
+                    print(r, name, which, res, flush=True)
     rows = []
     for name, rr in runs.items():
         b = np.array([x["wall_s"] for x in rr["before"]])

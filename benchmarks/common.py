@@ -18,11 +18,32 @@ import subprocess
 import sys
 from typing import Callable, Mapping
 
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # the repository
 RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
 PEERS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "peers")
 # tgv as the paper's plain ISPH from the exact lattice: the scene's defaults before its
 # lattice-start defaults (README, "The tgv defaults"); studies measured on it name it
 TGV_PLAIN = {"perturb": 0.0, "velocity_correction": False, "courant": 0.25}
+
+
+@contextlib.contextmanager
+def worktree(rev: str | None):
+    """A temporary git worktree of ``rev`` (detached) for the time of the block, its path
+    given (None for ``rev`` None); removed afterwards, also on an error."""
+    if rev is None:
+        yield None
+        return
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "before")
+        subprocess.run(["git", "worktree", "add", "--detach", path, rev], cwd=ROOT,
+                       check=True, capture_output=True)
+        try:
+            yield path
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", path], cwd=ROOT,
+                           capture_output=True)
 
 
 def provenance() -> dict:

@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-from common import cli, write_json
+from common import ROOT, cli, worktree, write_json
 
 from isph_jax import build_scene, run_scene  # noqa: E402
 from isph_jax.checkpoint import read_checkpoint, write_checkpoint  # noqa: E402
@@ -73,7 +73,6 @@ def run(a):
     write_json("durability.json", res, a.out)
 
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MARKS = (1, 10, 50, 100, 200, 400, 800)
 FRAMES = """
 import json, sys, tempfile, time
@@ -114,22 +113,13 @@ def _frames_row(res, n):
 
 def frames(a):
     n = 20 if a.quick else a.frames
-    paths = {"after": ROOT}
-    with tempfile.TemporaryDirectory() as tmp:
-        if a.before:
-            paths["before"] = os.path.join(tmp, "before")
-            subprocess.run(["git", "worktree", "add", "--detach", paths["before"], a.before],
-                           cwd=ROOT, check=True, capture_output=True)
-        try:
-            rows = {k: [] for k in paths}
-            for r in range(1 if a.quick else a.rounds):
-                for which in (list(paths) if r % 2 == 0 else list(paths)[::-1]):
-                    rows[which].append(_frames_row(_frames_once(paths[which], n), n))
-                    print(r, which, rows[which][-1], flush=True)
-        finally:
-            if a.before:
-                subprocess.run(["git", "worktree", "remove", "--force", paths["before"]],
-                               cwd=ROOT, capture_output=True)
+    with worktree(a.before) as before:
+        paths = {"after": ROOT, **({} if before is None else {"before": before})}
+        rows = {k: [] for k in paths}
+        for r in range(1 if a.quick else a.rounds):
+            for which in (list(paths) if r % 2 == 0 else list(paths)[::-1]):
+                rows[which].append(_frames_row(_frames_once(paths[which], n), n))
+                print(r, which, rows[which][-1], flush=True)
     summary = {w: {"total_s_median": float(np.median([x["total_s"] for x in v])),
                    "write_ms_at_median": {m: float(np.median([x["write_ms_at"][m] for x in v]))
                                           for m in v[0]["write_ms_at"]}}
