@@ -50,7 +50,7 @@ from ._version import __version__
 from .files import SEAL, TrajectoryError, atomic_write, attr_value, check_seal, plain, put, seal
 from .runfolder import OutputError, RunFolderError
 from .state import State
-from .xdmf import xdmf_text
+from .xdmf import xdmf_document, xdmf_grid
 
 __all__ = ["TrajectoryWriter", "read_trajectory", "atomic_write", "FRAMES", "TrajectoryError",
            "seal", "check_seal", "frame_steps"]
@@ -114,6 +114,7 @@ class TrajectoryWriter:
         # made again, or removed, by the first index write)
         self.blocks: dict[int, tuple | None] = {k: None for k in _block_files(self.dir)}
         self._particles = None  # (kind, volume), copied into every index
+        self._grids: dict[int, str] = {}  # step -> its frame's XDMF grid
         if resume_at is None:  # a new run in this folder: no frame of an earlier one stays
             for s in frame_steps(self.dir):
                 os.remove(os.path.join(self.dir, FRAMES, _frame_name(s)))
@@ -219,6 +220,7 @@ class TrajectoryWriter:
         if self.meta is None:
             self.meta = self._meta_of(path)
         self.frames = {s: v for s, v in self.frames.items() if s < step}
+        self._grids = {s: g for s, g in self._grids.items() if s < step}
         self.frames[step] = {"t": float(state.t), "rows": {
             k: int(np.atleast_1d(np.asarray(v)).shape[0]) for k, v in (rows or {}).items()}}
         self._write_index(complete=False)
@@ -296,8 +298,10 @@ class TrajectoryWriter:
                 seal(f)
 
         atomic_write(self.index_path, write)
-        names = [f"{FRAMES}/{_frame_name(s)}" for s in steps]
-        xdmf = xdmf_text(self.meta, names, [self.frames[s]["t"] for s in steps], frames=FRAMES)
+        self._grids = {s: self._grids.get(s) or xdmf_grid(
+            meta, f"{FRAMES}/{_frame_name(s)}", self.frames[s]["t"], frames=FRAMES)
+            for s in steps}
+        xdmf = xdmf_document([self._grids[s] for s in steps])
 
         def write_xdmf(tmp):
             with open(tmp, "w") as f:

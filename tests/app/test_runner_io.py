@@ -95,9 +95,10 @@ def test_the_index_maps_blocks_of_frames_and_a_resume_remakes_them(tmp_path, mon
     """With blocks of 2 frames (``io.BLOCK``), 8 frames make 4 block files and the index
     maps those 4, not the 8 frames, and still reads as the frames (plain h5py); a writer
     resuming at step 3 that writes 3 more frames keeps the index whole (blocks 0-2 and
-    the seventh frame; the fourth block file, of the dropped frames, gone).
-    ``read_trajectory`` reads the frame files themselves."""
+    the seventh frame; the fourth block file, of the dropped frames, gone), and the XDMF
+    lists the frames on disk.  ``read_trajectory`` reads the frame files themselves."""
     from isph_jax import io
+    from isph_jax.xdmf import xdmf_text
 
     monkeypatch.setattr(io, "BLOCK", 2)
     path = tmp_path / "t"
@@ -120,6 +121,9 @@ def test_the_index_maps_blocks_of_frames_and_a_resume_remakes_them(tmp_path, mon
     np.testing.assert_allclose(tr["history"]["tt"], [*np.arange(4) * 0.5, 9.0, 9.0, 9.0])
     assert _plain_h5py_matches(path, tr) == 4
     assert not (path / "frames" / "b00003.h5").exists()
+    # the XDMF, each frame's grid kept from its first write, is the one made afresh
+    names = [f"frames/f{s:08d}.h5" for s in range(7)]
+    assert (path / "trajectory.xdmf").read_text() == xdmf_text(w.meta, names, [float(t) for t in tr["t"]])
 
 
 def test_compiler_options_turn_off_ynn_fusions_on_cpu():
