@@ -11,8 +11,6 @@ import logging
 import os
 import sys
 
-import numpy as np
-
 from . import plots
 from .checkpoint import CheckpointError, read_checkpoint, restore, write_checkpoint
 from .config import config_of, dump_toml
@@ -122,14 +120,12 @@ def _write_json(path, payload):
 @dataclasses.dataclass(frozen=True)
 class _Resume:
     """Where a resumed run starts: the restored state and carries, the history up to
-    it, the progress so far (wall seconds ...), the frames so far (for the figures)
-    and the run's identity."""
+    it, the progress so far (wall seconds ...) and the run's identity."""
 
     state: object
     carry: dict
     history: dict
     progress: dict
-    frames: dict
     run_id: str
 
 
@@ -145,7 +141,6 @@ def _run(setup: Setup, config: dict, *, out, progress, figures, checkpoint_every
     the caller): frames, checkpoints, failure reports and the summary."""
     name = config.get("scene", setup.case.name)
     _check_every(setup, checkpoint_every)
-    frames = {} if start is None else dict(start.frames)
     writer = None
     prior = {} if start is None else start.progress
     progress = interactive() if progress is None else bool(progress)
@@ -166,10 +161,6 @@ def _run(setup: Setup, config: dict, *, out, progress, figures, checkpoint_every
         atomic_write(os.path.join(out, "config.toml"), write_toml)
 
     def on_frame(state, rows):
-        frames[int(state.step)] = {
-            "x": np.asarray(state.x), "v": np.asarray(state.v), "t": float(state.t),
-            **{k: None if getattr(state, k) is None else np.asarray(getattr(state, k))
-               for k in ("phi", "p", "surface")}}
         if writer is not None:
             writer.write_frame(state, rows)
 
@@ -223,7 +214,7 @@ def _run(setup: Setup, config: dict, *, out, progress, figures, checkpoint_every
     metrics = {"status": "ok", **summarize(res, setup), "config": flat}
     if out is not None:
         if figures:
-            paths = plots.figures(setup, frames, res, out)
+            paths = plots.figures(setup, writer.read_frames(), res, out)
             metrics["figures"] = [os.path.basename(p) for p in paths]
         failure = os.path.join(out, "failure.json")
         if os.path.exists(failure):
@@ -364,16 +355,13 @@ def _resume_locked(out, *, progress, figures, checkpoint_every, trust):
     if any(len(v) != k + 1 for v in history.values()):
         raise CheckpointError(f"checkpoint: {path} is at step {k} but the trajectory in {out} "
                               "holds fewer steps: not this run's checkpoint")
-    frames = {int(st): {"x": tr["x"][i], "v": tr["v"][i],
-                        "phi": tr["phi"][i] if "phi" in tr else None}
-              for i, st in enumerate(tr["step"]) if int(st) <= k}
     config = setup.config or ckpt["config"]
     every = checkpoint_every if checkpoint_every is not None else \
         ckpt["progress"].get("checkpoint_every")
     return _run(setup, config, out=out, progress=progress, figures=figures,
                 checkpoint_every=every,
                 start=_Resume(state=state, carry=carry, history=history,
-                              progress=ckpt["progress"], frames=frames, run_id=ours))
+                              progress=ckpt["progress"], run_id=ours))
 
 
 def _index_config(tr) -> dict:

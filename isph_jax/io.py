@@ -42,6 +42,7 @@ import glob
 import json
 import os
 import re
+from collections.abc import Mapping
 
 import h5py
 import numpy as np
@@ -52,8 +53,8 @@ from .runfolder import OutputError, RunFolderError
 from .state import State
 from .xdmf import xdmf_document, xdmf_grid
 
-__all__ = ["TrajectoryWriter", "read_trajectory", "atomic_write", "FRAMES", "TrajectoryError",
-           "seal", "check_seal", "frame_steps"]
+__all__ = ["TrajectoryWriter", "Frames", "read_trajectory", "atomic_write", "FRAMES",
+           "TrajectoryError", "seal", "check_seal", "frame_steps"]
 
 FRAMES = "frames"
 BLOCK = 64  # frames per block file of the index
@@ -85,6 +86,30 @@ def _block_files(out_dir) -> list[int]:
     found = (_BLOCK_RE.search(os.path.basename(p))
              for p in glob.glob(os.path.join(out_dir, FRAMES, "b*.h5")))
     return sorted(int(m.group(1)) for m in found if m)
+
+
+class Frames(Mapping):
+    """The frames of a run's folder as a read-only mapping ``step -> frame``: a frame is
+    ``{"x", "v", "t", "p", "phi", "surface"}`` (numpy; None for a field the run does not
+    have), read from its file when asked, through its checksums and with its identity
+    checked (:class:`TrajectoryError` otherwise).  Nothing is held in memory: a run's
+    figures read the few frames they draw."""
+
+    def __init__(self, out_dir, steps, *, run_id: str | None = None):
+        self.dir, self._steps, self.run_id = os.fspath(out_dir), sorted(steps), run_id
+
+    def __getitem__(self, step):
+        if step not in self._steps:
+            raise KeyError(step)
+        fr = _read_frame(os.path.join(self.dir, FRAMES, _frame_name(step)), self.run_id, step)
+        return {"x": fr["x"], "v": fr["v"], "t": float(fr["t"]),
+                **{k: fr.get(k) for k in ("p", "phi", "surface")}}
+
+    def __iter__(self):
+        return iter(self._steps)
+
+    def __len__(self):
+        return len(self._steps)
 
 
 class TrajectoryWriter:
@@ -141,6 +166,11 @@ class TrajectoryWriter:
     @property
     def steps(self) -> list[int]:
         return sorted(self.frames)
+
+    def read_frames(self) -> Frames:
+        """The frames written so far (those kept on a resume included), read from their
+        files when asked (:class:`Frames`)."""
+        return Frames(self.dir, self.steps, run_id=self.run_id)
 
     def _info_of(self, path, *, keep: bool) -> dict:
         """A frame on disk: its identity checked; if ``keep``, its time and history row

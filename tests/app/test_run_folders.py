@@ -212,6 +212,20 @@ def test_run_into_a_run_folder_is_refused_unless_overwrite(runs, tmp_path, capsy
         ij.run_scene("tgv", out=user, figures=False, overwrite=True, nx=16, t_end=0.05)
 
 
+@pytest.mark.slow  # about 40 s: two compilations and the figures
+def test_a_resumed_free_surface_run_draws_its_pressure_figure_from_every_frame(tmp_path):
+    """The figures of a resumed run read the frames before the resume from their files,
+    with every field a frame holds (the elliptical drop's pressure snapshots need ``p``,
+    ``t`` and ``surface`` of frames written before the stop; they were kept in memory,
+    and a resumed run held only ``x``, ``v``, ``phi`` of them)."""
+    prm = dict(nx=8, save_every=8)  # 49 steps, frames at 0, 8, ..., 48, 49
+    run = tmp_path / "run"
+    _interrupted(run, prm, stop_at=16, every=8, scene="elliptical-drop")
+    _, m = ij.resume(run)
+    assert m["status"] == "ok" and "snapshots.png" in m["figures"], m.get("figures")
+    assert (run / "snapshots.png").stat().st_size > 0
+
+
 def test_resume_of_a_complete_run_does_nothing(runs, tmp_path, capsys):
     a = _copy(runs / "A", tmp_path / "A")
     stamp = {p: os.path.getmtime(a / "frames" / p) for p in os.listdir(a / "frames")}

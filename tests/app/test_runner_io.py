@@ -121,6 +121,12 @@ def test_the_index_maps_blocks_of_frames_and_a_resume_remakes_them(tmp_path, mon
     np.testing.assert_allclose(tr["history"]["tt"], [*np.arange(4) * 0.5, 9.0, 9.0, 9.0])
     assert _plain_h5py_matches(path, tr) == 4
     assert not (path / "frames" / "b00003.h5").exists()
+    frames = w.read_frames()  # read from the files when asked
+    assert list(frames) == list(range(7)) and len(frames) == 7
+    np.testing.assert_array_equal(frames[5]["v"], tr["v"][5])
+    assert frames[3]["t"] == 1.5 and frames[3]["p"] is None and frames[3]["phi"] is not None
+    with pytest.raises(KeyError):
+        frames[7]
     # the XDMF, each frame's grid kept from its first write, is the one made afresh
     names = [f"frames/f{s:08d}.h5" for s in range(7)]
     assert (path / "trajectory.xdmf").read_text() == xdmf_text(w.meta, names, [float(t) for t in tr["t"]])
