@@ -268,7 +268,8 @@ class Case(Options):
     evenly spaced frames after t = 0), ``name``.
     Measures, added to the shared ones (:mod:`isph_jax.metrics`): ``observe(state) ->
     dict`` of per-step scalars, ``summarize(result, setup) -> dict``,
-    ``figures(frames, result, setup, out_dir) -> [paths]``, ``until(history, setup) ->
+    ``figures(frames, result, setup, out_dir) -> [paths]`` (``frames``: step -> frame, each
+    read from its file when asked, :class:`~isph_jax.io.Frames`), ``until(history, setup) ->
     bool`` (stop early, checked after every saved chunk), ``headline`` (the summary
     measures the command line prints when the run ends).
     Physics of one's own: ``stages``, :class:`Insert` / :class:`Replace` edits applied
