@@ -10,13 +10,13 @@ stepping after compilation: the frame and checkpoint writes happen between chunk
 the host, and are inside it).  Also times one checkpoint write and one resume read on
 the final state.  Writes ``benchmarks/results/durability.json``.
 
-``--only frames [--before REV]``: what one frame write costs as the frames add up.
-``tgv`` nx = 50's state and its 11 per-step observations (10 rows a frame) written
-``--frames`` times through :class:`isph_jax.io.TrajectoryWriter` (each write is the
-frame file, the index, whose virtual datasets map every frame, and the XDMF), in a
-fresh process per round; with ``--before``, the same in a git worktree of REV,
-interleaved, the order swapped every round.  Writes
-``benchmarks/results/durability_frames.json``.
+``--only frames [--before REV] [--name FILE]``: what one frame write costs as the frames
+add up.  ``tgv`` nx = 50's state and its 11 per-step observations (10 rows a frame)
+written ``--frames`` times through :class:`isph_jax.io.TrajectoryWriter` (each write is
+the frame file, the index, a block file when a block of 64 frames fills, and the
+XDMF), in a fresh process per round; with ``--before``, the same in a git worktree of
+REV, interleaved, the order swapped every round.  Writes
+``benchmarks/results/durability_frames.json`` (or ``--name``).
 """
 from __future__ import annotations
 
@@ -125,15 +125,16 @@ def frames(a):
                                           for m in v[0]["write_ms_at"]}}
                for w, v in rows.items()}
     print(summary, flush=True)
-    write_json("durability_frames.json", {"scene": "tgv", "nx": 50, "frames": n,
-                                          "before": a.before, "rounds": rows,
-                                          "summary": summary}, a.out)
+    write_json(a.name, {"scene": "tgv", "nx": 50, "frames": n, "before": a.before,
+                        "rounds": rows, "summary": summary}, a.out)
 
 
 def _options(ap):
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--frames", type=int, default=400, help="frames written (--only frames)")
     ap.add_argument("--before", default=None, help="a commit to compare with (--only frames)")
+    ap.add_argument("--name", default="durability_frames.json",
+                    help="the result file's name (--only frames)")
 
 
 def main(argv=None):
