@@ -326,7 +326,7 @@ def _resume_locked(out, *, progress, figures, checkpoint_every, trust):
     path = os.path.join(out, CHECKPOINT)
     index = os.path.join(out, "trajectory.h5")
     try:
-        tr = read_trajectory(out)
+        tr = read_trajectory(out, fields=False)  # every frame checked, none kept
     except RunFolderError as err:
         if not os.path.exists(path) and not os.path.exists(index):
             raise CheckpointError(f"checkpoint: no checkpoint at {path} (no run in {out})"

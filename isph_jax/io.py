@@ -405,14 +405,16 @@ def _read_frame(path, run_id, step) -> dict:
     return out
 
 
-def read_trajectory(path) -> dict:
+def read_trajectory(path, *, fields: bool = True) -> dict:
     """Read a run back (its folder or its ``trajectory.h5``): a dict of numpy arrays
     (frames stacked: ``x`` (F, N, d), ``v``, ``p``, ``phi``, ``phase``, ``t`` (F,),
     ``step`` (F,); ``kind``, ``volume`` (N,)) plus ``"attrs"`` and ``"history"`` (dicts).
     Works while the run is still writing, and on a run that was killed: it holds every
     frame the index lists.  Each of them is read from its own file, through its
     checksums, with its identity checked: a missing, truncated, corrupted or foreign
-    one raises :class:`TrajectoryError` naming the file."""
+    one raises :class:`TrajectoryError` naming the file.  ``fields=False``: the same
+    checks, frame by frame, but only ``t``, ``step``, the history, ``kind`` and
+    ``volume`` are kept (a run's size in memory is one frame, not F)."""
     path = os.fspath(path)
     index = os.path.join(path, "trajectory.h5") if os.path.isdir(path) else path
     folder = os.path.dirname(os.path.abspath(index))
@@ -437,12 +439,19 @@ def read_trajectory(path) -> dict:
         except (OSError, KeyError, ValueError, RuntimeError) as err:
             raise _corrupt(index, err) from None
     run_id = out["attrs"].get("run_id")
-    frames = [_read_frame(os.path.join(folder, FRAMES, _frame_name(s)), run_id, s)
-              for s in steps]
-    for k in (*_FIELDS, "t", "step"):
-        if frames and k in frames[0]:
-            out[k] = np.stack([fr[k] for fr in frames])
-    names = list(frames[0]["history"]) if frames else []
-    out["history"] = {k: np.concatenate([fr["history"][k] for fr in frames if k in fr["history"]])
-                      for k in names}
+    kept = (*_FIELDS, "t", "step") if fields else ("t", "step")
+    stacks: dict = {}
+    rows: dict = {}
+    for s in steps:
+        fr = _read_frame(os.path.join(folder, FRAMES, _frame_name(s)), run_id, s)
+        if not stacks:  # the first frame's fields and observations are the run's
+            stacks = {k: [] for k in kept if k in fr}
+            rows = {k: [] for k in fr["history"]}
+        for k, v in stacks.items():
+            v.append(fr[k])
+        for k, v in rows.items():
+            if k in fr["history"]:
+                v.append(fr["history"][k])
+    out.update({k: np.stack(v) for k, v in stacks.items()})
+    out["history"] = {k: np.concatenate(v) for k, v in rows.items()}
     return out

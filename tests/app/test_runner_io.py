@@ -121,6 +121,11 @@ def test_the_index_maps_blocks_of_frames_and_a_resume_remakes_them(tmp_path, mon
     np.testing.assert_allclose(tr["history"]["tt"], [*np.arange(4) * 0.5, 9.0, 9.0, 9.0])
     assert _plain_h5py_matches(path, tr) == 4
     assert not (path / "frames" / "b00003.h5").exists()
+    light = read_trajectory(path, fields=False)  # every frame checked, no field kept
+    assert not {"x", "v", "phi"} & set(light) and light["attrs"] == tr["attrs"]
+    for k in ("t", "step", "kind", "volume"):
+        np.testing.assert_array_equal(light[k], tr[k], err_msg=k)
+    np.testing.assert_array_equal(light["history"]["tt"], tr["history"]["tt"])
     frames = w.read_frames()  # read from the files when asked
     assert list(frames) == list(range(7)) and len(frames) == 7
     np.testing.assert_array_equal(frames[5]["v"], tr["v"][5])
