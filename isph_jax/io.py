@@ -14,8 +14,9 @@ Layout of a run's output folder::
                           k B + B - 1 in order), laid out as the index's
     trajectory.h5         the index: attributes (configuration, package version,
                           ``complete``), /kind, /volume, and virtual datasets that stack
-                          the full blocks, then the frames after them: /x (F, N, d), /v, /p, /phi, /phase, /t (F,),
-                          /step (F,), /history/<name> (steps,)
+                          the full blocks, then the frames after them: /x (F, N, d),
+                          /v, /p, /phi, /phase, /t (F,), /step (F,),
+                          /history/<name> (steps,)
     trajectory.xdmf       the same frames for ParaView, VisIt or meshio: a temporal
                           collection of Polyvertex grids, every field an attribute
 
