@@ -6,7 +6,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-__all__ = ["xdmf_text", "xdmf_grid", "xdmf_document"]
+__all__ = ["xdmf_grid", "xdmf_document"]
 
 
 def _item(src, shape, dtype):
@@ -46,9 +46,3 @@ def xdmf_document(grids) -> str:
                       '<Grid Name="particles" GridType="Collection" CollectionType="Temporal">',
                       *grids, "</Grid>", "</Domain>", "</Xdmf>", ""])
 
-
-def xdmf_text(meta: dict, names, times, *, frames: str = "frames") -> str:
-    """The XDMF document for frame files ``names`` (relative paths) at ``times``
-    (:func:`xdmf_grid` of each, in a :func:`xdmf_document`)."""
-    return xdmf_document([xdmf_grid(meta, name, t, frames=frames)
-                          for name, t in zip(names, times)])

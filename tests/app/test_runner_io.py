@@ -98,7 +98,7 @@ def test_the_index_maps_blocks_of_frames_and_a_resume_remakes_them(tmp_path, mon
     the seventh frame; the fourth block file, of the dropped frames, gone), and the XDMF
     lists the frames on disk.  ``read_trajectory`` reads the frame files themselves."""
     from isph_jax import io
-    from isph_jax.xdmf import xdmf_text
+    from isph_jax.xdmf import xdmf_document, xdmf_grid
 
     monkeypatch.setattr(io, "BLOCK", 2)
     path = tmp_path / "t"
@@ -133,8 +133,9 @@ def test_the_index_maps_blocks_of_frames_and_a_resume_remakes_them(tmp_path, mon
     with pytest.raises(KeyError):
         frames[7]
     # the XDMF, each frame's grid kept from its first write, is the one made afresh
-    names = [f"frames/f{s:08d}.h5" for s in range(7)]
-    assert (path / "trajectory.xdmf").read_text() == xdmf_text(w.meta, names, [float(t) for t in tr["t"]])
+    fresh = xdmf_document([xdmf_grid(w.meta, f"frames/f{s:08d}.h5", float(t))
+                           for s, t in zip(range(7), tr["t"])])
+    assert (path / "trajectory.xdmf").read_text() == fresh
 
 
 def test_compiler_options_turn_off_ynn_fusions_on_cpu():
