@@ -3,6 +3,8 @@ experiment and against PySPH, each at several resolutions.
 
     python benchmarks/free_surface.py [--quick] [--only PART]
                                       [--pysph-venv DIR] [--peer-nx 20,40]
+                                      [--jaxsph-checkout DIR] [--jaxsph-venv DIR]
+                                      [--jaxsph-nx 20,40]
 
 * ``tank``: ``hydrostatic-tank`` at nx = 20, 40 to t = 20 (= 20 sqrt(H / g)), with the
   scene's solver and without its density-invariance source: the pressure at
@@ -17,8 +19,12 @@ experiment and against PySPH, each at several resolutions.
   against Martin & Moyce (1952) and Koshizuka & Oka (1996), the CG iterations and the
   wall time; and PySPH 1.0b2's ``dam_break_2d`` (WCSPH, its default scheme) at the
   same particle spacings (``peers/pysph_dam_break.py``), its front against the same
-  experiments and its "Run took" (after a warm-up run that builds its code).  Wall
-  times are each code's time stepping after compilation; the runs are interleaved.
+  experiments and its "Run took" (after a warm-up run that builds its code); and
+  JAX-SPH 0.1.0's own dam-break recipe (Riemann SPH, ``peers/jaxsph_dam_break.py``,
+  given ``--jaxsph-checkout``) in the same geometry at ``--jaxsph-nx``, its front
+  measured the same way and its printed loop time.  Wall times are each code's time
+  stepping after compilation; the runs are interleaved, resolution by resolution.  A
+  peer that is not installed keeps its rows of the last run that had it (``kept_from``).
 
 Writes ``free_surface.json``, ``free_surface_front.png``, ``free_surface_buchner.png``
 and ``free_surface_stability.png``.
@@ -35,7 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from common import PEERS, cli, command, failure_row, pyplot, read_json, save_figure, write_json
-from speed_chart import DEFAULT_PYSPH, _peer
+from speed_chart import DEFAULT_JAXSPH, DEFAULT_PYSPH, _peer
 
 import isph_jax as ij
 from isph_jax.io import read_trajectory
@@ -122,43 +128,76 @@ def wave(a):
     return rows
 
 
+def _pysph_row(r, nx):
+    """PySPH's printed front as a dam-break row, measured against the experiments."""
+    r.update({"code": "PySPH 1.0b2 wcsph", "nx": nx, "t": r["t"], "front": r["Z"],
+              **_front_measures(r),
+              "front_particle_T2": float(np.interp(2.0, r["T_max"], r["Z_max"]) + 0.5 / nx)})
+    return r
+
+
+def _front_measures(r):
+    return {**{f"front_rms_{k.split('_a')[0]}": front_rms(r["t"], r["Z"], a=1.0, length=4.0,
+                                                          name=k) for k in EXPERIMENTS},
+            "front_T1": float(np.interp(1.0, r["T"], r["Z"])),
+            "front_T2": float(np.interp(2.0, r["T"], r["Z"]))}
+
+
+def _jaxsph_row(r, nx):
+    """JAX-SPH's printed front as a dam-break row, measured against the experiments."""
+    r.update({"code": "JAX-SPH 0.1.0 riemann", "front": r["Z"], **_front_measures(r)})
+    return r
+
+
+def _kept_rows(a, prefix):
+    """A peer's dam-break rows of the last run that had it (when it is not installed)."""
+    old = read_json("free_surface.json", a.out) or {}
+    made = old.get("provenance", {})
+    return [{**r, "kept_from": r.get("kept_from") or f"{made.get('commit')} ({made.get('date')})"}
+            for r in old.get("dam-break", {}).get("rows", [])
+            if r.get("code", "").startswith(prefix)]
+
+
 def dam_break(a):
+    """isph-jax at ``--nx``, PySPH's WCSPH at ``--peer-nx`` and JAX-SPH's Riemann SPH at
+    ``--jaxsph-nx``, interleaved resolution by resolution (each peer's code built or
+    compiled once first, not timed)."""
     nxs = (10,) if a.quick else tuple(int(v) for v in a.nx.split(","))
     t_end = 0.2 if a.quick else 0.7
     peer_nx = () if a.quick else tuple(int(v) for v in a.peer_nx.split(","))
+    jax_nx = () if a.quick else tuple(int(v) for v in a.jaxsph_nx.split(","))
     py = os.path.join(a.pysph_venv, "bin", "python")
+    jpy = os.path.join(a.jaxsph_venv, "bin", "python")
     have_peer = os.path.exists(py) and peer_nx
+    have_jax = os.path.exists(jpy) and a.jaxsph_checkout and jax_nx
     if have_peer:  # its code built once, not timed
         _peer([py, os.path.join(PEERS, "pysph_dam_break.py"), "--dx", "0.05", "--tf", "0.01"],
               timeout=3600)
     rows = []
-    if not have_peer and not a.quick:  # PySPH's rows of the last run that had it, kept
-        old = read_json("free_surface.json", a.out) or {}
-        made = old.get("provenance", {})
-        rows = [{**r, "kept_from": r.get("kept_from") or
-                 f"{made.get('commit')} ({made.get('date')})"}
-                for r in old.get("dam-break", {}).get("rows", [])
-                if r.get("code", "").startswith("PySPH")]
-    for nx in nxs:
-        rows.append({"code": "isph-jax", **one("dam-break", DAM, nx=nx, t_end=t_end)})
-        print(json.dumps({k: v for k, v in rows[-1].items() if k not in SERIES}),
-              flush=True)
+    if not a.quick:
+        rows += [] if have_peer else _kept_rows(a, "PySPH")
+        rows += [] if have_jax else _kept_rows(a, "JAX-SPH")
+    for nx in sorted(set(nxs) | set(peer_nx if have_peer else ()) |
+                     set(jax_nx if have_jax else ())):
+        if nx in nxs:
+            rows.append({"code": "isph-jax", **one("dam-break", DAM, nx=nx, t_end=t_end)})
+            print(json.dumps({k: v for k, v in rows[-1].items() if k not in SERIES}),
+                  flush=True)
+        peers = []
         if have_peer and nx in peer_nx:
+            peers.append(("PySPH 1.0b2 wcsph", _pysph_row,
+                          [py, os.path.join(PEERS, "pysph_dam_break.py"), "--dx",
+                           repr(1.0 / nx), "--tf", repr(t_end)]))
+        if have_jax and nx in jax_nx:
+            peers.append(("JAX-SPH 0.1.0 riemann", _jaxsph_row,
+                          [jpy, os.path.join(PEERS, "jaxsph_dam_break.py"), "--checkout",
+                           os.path.abspath(a.jaxsph_checkout), "--nx", str(nx), "--tf",
+                           repr(t_end)]))
+        for code, make_row, cmd in peers:
             try:
-                r = _peer([py, os.path.join(PEERS, "pysph_dam_break.py"), "--dx",
-                           repr(1.0 / nx), "--tf", repr(t_end)], timeout=7200)
+                r = make_row(_peer(cmd, timeout=7200), nx)
             except RuntimeError as err:  # its crash is a result (a segmentation fault at dx 0.025)
-                rows.append({"code": "PySPH 1.0b2 wcsph", "nx": nx, "status": "failed",
-                             "error": str(err)[:300]})
-                print(json.dumps(rows[-1]), flush=True)
-                continue
-            r.update({"code": "PySPH 1.0b2 wcsph", "nx": nx, "t": r["t"], "front": r["Z"],
-                      **{f"front_rms_{k.split('_a')[0]}": front_rms(r["t"], r["Z"], a=1.0,
-                                                                      length=4.0, name=k)
-                         for k in EXPERIMENTS},
-                      "front_T2": float(np.interp(2.0, r["T"], r["Z"])),
-                      "front_particle_T2": float(np.interp(2.0, r["T_max"], r["Z_max"])
-                                                 + 0.5 / nx)})
+                r = {"code": code, "nx": nx, "status": "failed", "error": str(err)[:300]}
             rows.append(r)
             print(json.dumps({k: v for k, v in r.items()
                               if k not in ("t", "front", "T", "Z", "T_max", "Z_max")}),
@@ -361,6 +400,10 @@ def _options(ap):
     ap.add_argument("--nx", default="20,40,80", help="dam-break resolutions")
     ap.add_argument("--peer-nx", default="20,40", help="PySPH's resolutions")
     ap.add_argument("--pysph-venv", default=DEFAULT_PYSPH)
+    ap.add_argument("--jaxsph-nx", default="20,40", help="JAX-SPH's resolutions")
+    ap.add_argument("--jaxsph-venv", default=DEFAULT_JAXSPH)
+    ap.add_argument("--jaxsph-checkout", default=None,
+                    help="JAX-SPH's repository at tag v0.1.0 (without it, no JAX-SPH rows)")
 
 
 def main(argv=None):
