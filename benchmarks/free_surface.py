@@ -128,14 +128,6 @@ def wave(a):
     return rows
 
 
-def _pysph_row(r, nx):
-    """PySPH's printed front as a dam-break row, measured against the experiments."""
-    r.update({"code": "PySPH 1.0b2 wcsph", "nx": nx, "t": r["t"], "front": r["Z"],
-              **_front_measures(r),
-              "front_particle_T2": float(np.interp(2.0, r["T_max"], r["Z_max"]) + 0.5 / nx)})
-    return r
-
-
 def _front_measures(r):
     return {**{f"front_rms_{k.split('_a')[0]}": front_rms(r["t"], r["Z"], a=1.0, length=4.0,
                                                           name=k) for k in EXPERIMENTS},
@@ -143,9 +135,12 @@ def _front_measures(r):
             "front_T2": float(np.interp(2.0, r["T"], r["Z"]))}
 
 
-def _jaxsph_row(r, nx):
-    """JAX-SPH's printed front as a dam-break row, measured against the experiments."""
-    r.update({"code": "JAX-SPH 0.1.0 riemann", "front": r["Z"], **_front_measures(r)})
+def _peer_row(code, r, nx):
+    """A peer's printed front as a dam-break row, measured against the experiments (and,
+    where the peer prints it, its largest fluid x at T = 2)."""
+    r.update({"code": code, "nx": nx, "front": r["Z"], **_front_measures(r)})
+    if "Z_max" in r:
+        r["front_particle_T2"] = float(np.interp(2.0, r["T_max"], r["Z_max"]) + 0.5 / nx)
     return r
 
 
@@ -185,17 +180,17 @@ def dam_break(a):
                   flush=True)
         peers = []
         if have_peer and nx in peer_nx:
-            peers.append(("PySPH 1.0b2 wcsph", _pysph_row,
+            peers.append(("PySPH 1.0b2 wcsph",
                           [py, os.path.join(PEERS, "pysph_dam_break.py"), "--dx",
                            repr(1.0 / nx), "--tf", repr(t_end)]))
         if have_jax and nx in jax_nx:
-            peers.append(("JAX-SPH 0.1.0 riemann", _jaxsph_row,
+            peers.append(("JAX-SPH 0.1.0 riemann",
                           [jpy, os.path.join(PEERS, "jaxsph_dam_break.py"), "--checkout",
                            os.path.abspath(a.jaxsph_checkout), "--nx", str(nx), "--tf",
                            repr(t_end)]))
-        for code, make_row, cmd in peers:
+        for code, cmd in peers:
             try:
-                r = make_row(_peer(cmd, timeout=7200), nx)
+                r = _peer_row(code, _peer(cmd, timeout=7200), nx)
             except RuntimeError as err:  # its crash is a result (a segmentation fault at dx 0.025)
                 r = {"code": code, "nx": nx, "status": "failed", "error": str(err)[:300]}
             rows.append(r)

@@ -35,16 +35,10 @@ import tempfile
 
 import numpy as np
 
+from _front import leading_edge
 from jaxsph_tgv import _run_main
 
 G = 9.81
-
-
-def leading_edge(x, dx):
-    """The ``dam-break`` scene's front: sorted x cut at the first gap wider than 3 dx."""
-    xs = np.sort(x)
-    cut = np.flatnonzero(np.diff(xs) > 3.0 * dx)
-    return float((xs[cut[0]] if cut.size else xs[-1]) + 0.5 * dx)
 
 
 def main():

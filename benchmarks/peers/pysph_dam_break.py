@@ -19,6 +19,7 @@ import json
 import os
 import tempfile
 
+from _front import leading_edge
 from _pysph import run_example
 
 
@@ -44,10 +45,8 @@ def main():
         ts, Z = [], []
         for f in files:
             d = load(f)
-            xs = np.sort(np.asarray(d["arrays"]["fluid"].x))
-            cut = np.flatnonzero(np.diff(xs) > 3.0 * a.dx)
             ts.append(float(d["solver_data"]["t"]))
-            Z.append(float((xs[cut[0]] if cut.size else xs[-1]) + 0.5 * a.dx))
+            Z.append(leading_edge(d["arrays"]["fluid"].x, a.dx))
         T = np.asarray(ts) * np.sqrt(2 * 9.81)
         print(json.dumps({"scheme": a.scheme, "dx": a.dx, "tf": a.tf, "n_fluid": int(last.get_number_of_particles()),
                           "T": T.tolist(), "Z": Z, "T_max": np.asarray(r["t"]).tolist(),
