@@ -1,8 +1,9 @@
-"""The chunked ``lax.scan`` runner: the only host loop.
+"""The chunked runner: the only host loop.
 
-``simulate`` runs ``n_steps`` of a step chain as a sequence of jit-compiled
-``lax.scan`` chunks of ``save_every`` steps; the scan carries the physics state and the
-stages' own carries.  After each chunk, on the host, it:
+``simulate`` runs ``n_steps`` of a step chain as a sequence of jit-compiled chunks of
+``save_every`` steps; a chunk is one compiled loop (``lax.fori_loop`` over a dynamic
+count, so the last, shorter chunk runs the same program) that carries the physics state
+and the stages' own carries.  After each chunk, on the host, it:
 
 1. checks jax-md's sticky neighbour-overflow bit; on overflow it reallocates a larger
    list and re-runs the chunk from its saved start (the chunk's results are discarded),
@@ -234,7 +235,7 @@ def simulate(
     on_checkpoint: Callable | None = None,
     catch_signals: bool = False,
 ) -> RunResult:
-    """Run ``n_steps`` of ``step`` in jit-compiled scanned chunks of ``save_every``.
+    """Run ``n_steps`` of ``step`` in jit-compiled chunks of ``save_every`` steps.
 
     ``simulate(setup, ...)`` takes the state, chain, step count, neighbour builder,
     observations, frame interval and stop rule from a built case
@@ -282,25 +283,42 @@ def simulate(
     if save_every < 1:
         raise ValueError(f"save_every must be >= 1, got {save_every}")
 
-    def chunk(sc, length):
-        def body(carry, _):
-            s, c = step.apply(*carry)
-            return (s, c), _observe_all(observe, step, s, c)
+    # Every chunk is one program: a loop of at most `size` steps that runs a dynamic
+    # count of them, so the last, shorter chunk and the re-run to a bad step reuse it
+    # instead of compiling the whole step again for another length.
+    size = max(1, min(save_every, n_steps))
 
-        return jax.lax.scan(body, sc, None, length=length)
+    def chunk(sc, active):
+        shapes = jax.eval_shape(lambda c: _observe_all(observe, step, *c), sc)
+        rows = {k: jnp.zeros((size, *a.shape), a.dtype) for k, a in shapes.items()}
+
+        def body(i, carry):
+            (s, c), rows = carry
+            s, c = step.apply(s, c)
+            obs = _observe_all(observe, step, s, c)
+            return (s, c), {k: rows[k].at[i].set(obs[k]) for k in rows}
+
+        return jax.lax.fori_loop(0, active, body, (sc, rows))
 
     compiled = _compiled(step, observe)
     compile_s = 0.0
 
     def get(length, sc):
+        """The chunk running ``length`` (<= size) steps from ``sc``: ``fn(sc)``."""
         nonlocal compile_s
-        key = (length, _signature(sc))
+        key = (size, _signature(sc))
         if key not in compiled:
             t0 = time.perf_counter()
-            compiled[key] = compilation.jit(chunk, static_argnums=1, dtype=sc[0].x.dtype
-                                            ).lower(sc, length).compile()
+            compiled[key] = compilation.jit(chunk, dtype=sc[0].x.dtype).lower(
+                sc, np.int32(size)).compile()
             compile_s += time.perf_counter() - t0
-        return compiled[key]
+        fn = compiled[key]
+
+        def run_for(sc):  # observations on the host, cut to the steps run
+            out, obs = fn(sc, np.int32(length))
+            return out, {k: np.asarray(v)[:length] for k, v in jax.device_get(obs).items()}
+
+        return run_for
 
     carries = step.init(state) if carry is None else carry
     if history is None:

@@ -53,7 +53,7 @@ class Pairs:
 
 @pytree_dataclass
 class State:
-    """Particles and bookkeeping carried through the ``lax.scan`` time loop.
+    """Particles and bookkeeping carried through the compiled time loop.
 
       x:      (N, d) positions
       v:      (N, d) velocities

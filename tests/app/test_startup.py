@@ -127,6 +127,24 @@ def test_a_second_simulate_of_a_setup_compiles_nothing():
     np.testing.assert_array_equal(np.asarray(first.state.x), np.asarray(second.state.x))
 
 
+def test_a_shorter_last_chunk_reuses_the_chunk_program():
+    # 7 steps in chunks of 3: 3 + 3 + 1.  The last chunk runs the same program with one
+    # active step (before, a second program of length 1 compiled the whole step again):
+    # the run compiles what a run of 6 steps does, and its steps are those of a run in
+    # chunks of 1 (the same state to the bit, the same per-step history).
+    setup, _ = ij.build_scene("tgv", nx=16, t_end=0.05)
+    six, n6 = _compiles(lambda: ij.simulate(setup, n_steps=6, save_every=3))
+    seven, n7 = _compiles(lambda: ij.simulate(setup, n_steps=7, save_every=3))
+    ones = ij.simulate(setup, n_steps=7, save_every=1)
+    assert n6 > 0 and n7 == 0 and seven.compile_s == 0.0
+    assert int(seven.state.step) == 7
+    assert all(len(v) == 8 for v in seven.history.values()), seven.history
+    np.testing.assert_array_equal(np.asarray(seven.state.x), np.asarray(ones.state.x))
+    assert set(seven.history) == set(ones.history)
+    for k, v in ones.history.items():
+        np.testing.assert_array_equal(seven.history[k], v, err_msg=k)
+
+
 @pytest.mark.parametrize("argv, word", [
     (["run", "tgv", "--set", "nx=3"], "nx:"),
     (["run", "tgv", "--set", "bogus=1"], "bogus:"),
