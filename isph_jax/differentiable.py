@@ -155,7 +155,8 @@ def setup_function(setup, *, wrt: tuple[str, ...], n_steps: int | None = None,
                    frozen: tuple[str, ...] = ()):
     """A built :class:`~isph_jax.setup.Setup` as a function of its continuous settings
     ``wrt`` (paths among ``setup.differentiable``): ``(fn, theta0)`` with
-    ``fn(theta) -> (final_state, history)`` through :func:`rollout`.  The arguments are
+    ``fn(theta) -> (final_state, history)`` through :func:`rollout`, wrapped in
+    ``jax.jit``.  The arguments are
     :func:`isph_jax.scene_function`'s, which resolves a scene or a case, applies
     ``smooth`` and builds it, then calls this; every one is checked before anything is
     traced."""
@@ -183,7 +184,11 @@ def setup_function(setup, *, wrt: tuple[str, ...], n_steps: int | None = None,
             state = state.replace(nbrs=nbrs)
         return rollout(step, state, n_steps=n, observe=observe, adjoint=adjoint)
 
-    return fn, theta0
+    # jit-compiled: a second call of the same shapes (a finite difference, a sweep
+    # outside jit) reuses the program instead of tracing and compiling the run again;
+    # inside a user's jit, grad or vmap it is inlined.  (Plain jax.jit: XLA accepts
+    # compiler options on the outermost jit only, and fn is composed.)
+    return jax.jit(fn), theta0
 
 
 SMOOTHABLE = {"v_max": ("shifting", Xu, "soft_v_max", "Xu shifting"),

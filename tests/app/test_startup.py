@@ -145,6 +145,16 @@ def test_a_shorter_last_chunk_reuses_the_chunk_program():
         np.testing.assert_array_equal(seven.history[k], v, err_msg=k)
 
 
+def test_a_second_call_of_a_scene_function_compiles_nothing():
+    # a finite difference evaluates fn at two settings of the same shapes: before,
+    # every eager call traced the run's scan anew and compiled it again
+    fn, theta0 = ij.scene_function("tgv", wrt=("phases.0.mu",), n_steps=2, nx=16)
+    (a, _), n1 = _compiles(lambda: fn({"phases.0.mu": theta0["phases.0.mu"] * 1.01}))
+    (b, _), n2 = _compiles(lambda: fn({"phases.0.mu": theta0["phases.0.mu"] * 0.99}))
+    assert n1 > 0 and n2 == 0
+    assert not np.array_equal(np.asarray(a.v), np.asarray(b.v))
+
+
 @pytest.mark.parametrize("argv, word", [
     (["run", "tgv", "--set", "nx=3"], "nx:"),
     (["run", "tgv", "--set", "bogus=1"], "bogus:"),
